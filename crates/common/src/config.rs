@@ -1,0 +1,448 @@
+//! The one typed configuration: every number the arm, the costs, the metrics and the reference
+//! policies use, with its unit and default. Loaded from TOML, overridden from the command line,
+//! then checked once by [`Config::validate`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::costs::CostWeights;
+use crate::{Error, Result, N_JOINTS};
+
+/// The whole configuration. A TOML file may give any subset of sections and fields; the rest
+/// keep their defaults. Unknown fields are errors, so a typo never passes silently.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The arm and the reaching task.
+    pub env: EnvConfig,
+    /// Weights of the human-prior costs in the reward (all 0 by default: the baseline).
+    pub costs: CostWeights,
+    /// Parameters of the movement metrics.
+    pub metrics: MetricsConfig,
+    /// Gains of the scripted reference controller.
+    pub scripted: ScriptedConfig,
+    /// The grid of test targets the evaluator scores on.
+    pub eval: EvalConfig,
+}
+
+/// How actions drive the joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ControlMode {
+    /// `a_i * torque_limits[i]` N m at joint i.
+    #[default]
+    Torque,
+    /// `a_i * velocity_limits[i]` rad/s target for joint i's velocity motor.
+    Velocity,
+}
+
+impl std::str::FromStr for ControlMode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "torque" => Ok(Self::Torque),
+            "velocity" => Ok(Self::Velocity),
+            other => Err(Error::Config(format!(
+                "control mode {other:?}: expected \"torque\" or \"velocity\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for ControlMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Torque => "torque",
+            Self::Velocity => "velocity",
+        })
+    }
+}
+
+/// The planar 3-DoF arm and the reaching task.
+///
+/// Defaults and why: the links (0.40, 0.35, 0.25 m; 1.0, 0.7, 0.3 kg) give a 1 m reach with
+/// upper-arm, forearm and hand proportions. Joint damping (1.5, 0.75, 0.25 N m s/rad) with
+/// torque limits (6, 3, 1) N m caps every joint at 4 rad/s under full torque and gives time
+/// constants of 0.03-0.35 s: the arm coasts to a stop instead of swinging forever, which the
+/// SPEC's probe found decisive for learnability (zero damping: at most 40% success for SAC).
+/// Control at 25 Hz (0.04 s, two 0.02 s physics substeps) keeps episodes short for RL while
+/// leaving the 10 Hz SPARC band below the 12.5 Hz Nyquist frequency. T = 75 steps (3 s) is
+/// time for the longest unhurried reach across the workspace (about 1.1 m) and no more.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Torque or velocity control. Default `torque`.
+    pub control: ControlMode,
+    /// Link lengths, base to hand (m). Default `[0.40, 0.35, 0.25]`.
+    pub link_lengths: [f64; N_JOINTS],
+    /// Link masses (kg), each a uniform rod. Default `[1.0, 0.7, 0.3]`.
+    pub link_masses: [f64; N_JOINTS],
+    /// Radius of each link's capsule collider, used for self-collision (m). Default `0.03`.
+    pub link_radius: f64,
+    /// Viscous joint damping (N m s/rad). Default `[1.5, 0.75, 0.25]`.
+    pub joint_damping: [f64; N_JOINTS],
+    /// Joint angle limits, `[lower, upper]` per joint (rad). Default
+    /// `[[-3.1416, 3.1416], [-2.6, 2.6], [-2.6, 2.6]]`.
+    pub joint_limits: [[f64; 2]; N_JOINTS],
+    /// Torque at action 1 in torque mode, and the velocity motors' torque cap (N m).
+    /// Default `[6.0, 3.0, 1.0]`.
+    pub torque_limits: [f64; N_JOINTS],
+    /// Joint velocity at action 1 in velocity mode (rad/s). Default `[2.5, 3.0, 4.0]`.
+    pub velocity_limits: [f64; N_JOINTS],
+    /// Damping gain of the velocity motors (1/s); must be far above `substeps / control_period`.
+    /// Default `1e5`.
+    pub velocity_motor_gain: f64,
+    /// Home pose at reset (rad). Default `[0.35, 1.7, 0.6]`: the hand at about (0.0, 0.57) m,
+    /// in front of the base, elbow bent.
+    pub home_pose: [f64; N_JOINTS],
+    /// Standard deviation of Gaussian noise added to the home pose at reset (rad). Default `0`.
+    pub home_noise: f64,
+    /// Control period: one action is held this long (s). Default `0.04`.
+    pub control_period: f64,
+    /// Physics steps per control period. Default `2`.
+    pub substeps: u32,
+    /// Constraint solver iterations per physics step. Default `4`.
+    pub solver_iterations: u32,
+    /// Episode length T in control steps. Default `75` (3 s).
+    pub episode_steps: u32,
+    /// Success tolerance d_target on the hand-target distance (m). Default `0.05`.
+    pub target_tolerance: f64,
+    /// Scale d_velocity of the smoothness and continuity costs (m/s, and rad/s per joint).
+    /// Default `0.2`: a change of velocity of 0.2 m/s in one 0.04 s step (5 m/s^2) costs 1.
+    pub velocity_tolerance: f64,
+    /// Inner and outer radius of the target annulus as fractions of the full reach.
+    /// Default `[0.25, 0.9]`.
+    pub target_radius_fraction: [f64; 2],
+    /// Angular range of the targets, counter-clockwise from +x (degrees). Default `[0, 180]`:
+    /// the half-annulus in front of the base. Behind the base the straight line from the home
+    /// position to a target crosses the unreachable hole round the base, and directness loses
+    /// its meaning.
+    pub target_angle_deg: [f64; 2],
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            control: ControlMode::Torque,
+            link_lengths: [0.40, 0.35, 0.25],
+            link_masses: [1.0, 0.7, 0.3],
+            link_radius: 0.03,
+            joint_damping: [1.5, 0.75, 0.25],
+            joint_limits: [[-3.1416, 3.1416], [-2.6, 2.6], [-2.6, 2.6]],
+            torque_limits: [6.0, 3.0, 1.0],
+            velocity_limits: [2.5, 3.0, 4.0],
+            velocity_motor_gain: 1e5,
+            home_pose: [0.35, 1.7, 0.6],
+            home_noise: 0.0,
+            control_period: 0.04,
+            substeps: 2,
+            solver_iterations: 4,
+            episode_steps: 75,
+            target_tolerance: 0.05,
+            velocity_tolerance: 0.2,
+            target_radius_fraction: [0.25, 0.9],
+            target_angle_deg: [0.0, 180.0],
+        }
+    }
+}
+
+impl EnvConfig {
+    /// Full reach: the sum of the link lengths (m).
+    pub fn reach(&self) -> f64 {
+        self.link_lengths.iter().sum()
+    }
+
+    /// Inner and outer radius of the target annulus (m).
+    pub fn target_radii(&self) -> [f64; 2] {
+        let reach = self.reach();
+        [
+            self.target_radius_fraction[0] * reach,
+            self.target_radius_fraction[1] * reach,
+        ]
+    }
+
+    /// Episode length T (s).
+    pub fn episode_duration(&self) -> f64 {
+        f64::from(self.episode_steps) * self.control_period
+    }
+}
+
+/// Parameters of the movement metrics (SPEC.md, "The metrics").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsConfig {
+    /// Movement onset and offset: the first and last sample whose speed reaches this fraction
+    /// of the peak speed; velocity peaks are counted between them. Default `0.05`.
+    pub movement_threshold: f64,
+    /// SPARC cut-off frequency f_c (Hz). Default `10`.
+    pub sparc_cutoff_hz: f64,
+    /// SPARC amplitude threshold on the normalised spectrum. Default `0.05`.
+    pub sparc_amplitude_threshold: f64,
+    /// SPARC zero-padding level: nfft = 2^(ceil(log2 N) + level). Default `4`.
+    pub sparc_padding_level: u32,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            movement_threshold: 0.05,
+            sparc_cutoff_hz: 10.0,
+            sparc_amplitude_threshold: 0.05,
+            sparc_padding_level: 4,
+        }
+    }
+}
+
+/// The scripted reference controller: a minimum-jerk straight line in task space, tracked by
+/// resolved-rate inverse kinematics (velocity mode) or computed torque (torque mode).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScriptedConfig {
+    /// Mean speed along the line; the movement lasts distance / mean_speed (m/s). Default `0.5`.
+    pub mean_speed: f64,
+    /// Shortest movement duration (s). Default `0.6`.
+    pub min_duration: f64,
+    /// Task-space position gain of the velocity-mode tracker (1/s). Default `8`.
+    pub velocity_position_gain: f64,
+    /// Task-space stiffness of the torque-mode tracker (1/s^2). Default `64` (8 rad/s, critically
+    /// damped with the default damping gain).
+    pub torque_stiffness: f64,
+    /// Task-space damping of the torque-mode tracker (1/s). Default `16`.
+    pub torque_damping: f64,
+    /// Null-space pull toward the home pose (1/s in velocity mode, 1/s^2 in torque mode).
+    /// Default `2`.
+    pub null_space_gain: f64,
+    /// Damping factor of the damped least-squares pseudo-inverse (m). Default `0.05`.
+    pub pseudo_inverse_damping: f64,
+}
+
+impl Default for ScriptedConfig {
+    fn default() -> Self {
+        Self {
+            mean_speed: 0.5,
+            min_duration: 0.6,
+            velocity_position_gain: 8.0,
+            torque_stiffness: 64.0,
+            torque_damping: 16.0,
+            null_space_gain: 2.0,
+            pseudo_inverse_damping: 0.05,
+        }
+    }
+}
+
+/// The default grid of test targets: `rings` radii at the centres of equal-width bands of the
+/// target annulus, times `sectors` angles at the centres of equal sectors of the target angle
+/// range. Default 4 x 8 = 32 targets; a grid target within d_target of the home position is
+/// skipped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalConfig {
+    /// Number of radii. Default `4`.
+    pub rings: u32,
+    /// Number of angles. Default `8`.
+    pub sectors: u32,
+    /// Explicit targets `[[x, y], ...]` (m); when non-empty they replace the polar grid.
+    pub targets: Vec<[f64; 2]>,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            rings: 4,
+            sectors: 8,
+            targets: Vec::new(),
+        }
+    }
+}
+
+impl Config {
+    /// Parse a TOML document and validate it.
+    pub fn from_toml(text: &str) -> Result<Self> {
+        let config: Self = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Read, parse and validate a TOML file.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// The fully resolved configuration as TOML, for the run folder.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a Config always serialises to TOML")
+    }
+
+    /// Check every value once; the message names the field and the accepted range.
+    pub fn validate(&self) -> Result<()> {
+        let e = &self.env;
+        positive_all("env.link_lengths", &e.link_lengths)?;
+        positive_all("env.link_masses", &e.link_masses)?;
+        positive("env.link_radius", e.link_radius)?;
+        non_negative_all("env.joint_damping", &e.joint_damping)?;
+        positive_all("env.torque_limits", &e.torque_limits)?;
+        positive_all("env.velocity_limits", &e.velocity_limits)?;
+        positive("env.velocity_motor_gain", e.velocity_motor_gain)?;
+        positive("env.control_period", e.control_period)?;
+        non_negative("env.home_noise", e.home_noise)?;
+        positive("env.target_tolerance", e.target_tolerance)?;
+        positive("env.velocity_tolerance", e.velocity_tolerance)?;
+        at_least_one("env.substeps", e.substeps)?;
+        at_least_one("env.solver_iterations", e.solver_iterations)?;
+        at_least_one("env.episode_steps", e.episode_steps)?;
+        for (i, (limits, home)) in e.joint_limits.iter().zip(e.home_pose).enumerate() {
+            finite(&format!("env.joint_limits[{i}]"), limits)?;
+            if limits[0] >= limits[1] {
+                return Err(Error::Config(format!(
+                    "env.joint_limits[{i}] = {limits:?}: lower must be below upper"
+                )));
+            }
+            if !(limits[0]..=limits[1]).contains(&home) {
+                return Err(Error::Config(format!(
+                    "env.home_pose[{i}] = {home} lies outside env.joint_limits[{i}] = {limits:?}"
+                )));
+            }
+        }
+        let [r_in, r_out] = e.target_radius_fraction;
+        if !(r_in > 0.0 && r_in < r_out && r_out <= 1.0) {
+            return Err(Error::Config(format!(
+                "env.target_radius_fraction = {:?}: need 0 < inner < outer <= 1",
+                e.target_radius_fraction
+            )));
+        }
+        let [a0, a1] = e.target_angle_deg;
+        if !(a0.is_finite() && a1.is_finite() && a0 < a1 && a1 - a0 <= 360.0) {
+            return Err(Error::Config(format!(
+                "env.target_angle_deg = {:?}: need finite start < end, at most 360 apart",
+                e.target_angle_deg
+            )));
+        }
+        self.costs.validate()?;
+        let m = &self.metrics;
+        let fraction_ok = |x: f64| x > 0.0 && x < 1.0;
+        if !fraction_ok(m.movement_threshold) {
+            return Err(Error::Config(format!(
+                "metrics.movement_threshold = {}: need a fraction in (0, 1)",
+                m.movement_threshold
+            )));
+        }
+        if !fraction_ok(m.sparc_amplitude_threshold) {
+            return Err(Error::Config(format!(
+                "metrics.sparc_amplitude_threshold = {}: need a fraction in (0, 1)",
+                m.sparc_amplitude_threshold
+            )));
+        }
+        positive("metrics.sparc_cutoff_hz", m.sparc_cutoff_hz)?;
+        if m.sparc_padding_level > 8 {
+            return Err(Error::Config(format!(
+                "metrics.sparc_padding_level = {}: need at most 8",
+                m.sparc_padding_level
+            )));
+        }
+        let s = &self.scripted;
+        positive("scripted.mean_speed", s.mean_speed)?;
+        positive("scripted.min_duration", s.min_duration)?;
+        positive("scripted.velocity_position_gain", s.velocity_position_gain)?;
+        positive("scripted.torque_stiffness", s.torque_stiffness)?;
+        positive("scripted.torque_damping", s.torque_damping)?;
+        non_negative("scripted.null_space_gain", s.null_space_gain)?;
+        positive("scripted.pseudo_inverse_damping", s.pseudo_inverse_damping)?;
+        if self.eval.targets.is_empty() {
+            at_least_one("eval.rings", self.eval.rings)?;
+            at_least_one("eval.sectors", self.eval.sectors)?;
+        }
+        for (i, t) in self.eval.targets.iter().enumerate() {
+            finite(&format!("eval.targets[{i}]"), t)?;
+        }
+        Ok(())
+    }
+}
+
+fn positive(name: &str, x: f64) -> Result<()> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Config(format!("{name} = {x}: need a finite value > 0")))
+    }
+}
+
+fn non_negative(name: &str, x: f64) -> Result<()> {
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Config(format!("{name} = {x}: need a finite value >= 0")))
+    }
+}
+
+fn positive_all(name: &str, xs: &[f64]) -> Result<()> {
+    xs.iter()
+        .enumerate()
+        .try_for_each(|(i, &x)| positive(&format!("{name}[{i}]"), x))
+}
+
+fn non_negative_all(name: &str, xs: &[f64]) -> Result<()> {
+    xs.iter()
+        .enumerate()
+        .try_for_each(|(i, &x)| non_negative(&format!("{name}[{i}]"), x))
+}
+
+fn finite(name: &str, xs: &[f64]) -> Result<()> {
+    if xs.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::Config(format!("{name} = {xs:?}: need finite values")))
+    }
+}
+
+fn at_least_one(name: &str, n: u32) -> Result<()> {
+    if n >= 1 {
+        Ok(())
+    } else {
+        Err(Error::Config(format!("{name} = 0: need at least 1")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate() {
+        Config::default().validate().unwrap();
+    }
+
+    #[test]
+    fn partial_toml_keeps_other_defaults() {
+        let c = Config::from_toml("[env]\ncontrol = \"velocity\"\nepisode_steps = 50\n").unwrap();
+        assert_eq!(c.env.control, ControlMode::Velocity);
+        assert_eq!(c.env.episode_steps, 50);
+        assert_eq!(c.env.link_lengths, EnvConfig::default().link_lengths);
+    }
+
+    #[test]
+    fn unknown_field_is_named_in_the_error() {
+        let err = Config::from_toml("[env]\nlink_lenghts = [1.0, 1.0, 1.0]\n").unwrap_err();
+        assert!(err.to_string().contains("link_lenghts"), "{err}");
+    }
+
+    #[test]
+    fn negative_mass_is_rejected_with_its_field() {
+        let err = Config::from_toml("[env]\nlink_masses = [1.0, -0.7, 0.3]\n").unwrap_err();
+        assert!(err.to_string().contains("env.link_masses[1]"), "{err}");
+    }
+
+    #[test]
+    fn home_pose_outside_limits_is_rejected() {
+        let err = Config::from_toml("[env]\nhome_pose = [0.0, 3.0, 0.0]\n").unwrap_err();
+        assert!(err.to_string().contains("env.home_pose[1]"), "{err}");
+    }
+
+    #[test]
+    fn resolved_config_round_trips_through_toml() {
+        let c = Config::default();
+        assert_eq!(Config::from_toml(&c.to_toml()).unwrap(), c);
+    }
+}

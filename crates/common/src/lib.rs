@@ -1,0 +1,27 @@
+//! The pure core of armprior: the reaching arm on rapier3d, the five human-prior costs, the
+//! task reward, the movement metrics, the reference policies and the typed config. Nothing
+//! here does I/O beyond reading a config file on request, reads a clock, or draws randomness
+//! it was not seeded with.
+
+pub mod arm;
+pub mod config;
+pub mod costs;
+pub mod env;
+pub mod error;
+pub mod kinematics;
+pub mod loss;
+pub mod metrics;
+pub mod policy;
+pub mod sparc;
+pub mod trajectory;
+
+pub use config::{Config, ControlMode};
+pub use costs::{CostTerms, CostWeights, COST_NAMES};
+pub use env::{Observation, ReachEnv, Step, ACTION_DIM, OBS_DIM};
+pub use error::{Error, Result};
+pub use metrics::{compute_metrics, Metrics, METRIC_NAMES};
+pub use policy::{Policy, RandomPolicy, ScriptedPolicy};
+pub use trajectory::Trajectory;
+
+/// Degrees of freedom of the arm.
+pub const N_JOINTS: usize = 3;
