@@ -1,1 +1,52 @@
-fn main() {}
+//! `armprior`: the one command-line entry point. Each subcommand lives in its own module under
+//! `src/cli/`; this file only parses arguments and dispatches.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "armprior",
+    version,
+    about = "Train robot-arm controllers that move the way people do",
+    long_about = "armprior trains and scores reaching controllers for a simulated 3-DoF arm \
+                  with human-prior costs (duration, energy, directness, smoothness, continuity) \
+                  and judges them with movement-analysis metrics."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Score a policy on the grid of test targets and write its scorecard.
+    Eval(cli::eval::EvalArgs),
+    /// Print the movement metrics of one recorded trajectory (CSV) as JSON.
+    Metrics(cli::metrics::MetricsArgs),
+    /// Measure the simulator's control steps per second.
+    Simbench(cli::simbench::SimbenchArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match Cli::parse().command {
+        Command::Eval(args) => cli::eval::run(args),
+        Command::Metrics(args) => cli::metrics::run(args),
+        Command::Simbench(args) => cli::simbench::run(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -61,7 +61,11 @@ impl ArmSim {
             let mprops = MassProperties::new(
                 Vector::new((length / 2.0) as Real, 0.0, 0.0),
                 mass as Real,
-                Vector::new(axial_inertia as Real, rod_inertia as Real, rod_inertia as Real),
+                Vector::new(
+                    axial_inertia as Real,
+                    rod_inertia as Real,
+                    rod_inertia as Real,
+                ),
             );
             let body = world.insert_body(
                 RigidBodyBuilder::dynamic()

@@ -2,6 +2,8 @@
 //! policies use, with its unit and default. Loaded from TOML, overridden from the command line,
 //! then checked once by [`Config::validate`].
 
+use std::f64::consts::PI;
+
 use serde::{Deserialize, Serialize};
 
 use crate::costs::CostWeights;
@@ -81,7 +83,7 @@ pub struct EnvConfig {
     /// Viscous joint damping (N m s/rad). Default `[1.5, 0.75, 0.25]`.
     pub joint_damping: [f64; N_JOINTS],
     /// Joint angle limits, `[lower, upper]` per joint (rad). Default
-    /// `[[-3.1416, 3.1416], [-2.6, 2.6], [-2.6, 2.6]]`.
+    /// `[[-pi, pi], [-2.6, 2.6], [-2.6, 2.6]]`.
     pub joint_limits: [[f64; 2]; N_JOINTS],
     /// Torque at action 1 in torque mode, and the velocity motors' torque cap (N m).
     /// Default `[6.0, 3.0, 1.0]`.
@@ -127,7 +129,7 @@ impl Default for EnvConfig {
             link_masses: [1.0, 0.7, 0.3],
             link_radius: 0.03,
             joint_damping: [1.5, 0.75, 0.25],
-            joint_limits: [[-3.1416, 3.1416], [-2.6, 2.6], [-2.6, 2.6]],
+            joint_limits: [[-PI, PI], [-2.6, 2.6], [-2.6, 2.6]],
             torque_limits: [6.0, 3.0, 1.0],
             velocity_limits: [2.5, 3.0, 4.0],
             velocity_motor_gain: 1e5,
@@ -365,7 +367,9 @@ fn positive(name: &str, x: f64) -> Result<()> {
     if x.is_finite() && x > 0.0 {
         Ok(())
     } else {
-        Err(Error::Config(format!("{name} = {x}: need a finite value > 0")))
+        Err(Error::Config(format!(
+            "{name} = {x}: need a finite value > 0"
+        )))
     }
 }
 
@@ -373,7 +377,9 @@ fn non_negative(name: &str, x: f64) -> Result<()> {
     if x.is_finite() && x >= 0.0 {
         Ok(())
     } else {
-        Err(Error::Config(format!("{name} = {x}: need a finite value >= 0")))
+        Err(Error::Config(format!(
+            "{name} = {x}: need a finite value >= 0"
+        )))
     }
 }
 
@@ -393,7 +399,9 @@ fn finite(name: &str, xs: &[f64]) -> Result<()> {
     if xs.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
-        Err(Error::Config(format!("{name} = {xs:?}: need finite values")))
+        Err(Error::Config(format!(
+            "{name} = {xs:?}: need finite values"
+        )))
     }
 }
 

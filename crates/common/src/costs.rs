@@ -11,7 +11,13 @@ use crate::loss::loss;
 use crate::{Error, Result, N_JOINTS};
 
 /// The names of the costs, in the paper's order.
-pub const COST_NAMES: [&str; 5] = ["duration", "energy", "directness", "smoothness", "continuity"];
+pub const COST_NAMES: [&str; 5] = [
+    "duration",
+    "energy",
+    "directness",
+    "smoothness",
+    "continuity",
+];
 
 /// Weight of each cost in `r = r_task - sum w * r_cost`. All 0 by default.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -32,7 +38,13 @@ pub struct CostWeights {
 impl CostWeights {
     /// The weights in [`COST_NAMES`] order.
     pub fn as_array(&self) -> [f64; 5] {
-        [self.duration, self.energy, self.directness, self.smoothness, self.continuity]
+        [
+            self.duration,
+            self.energy,
+            self.directness,
+            self.smoothness,
+            self.continuity,
+        ]
     }
 
     fn slot(&mut self, name: &str) -> Option<&mut f64> {
@@ -60,7 +72,10 @@ impl CostWeights {
             })?;
             let name = name.trim();
             let value: f64 = value.trim().parse().map_err(|_| {
-                Error::Costs(format!("{item:?}: weight {:?} is not a number", value.trim()))
+                Error::Costs(format!(
+                    "{item:?}: weight {:?} is not a number",
+                    value.trim()
+                ))
             })?;
             let slot = weights.slot(name).ok_or_else(|| {
                 Error::Costs(format!(
@@ -177,7 +192,13 @@ impl CostTerms {
 
     /// The terms in [`COST_NAMES`] order.
     pub fn as_array(&self) -> [f64; 5] {
-        [self.duration, self.energy, self.directness, self.smoothness, self.continuity]
+        [
+            self.duration,
+            self.energy,
+            self.directness,
+            self.smoothness,
+            self.continuity,
+        ]
     }
 
     /// sum_cost w_cost * r_cost.

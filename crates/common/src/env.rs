@@ -395,13 +395,20 @@ mod tests {
                 let s = f64::from(t) * 0.3;
                 [s.sin(), (1.7 * s).cos(), -(0.5 * s).sin()]
             };
-            let a = run(&mut ReachEnv::new(cfg.clone(), CostWeights::default()), 9, wiggle);
+            let a = run(
+                &mut ReachEnv::new(cfg.clone(), CostWeights::default()),
+                9,
+                wiggle,
+            );
             let mut env = ReachEnv::new(cfg, CostWeights::default());
             run(&mut env, 1, |_| [0.3, 0.3, 0.3]); // a different episode in between
             let b = run(&mut env, 9, wiggle);
             assert_eq!(a.len(), b.len());
             for (sa, sb) in a.iter().zip(&b) {
-                assert_eq!(sa.obs.to_array().map(f32::to_bits), sb.obs.to_array().map(f32::to_bits));
+                assert_eq!(
+                    sa.obs.to_array().map(f32::to_bits),
+                    sb.obs.to_array().map(f32::to_bits)
+                );
                 assert_eq!(sa.reward.to_bits(), sb.reward.to_bits());
             }
         }

@@ -3,6 +3,9 @@
 //! here does I/O beyond reading a config file on request, reads a clock, or draws randomness
 //! it was not seeded with.
 
+// Index loops read like the matrix maths they implement (as in rapier itself).
+#![allow(clippy::needless_range_loop)]
+
 pub mod arm;
 pub mod config;
 pub mod costs;

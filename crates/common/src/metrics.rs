@@ -82,7 +82,7 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
     }
     let x0 = traj.position[0];
     let distance = norm2(sub2(target, x0));
-    if !(distance > 1e-9) {
+    if distance <= 1e-9 {
         return Err(Error::Trajectory(format!(
             "the target {target:?} coincides with the start {x0:?}: give the target explicitly"
         )));
@@ -100,7 +100,11 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
         .windows(2)
         .map(|w| norm2(sub2(w[1], w[0])))
         .sum();
-    let mean_distance = mean(traj.position.iter().map(|&x| distance_to_direct_path(x, x0, target)));
+    let mean_distance = mean(
+        traj.position
+            .iter()
+            .map(|&x| distance_to_direct_path(x, x0, target)),
+    );
     let velocity_variation = mean(velocity.windows(2).map(|w| norm2(sub2(w[1], w[0]))));
     let sample_rate = (n - 1) as f64 / duration;
 
@@ -110,9 +114,8 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
         normalised_path_length: Some(path_length / distance),
         velocity_variation: Some(velocity_variation),
         velocity_peaks: Some(velocity_peaks(&speed, cfg.movement_threshold) as f64),
-        jerk_variation: (peak_speed > 0.0).then(|| {
-            duration * duration / peak_speed * integrated_jerk(&traj.time, &velocity)
-        }),
+        jerk_variation: (peak_speed > 0.0)
+            .then(|| duration * duration / peak_speed * integrated_jerk(&traj.time, &velocity)),
         spectral_arc_length: spectral_arc_length(
             &speed,
             sample_rate,
@@ -123,7 +126,10 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
         .map(|s| -s),
         joint_variation: traj.joint_velocity.as_ref().map(|qd| {
             mean(qd.windows(2).map(|w| {
-                w[1].iter().zip(&w[0]).map(|(a, b)| (a - b).abs()).sum::<f64>()
+                w[1].iter()
+                    .zip(&w[0])
+                    .map(|(a, b)| (a - b).abs())
+                    .sum::<f64>()
             }))
         }),
         control_mean: traj
@@ -158,7 +164,7 @@ pub fn differentiate(time: &[f64], position: &[Vec2]) -> Vec<Vec2> {
 /// record are never counted, since the profile beyond them is unknown.
 pub fn velocity_peaks(speed: &[f64], threshold: f64) -> usize {
     let peak = speed.iter().cloned().fold(0.0, f64::max);
-    if !(peak > 0.0) {
+    if peak <= 0.0 {
         return 0;
     }
     let level = threshold * peak;
@@ -248,7 +254,9 @@ mod tests {
     #[test]
     fn minimum_jerk_profile_has_one_velocity_peak() {
         // x(t) = 10 t^3 - 15 t^4 + 6 t^5 for a unit move in 1 s, 100 Hz.
-        let traj = sampled(101, 0.01, |t| [10.0 * t.powi(3) - 15.0 * t.powi(4) + 6.0 * t.powi(5), 0.0]);
+        let traj = sampled(101, 0.01, |t| {
+            [10.0 * t.powi(3) - 15.0 * t.powi(4) + 6.0 * t.powi(5), 0.0]
+        });
         let m = compute_metrics(&traj, [1.0, 0.0], &MetricsConfig::default()).unwrap();
         assert_eq!(m.velocity_peaks, Some(1.0));
         assert!((m.normalised_path_length.unwrap() - 1.0).abs() < 1e-9);
@@ -283,6 +291,9 @@ mod tests {
     fn target_at_the_start_is_an_error() {
         let traj = sampled(5, 0.1, |_| [0.2, 0.2]);
         let err = compute_metrics(&traj, [0.2, 0.2], &MetricsConfig::default()).unwrap_err();
-        assert!(err.to_string().contains("coincides with the start"), "{err}");
+        assert!(
+            err.to_string().contains("coincides with the start"),
+            "{err}"
+        );
     }
 }

@@ -41,7 +41,7 @@ impl Policy for RandomPolicy {
 
     fn reset(&mut self, seed: u64) {
         // A stream apart from the environment's, which uses the plain seed.
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0f_a11_ac7);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0fa1_1ac7);
     }
 
     fn act(&mut self, _obs: &Observation) -> Joints {
@@ -81,7 +81,11 @@ impl ScriptedPolicy {
         let ds = 30.0 * tau * tau * (1.0 - tau).powi(2) / duration;
         let dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / (duration * duration);
         let along = |k: f64, base: Vec2| [base[0] + k * delta[0], base[1] + k * delta[1]];
-        (along(s, obs.x_ini), along(ds, [0.0; 2]), along(dds, [0.0; 2]))
+        (
+            along(s, obs.x_ini),
+            along(ds, [0.0; 2]),
+            along(dds, [0.0; 2]),
+        )
     }
 
     /// Damped pseudo-inverse applied to a task vector, and the null-space projection of a
@@ -140,7 +144,8 @@ impl Policy for ScriptedPolicy {
                 let (x_d, v_d, a_d) = self.reference(obs, t);
                 let bias = hand_jacobian_dot_qdot(&self.env.link_lengths, &q, &qdot);
                 let task = std::array::from_fn(|r| {
-                    a_d[r] + g.torque_damping * (v_d[r] - obs.v[r])
+                    a_d[r]
+                        + g.torque_damping * (v_d[r] - obs.v[r])
                         + g.torque_stiffness * (x_d[r] - obs.x[r])
                         - bias[r]
                 });
@@ -156,7 +161,13 @@ impl Policy for ScriptedPolicy {
                 std::array::from_fn(|j| torque[j] / self.env.torque_limits[j])
             }
         };
-        command.map(|c| if c.is_finite() { c.clamp(-1.0, 1.0) } else { 0.0 })
+        command.map(|c| {
+            if c.is_finite() {
+                c.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            }
+        })
     }
 }
 

@@ -28,13 +28,15 @@ pub fn spectral_arc_length(
         .chain(std::iter::repeat(Complex::new(0.0, 0.0)))
         .take(nfft)
         .collect();
-    FftPlanner::new().plan_fft_forward(nfft).process(&mut buffer);
+    FftPlanner::new()
+        .plan_fft_forward(nfft)
+        .process(&mut buffer);
 
     let df = sample_rate / nfft as f64;
     let in_band = ((cutoff_hz / df).floor() as usize + 1).min(nfft);
     let magnitude: Vec<f64> = buffer[..nfft].iter().map(|c| c.norm()).collect();
     let peak = magnitude.iter().cloned().fold(0.0, f64::max);
-    if !(peak > 0.0) {
+    if peak <= 0.0 {
         return None;
     }
     let band: Vec<f64> = magnitude[..in_band].iter().map(|m| m / peak).collect();

@@ -63,8 +63,16 @@ impl Trajectory {
 
     /// The CSV form described in the module docs.
     pub fn to_csv(&self) -> String {
-        let n_joints = self.joint_velocity.as_ref().and_then(|q| q.first()).map_or(0, Vec::len);
-        let n_actions = self.action.as_ref().and_then(|a| a.first()).map_or(0, Vec::len);
+        let n_joints = self
+            .joint_velocity
+            .as_ref()
+            .and_then(|q| q.first())
+            .map_or(0, Vec::len);
+        let n_actions = self
+            .action
+            .as_ref()
+            .and_then(|a| a.first())
+            .map_or(0, Vec::len);
         let mut header = vec!["t".to_owned(), "x".to_owned(), "y".to_owned()];
         if self.velocity.is_some() {
             header.extend(["vx".to_owned(), "vy".to_owned()]);
@@ -88,7 +96,8 @@ impl Trajectory {
                 if i > 0 {
                     out.push(',');
                 }
-                write!(out, "{value}").expect("writing to a String cannot fail");
+                // `+ 0.0` turns -0 into 0, which reads better in a CSV.
+                write!(out, "{}", value + 0.0).expect("writing to a String cannot fail");
             }
             out.push('\n');
         }
@@ -109,7 +118,9 @@ impl Trajectory {
         let find = |name: &str| columns.iter().position(|c| *c == name);
         let required = |name: &str| {
             find(name).ok_or_else(|| {
-                Error::Csv(format!("missing required column '{name}' (header: {header})"))
+                Error::Csv(format!(
+                    "missing required column '{name}' (header: {header})"
+                ))
             })
         };
         let (ct, cx, cy) = (required("t")?, required("x")?, required("y")?);
@@ -206,10 +217,17 @@ mod tests {
             position: vec![[0.0, 0.5], [0.01, 0.5], [0.03, 0.49]],
             velocity: Some(vec![[0.0, 0.0], [0.25, 0.0], [0.5, -0.25]]),
             joint_velocity: Some(vec![vec![0.0; 3], vec![0.1, 0.2, 0.3], vec![0.2, 0.1, 0.0]]),
-            action: Some(vec![vec![0.0; 3], vec![1.0, -1.0, 0.5], vec![0.5, 0.5, 0.5]]),
+            action: Some(vec![
+                vec![0.0; 3],
+                vec![1.0, -1.0, 0.5],
+                vec![0.5, 0.5, 0.5],
+            ]),
         };
         let csv = traj.to_csv();
-        assert!(csv.starts_with("t,x,y,vx,vy,qd1,qd2,qd3,a1,a2,a3\n"), "{csv}");
+        assert!(
+            csv.starts_with("t,x,y,vx,vy,qd1,qd2,qd3,a1,a2,a3\n"),
+            "{csv}"
+        );
         assert_eq!(Trajectory::from_csv(&csv).unwrap(), traj);
     }
 
@@ -238,7 +256,10 @@ mod tests {
             error("t,x,y\n0,0,0\n0.1,0,0\n0.1,0,0\n"),
             "line 4, column 't': time 0.1 does not increase (previous 0.1)"
         );
-        assert_eq!(error("t,x,y\n0,0,0\n0.1,0,0\n"), "2 data rows: the metrics need at least 3");
+        assert_eq!(
+            error("t,x,y\n0,0,0\n0.1,0,0\n"),
+            "2 data rows: the metrics need at least 3"
+        );
         assert_eq!(
             error("t,x,y\n0,0,0\n0.1,0\n"),
             "line 3: 2 cells, but the header has 3 columns"

@@ -1,1 +1,14 @@
-//! tmp
+//! Evaluators: score a policy on a grid of test targets and report the result as a scorecard
+//! in the layout of the paper's Table 1 (`[min, max] ~ mean` per metric), beside the human
+//! reference row, with the trajectories and a plot of the end-effector paths.
+
+pub mod error;
+pub mod evaluate;
+pub mod grid;
+pub mod plot;
+pub mod scorecard;
+
+pub use error::{Error, Result};
+pub use evaluate::{evaluate, Episode, Evaluation};
+pub use grid::{grid_targets, GridSpec};
+pub use scorecard::{Row, Scorecard, Stat};

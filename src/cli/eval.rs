@@ -1,0 +1,135 @@
+//! `armprior eval --policy random|scripted`: score a policy on the grid of test targets, print
+//! the scorecard and write it, the trajectories and a plot of the paths into the run folder.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context as _};
+use armprior_common::{Config, Policy, RandomPolicy, ScriptedPolicy};
+use armprior_evaluator::plot::trajectories_svg;
+use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::ConfigArgs;
+
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    /// The policy to score: `random` (uniform actions) or `scripted` (minimum-jerk reach by
+    /// inverse kinematics).
+    #[arg(long, default_value = "scripted")]
+    pub policy: String,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Test targets: `RINGSxSECTORS` over the target annulus (default 4x8), or `X,Y;X,Y;...`.
+    #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
+    pub grid: Option<String>,
+    /// Seed of the first episode; episode i uses seed + i.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder [default: runs/eval-POLICY-CONTROL].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
+    Ok(match name {
+        "random" => Box::new(RandomPolicy::new(seed)),
+        "scripted" => Box::new(ScriptedPolicy::new(
+            config.env.clone(),
+            config.scripted.clone(),
+        )),
+        other => bail!("unknown --policy {other:?}: expected random or scripted"),
+    })
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let mut config = args.config.resolve()?;
+    if let Some(spec) = &args.grid {
+        GridSpec::parse(spec)?.apply(&mut config.eval);
+        config.validate()?;
+    }
+    let mut policy = make_policy(&args.policy, &config, args.seed)?;
+    let (targets, skipped) = grid_targets(&config.env, &config.eval);
+    if skipped > 0 {
+        eprintln!("note: skipped {skipped} grid target(s) within 2 d_target of the home position");
+    }
+    if targets.is_empty() {
+        bail!("the grid has no target farther than 2 d_target from the home position");
+    }
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("runs/eval-{}-{}", args.policy, config.env.control))
+    });
+
+    // The evaluated policy, and the random reference row beside it.
+    let mut evaluations = vec![run_one(&config, policy.as_mut(), &targets, args.seed)?];
+    if args.policy != "random" {
+        let mut random = RandomPolicy::new(args.seed);
+        evaluations.push(run_one(&config, &mut random, &targets, args.seed)?);
+    }
+    let card = Scorecard::with_human(evaluations.iter().map(Evaluation::row));
+    write_run(&out, &config, &evaluations, &card, &args.policy)?;
+    print!("{}", card.to_markdown());
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+fn run_one(
+    config: &Config,
+    policy: &mut dyn Policy,
+    targets: &[[f64; 2]],
+    seed: u64,
+) -> anyhow::Result<Evaluation> {
+    let bar = ProgressBar::new(targets.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} targets {msg} ({eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(policy.name());
+    let mut reached = 0;
+    let evaluation = evaluate(config, policy, targets, seed, |episode| {
+        reached += usize::from(episode.success);
+        bar.set_message(format!("{reached} reached"));
+        bar.inc(1);
+    })?;
+    bar.finish_and_clear();
+    Ok(evaluation)
+}
+
+fn write_run(
+    out: &Path,
+    config: &Config,
+    evaluations: &[Evaluation],
+    card: &Scorecard,
+    policy: &str,
+) -> anyhow::Result<()> {
+    let trajectories = out.join("trajectories");
+    std::fs::create_dir_all(&trajectories)
+        .with_context(|| format!("creating {}", trajectories.display()))?;
+    let write = |path: PathBuf, text: String| {
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+    };
+    write(out.join("config.toml"), config.to_toml())?;
+    write(
+        out.join("scorecard.json"),
+        serde_json::to_string_pretty(card)? + "\n",
+    )?;
+    write(out.join("scorecard.md"), card.to_markdown())?;
+    for evaluation in evaluations {
+        for (i, episode) in evaluation.episodes.iter().enumerate() {
+            write(
+                trajectories.join(format!("{}_{i:03}.csv", evaluation.agent)),
+                episode.trajectory.to_csv(),
+            )?;
+        }
+    }
+    let refs: Vec<&Evaluation> = evaluations.iter().collect();
+    let title = format!(
+        "{policy} ({} control): end-effector paths",
+        config.env.control
+    );
+    write(
+        out.join("trajectories.svg"),
+        trajectories_svg(&config.env, &refs, &title),
+    )?;
+    Ok(())
+}

@@ -1,0 +1,42 @@
+//! The subcommands, one module each, and the config arguments they share.
+
+pub mod eval;
+pub mod metrics;
+pub mod simbench;
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use armprior_common::{Config, ControlMode, CostWeights};
+
+/// Arguments every command that builds the arm shares: a config file, then overrides.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ConfigArgs {
+    /// TOML config file; fields it leaves out keep their documented defaults.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Control mode, overriding the config's `env.control`.
+    #[arg(long, value_name = "torque|velocity")]
+    pub control: Option<ControlMode>,
+    /// Cost weights, e.g. `energy=0.1,smoothness=0.5`, overriding the config's `[costs]`.
+    #[arg(long, value_name = "NAME=W,...")]
+    pub costs: Option<String>,
+}
+
+impl ConfigArgs {
+    /// The config file (or the defaults), then the command-line overrides, validated once.
+    pub fn resolve(&self) -> anyhow::Result<Config> {
+        let mut config = match &self.config {
+            Some(path) => Config::load(path)?,
+            None => Config::default(),
+        };
+        if let Some(control) = self.control {
+            config.env.control = control;
+        }
+        if let Some(costs) = &self.costs {
+            config.costs = CostWeights::parse(costs)?;
+        }
+        config.validate().context("after command-line overrides")?;
+        Ok(config)
+    }
+}

@@ -1,0 +1,262 @@
+//! Integration tests that run the real `armprior` binary at the default sizes (an evaluation
+//! of the 32-target grid takes well under a second).
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn armprior(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(args)
+        .output()
+        .expect("the armprior binary runs")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn scorecard(dir: &Path) -> Value {
+    let text = std::fs::read_to_string(dir.join("scorecard.json")).expect("scorecard.json");
+    serde_json::from_str(&text).expect("scorecard.json is JSON")
+}
+
+fn row<'a>(card: &'a Value, agent: &str) -> &'a Value {
+    card["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["agent"] == agent)
+        .unwrap_or_else(|| panic!("no {agent} row in {card}"))
+}
+
+fn mean(row: &Value, metric: &str) -> f64 {
+    row["metrics"][metric]["mean"].as_f64().unwrap()
+}
+
+#[test]
+fn scripted_policy_reaches_the_default_grid_in_both_control_modes() {
+    for control in ["torque", "velocity"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = armprior(&[
+            "eval",
+            "--policy",
+            "scripted",
+            "--control",
+            control,
+            "--out",
+            dir.path().to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{control}: {}", stderr(&out));
+        let card = scorecard(dir.path());
+        let scripted = row(&card, "scripted");
+        let random = row(&card, "random");
+        assert_eq!(scripted["episodes"], 32);
+        assert!(
+            scripted["success_rate"].as_f64().unwrap() >= 0.95,
+            "{control}: {scripted}"
+        );
+        // A random policy reaches only a minority of the grid.
+        assert!(
+            random["success_rate"].as_f64().unwrap() < 0.5,
+            "{control}: {random}"
+        );
+        // Far below random: path length, peaks and spectral arc length at most half.
+        for metric in [
+            "normalised_path_length",
+            "velocity_peaks",
+            "spectral_arc_length",
+        ] {
+            let (s, r) = (mean(scripted, metric), mean(random, metric));
+            assert!(
+                s < 0.5 * r,
+                "{control} {metric}: scripted {s} vs random {r}"
+            );
+        }
+        // The straight-line reach has a single bell-shaped speed peak on (almost) every target.
+        assert!(
+            mean(scripted, "velocity_peaks") <= 1.1,
+            "{control}: {scripted}"
+        );
+        // The human row is there, with a null where the paper's value is not legible.
+        assert_eq!(mean(row(&card, "human"), "normalised_path_length"), 1.2);
+        assert!(row(&card, "human")["metrics"]["jerk_variation"].is_null());
+    }
+}
+
+#[test]
+fn eval_writes_scorecard_trajectories_plot_and_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = armprior(&[
+        "eval",
+        "--policy",
+        "random",
+        "--grid",
+        "2x3",
+        "--seed",
+        "7",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        stdout.starts_with("| agent | episodes | success |"),
+        "{stdout}"
+    );
+    for file in [
+        "scorecard.json",
+        "scorecard.md",
+        "trajectories.svg",
+        "config.toml",
+    ] {
+        assert!(dir.path().join(file).is_file(), "missing {file}");
+    }
+    let csvs = std::fs::read_dir(dir.path().join("trajectories"))
+        .unwrap()
+        .count();
+    assert_eq!(csvs, 6, "one CSV per target of the 2x3 grid");
+    let svg = std::fs::read_to_string(dir.path().join("trajectories.svg")).unwrap();
+    assert!(svg.contains("random: "), "legend missing");
+    // Random alone: no second reference row.
+    assert_eq!(scorecard(dir.path())["rows"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn metrics_of_an_exported_trajectory_match_the_scorecard() {
+    // One target, so the scorecard's min = max = mean is that episode's metric.
+    let dir = tempfile::tempdir().unwrap();
+    let out = armprior(&[
+        "eval",
+        "--policy",
+        "scripted",
+        "--grid",
+        "0.5,0.3",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = dir.path().join("trajectories").join("scripted_000.csv");
+    let out = armprior(&["metrics", csv.to_str().unwrap(), "--target", "0.5,0.3"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let metrics: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let card = scorecard(dir.path());
+    let scripted = row(&card, "scripted");
+    for (name, value) in metrics.as_object().unwrap() {
+        let from_card = scripted["metrics"][name]["mean"].as_f64().unwrap();
+        let from_csv = value.as_f64().unwrap();
+        // The CSV prints shortest round-trip decimals, so the values agree to rounding.
+        assert!(
+            (from_card - from_csv).abs() <= 1e-9 * from_card.abs().max(1.0),
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn metrics_of_a_minimal_csv_differentiate_positions() {
+    // A straight 0.3 m move along +x with the minimum-jerk time law over 1 s, sampled at
+    // 20 Hz: one speed peak and a path exactly the direct length.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("reach.csv");
+    let mut csv = String::from("t,x,y\n");
+    for k in 0..=20 {
+        let t = k as f64 * 0.05;
+        let x = 0.3 * t.powi(3) * (10.0 - 15.0 * t + 6.0 * t * t);
+        csv.push_str(&format!("{t},{x},0.2\n"));
+    }
+    std::fs::write(&file, csv).unwrap();
+    let out = armprior(&["metrics", file.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let m: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!((m["normalised_path_length"].as_f64().unwrap() - 1.0).abs() < 1e-12);
+    assert_eq!(m["distance_to_direct_path"].as_f64().unwrap(), 0.0);
+    // T_move / D = 1.0 s / 0.3 m.
+    assert!((m["normalised_duration"].as_f64().unwrap() - 1.0 / 0.3).abs() < 1e-12);
+    assert_eq!(m["velocity_peaks"].as_f64().unwrap(), 1.0);
+    assert!(m["joint_variation"].is_null() && m["control_mean"].is_null());
+}
+
+fn failing_metrics(csv: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("bad.csv");
+    std::fs::write(&file, csv).unwrap();
+    let out = armprior(&["metrics", file.to_str().unwrap()]);
+    assert!(!out.status.success(), "accepted {csv:?}");
+    let err = stderr(&out);
+    assert_eq!(err.trim().lines().count(), 1, "not one line: {err}");
+    err
+}
+
+#[test]
+fn bad_trajectory_csv_gets_a_one_line_error_naming_the_problem() {
+    assert!(failing_metrics("t,x\n0,0\n1,1\n2,2\n").contains("missing required column 'y'"));
+    assert!(failing_metrics("t,x,y\n0,0,0\n1,oops,0\n2,0,0\n")
+        .contains("line 3, column 'x': \"oops\" is not a number"));
+    assert!(failing_metrics("t,x,y\n0,0,0\n1,1,0\n").contains("2 data rows"));
+    assert!(failing_metrics("t,x,y\n0,0,0\n2,1,0\n1,2,0\n")
+        .contains("line 4, column 't': time 1 does not increase"));
+}
+
+#[test]
+fn missing_file_and_bad_target_are_clear_errors() {
+    let out = armprior(&["metrics", "/nonexistent/reach.csv"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("reading /nonexistent/reach.csv"),
+        "{}",
+        stderr(&out)
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("ok.csv");
+    std::fs::write(&file, "t,x,y\n0,0,0\n1,1,0\n2,2,0\n").unwrap();
+    let out = armprior(&["metrics", file.to_str().unwrap(), "--target", "1;2"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("expected X,Y"), "{}", stderr(&out));
+}
+
+#[test]
+fn bad_config_is_rejected_with_the_field_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("bad.toml");
+    std::fs::write(&file, "[env]\ntarget_tolerance = -0.05\n").unwrap();
+    let out = armprior(&[
+        "eval",
+        "--config",
+        file.to_str().unwrap(),
+        "--out",
+        "unused",
+    ]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("env.target_tolerance = -0.05"),
+        "{}",
+        stderr(&out)
+    );
+
+    std::fs::write(&file, "[env]\nepisode_stepz = 10\n").unwrap();
+    let out = armprior(&["eval", "--config", file.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("unknown field `episode_stepz`"),
+        "{}",
+        stderr(&out)
+    );
+
+    let out = armprior(&["eval", "--costs", "enrgy=0.1"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("unknown cost \"enrgy\""),
+        "{}",
+        stderr(&out)
+    );
+
+    let out = armprior(&["eval", "--policy", "clever"]);
+    assert!(!out.status.success());
+    assert!(
+        stderr(&out).contains("expected random or scripted"),
+        "{}",
+        stderr(&out)
+    );
+}
