@@ -66,7 +66,7 @@ impl std::fmt::Display for ControlMode {
 /// torque limits (6, 3, 1) N m caps every joint at 4 rad/s under full torque and gives time
 /// constants of 0.03-0.35 s: the arm coasts to a stop instead of swinging forever, which the
 /// SPEC's probe found decisive for learnability (zero damping: at most 40% success for SAC).
-/// Control at 25 Hz (0.04 s, two 0.02 s physics substeps) keeps episodes short for RL while
+/// Control at 25 Hz (0.04 s, two 0.02 s physics substeps of one solver iteration) keeps episodes short for RL while
 /// leaving the 10 Hz SPARC band below the 12.5 Hz Nyquist frequency. T = 75 steps (3 s) is
 /// time for the longest unhurried reach across the workspace (about 1.1 m) and no more.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -102,7 +102,10 @@ pub struct EnvConfig {
     pub control_period: f64,
     /// Physics steps per control period. Default `2`.
     pub substeps: u32,
-    /// Constraint solver iterations per physics step. Default `4`.
+    /// Constraint solver iterations per physics step. Default `1`: rapier 0.36 rebuilds the
+    /// multibody mass matrix on every iteration, so each one costs a whole step's dynamics;
+    /// measured here, 4 iterations ran 2.4x slower and changed the scripted scorecard by less
+    /// than its third significant digit.
     pub solver_iterations: u32,
     /// Episode length T in control steps. Default `75` (3 s).
     pub episode_steps: u32,
@@ -137,7 +140,7 @@ impl Default for EnvConfig {
             home_noise: 0.0,
             control_period: 0.04,
             substeps: 2,
-            solver_iterations: 4,
+            solver_iterations: 1,
             episode_steps: 75,
             target_tolerance: 0.05,
             velocity_tolerance: 0.2,
