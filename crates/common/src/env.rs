@@ -415,6 +415,25 @@ mod tests {
     }
 
     #[test]
+    fn home_noise_moves_the_start_reproducibly() {
+        let cfg = EnvConfig {
+            home_noise: 0.05,
+            ..EnvConfig::default()
+        };
+        let mut env = ReachEnv::new(cfg, CostWeights::default());
+        let home = env.home_hand_position();
+        let (a, _) = env.reset(1);
+        let (b, _) = env.reset(2);
+        let (a_again, _) = env.reset(1);
+        assert_eq!(a.x_ini, a_again.x_ini);
+        assert_ne!(a.x_ini, b.x_ini);
+        assert_ne!(a.x_ini, home);
+        // The observation's joint angles are the noisy start pose, and x_ini its hand.
+        let lengths = EnvConfig::default().link_lengths;
+        assert_eq!(hand_position(&lengths, &a.joint_angles), a.x_ini);
+    }
+
+    #[test]
     fn episode_truncates_at_t_and_refuses_further_steps() {
         let mut env = ReachEnv::new(EnvConfig::default(), CostWeights::default());
         let steps = run(&mut env, 4, |_| [0.0; 3]);

@@ -56,6 +56,8 @@ pub fn evaluate(
     seed: u64,
     mut on_episode: impl FnMut(&Episode),
 ) -> Result<Evaluation> {
+    let _span =
+        tracing::info_span!("evaluate", agent = %policy.name(), targets = targets.len()).entered();
     let mut env = ReachEnv::new(config.env.clone(), config.costs);
     let dt = config.env.control_period;
     let capacity = config.env.episode_steps as usize + 1;
@@ -85,6 +87,13 @@ pub fn evaluate(
             trajectory,
             metrics,
         };
+        tracing::debug!(
+            target = ?episode.target,
+            success,
+            steps,
+            episode_return,
+            "eval/episode"
+        );
         on_episode(&episode);
         episodes.push(episode);
     }
