@@ -13,6 +13,26 @@ fn armprior(args: &[&str]) -> Output {
         .expect("the armprior binary runs")
 }
 
+/// `armprior eval ARGS --out DIR`, which must succeed; returns its stdout.
+fn eval_into(dir: &Path, args: &[&str]) -> String {
+    let mut all = vec!["eval"];
+    all.extend_from_slice(args);
+    all.extend(["--out", dir.to_str().unwrap()]);
+    let out = armprior(&all);
+    assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// `armprior metrics FILE ARGS` on a CSV written to a fresh temporary file.
+fn metrics_of(csv: &str, args: &[&str]) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("reach.csv");
+    std::fs::write(&file, csv).unwrap();
+    let mut all = vec!["metrics", file.to_str().unwrap()];
+    all.extend_from_slice(args);
+    armprior(&all)
+}
+
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
@@ -39,16 +59,7 @@ fn mean(row: &Value, metric: &str) -> f64 {
 fn scripted_policy_reaches_the_default_grid_in_both_control_modes() {
     for control in ["torque", "velocity"] {
         let dir = tempfile::tempdir().unwrap();
-        let out = armprior(&[
-            "eval",
-            "--policy",
-            "scripted",
-            "--control",
-            control,
-            "--out",
-            dir.path().to_str().unwrap(),
-        ]);
-        assert!(out.status.success(), "{control}: {}", stderr(&out));
+        eval_into(dir.path(), &["--policy", "scripted", "--control", control]);
         let card = scorecard(dir.path());
         let scripted = row(&card, "scripted");
         let random = row(&card, "random");
@@ -88,19 +99,10 @@ fn scripted_policy_reaches_the_default_grid_in_both_control_modes() {
 #[test]
 fn eval_writes_scorecard_trajectories_plot_and_config() {
     let dir = tempfile::tempdir().unwrap();
-    let out = armprior(&[
-        "eval",
-        "--policy",
-        "random",
-        "--grid",
-        "2x3",
-        "--seed",
-        "7",
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let stdout = String::from_utf8(out.stdout).unwrap();
+    let stdout = eval_into(
+        dir.path(),
+        &["--policy", "random", "--grid", "2x3", "--seed", "7"],
+    );
     assert!(
         stdout.starts_with("| agent | episodes | success |"),
         "{stdout}"
@@ -127,16 +129,7 @@ fn eval_writes_scorecard_trajectories_plot_and_config() {
 fn metrics_of_an_exported_trajectory_match_the_scorecard() {
     // One target, so the scorecard's min = max = mean is that episode's metric.
     let dir = tempfile::tempdir().unwrap();
-    let out = armprior(&[
-        "eval",
-        "--policy",
-        "scripted",
-        "--grid",
-        "0.5,0.3",
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    eval_into(dir.path(), &["--policy", "scripted", "--grid", "0.5,0.3"]);
     let csv = dir.path().join("trajectories").join("scripted_000.csv");
     let out = armprior(&["metrics", csv.to_str().unwrap(), "--target", "0.5,0.3"]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -158,16 +151,13 @@ fn metrics_of_an_exported_trajectory_match_the_scorecard() {
 fn metrics_of_a_minimal_csv_differentiate_positions() {
     // A straight 0.3 m move along +x with the minimum-jerk time law over 1 s, sampled at
     // 20 Hz: one speed peak and a path exactly the direct length.
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("reach.csv");
     let mut csv = String::from("t,x,y\n");
     for k in 0..=20 {
         let t = k as f64 * 0.05;
         let x = 0.3 * t.powi(3) * (10.0 - 15.0 * t + 6.0 * t * t);
         csv.push_str(&format!("{t},{x},0.2\n"));
     }
-    std::fs::write(&file, csv).unwrap();
-    let out = armprior(&["metrics", file.to_str().unwrap()]);
+    let out = metrics_of(&csv, &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     let m: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!((m["normalised_path_length"].as_f64().unwrap() - 1.0).abs() < 1e-12);
@@ -179,10 +169,7 @@ fn metrics_of_a_minimal_csv_differentiate_positions() {
 }
 
 fn failing_metrics(csv: &str) -> String {
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("bad.csv");
-    std::fs::write(&file, csv).unwrap();
-    let out = armprior(&["metrics", file.to_str().unwrap()]);
+    let out = metrics_of(csv, &[]);
     assert!(!out.status.success(), "accepted {csv:?}");
     let err = stderr(&out);
     assert_eq!(err.trim().lines().count(), 1, "not one line: {err}");
@@ -208,10 +195,7 @@ fn missing_file_and_bad_target_are_clear_errors() {
         "{}",
         stderr(&out)
     );
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("ok.csv");
-    std::fs::write(&file, "t,x,y\n0,0,0\n1,1,0\n2,2,0\n").unwrap();
-    let out = armprior(&["metrics", file.to_str().unwrap(), "--target", "1;2"]);
+    let out = metrics_of("t,x,y\n0,0,0\n1,1,0\n2,2,0\n", &["--target", "1;2"]);
     assert!(!out.status.success());
     assert!(stderr(&out).contains("expected X,Y"), "{}", stderr(&out));
 }
