@@ -111,6 +111,7 @@ fn eval_writes_scorecard_trajectories_plot_and_config() {
         "scorecard.json",
         "scorecard.md",
         "trajectories.svg",
+        "speed_profiles.svg",
         "config.toml",
     ] {
         assert!(dir.path().join(file).is_file(), "missing {file}");

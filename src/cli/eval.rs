@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
 use armprior_common::{Config, Policy, RandomPolicy, ScriptedPolicy};
-use armprior_evaluator::plot::trajectories_svg;
+use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -130,6 +130,10 @@ fn write_run(
     write(
         out.join("trajectories.svg"),
         trajectories_svg(&config.env, &refs, &title),
+    )?;
+    write(
+        out.join("speed_profiles.svg"),
+        speed_profiles_svg(&refs, "hand speed |v(t)| toward each grid target"),
     )?;
     Ok(())
 }

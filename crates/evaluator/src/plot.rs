@@ -1,6 +1,8 @@
-//! SVG plot of end-effector paths over the arm's workspace, like the paper's Fig. 1b: the
-//! target annulus, the arm at its home pose, each grid target (filled when reached) and the
-//! path the hand took toward it.
+//! SVG plots of an evaluation: the end-effector paths over the arm's workspace, like the
+//! paper's Fig. 1b (the target annulus, the arm at its home pose, each grid target, filled
+//! when reached, and the path the hand took toward it), and the hand's speed profiles, one
+//! panel per agent, where a bell shape or a jagged trace shows what the smoothness metrics
+//! count.
 
 use armprior_common::config::EnvConfig;
 use armprior_common::kinematics::joint_positions;
@@ -154,6 +156,69 @@ pub fn trajectories_svg(env: &EnvConfig, evaluations: &[&Evaluation], title: &st
     svg
 }
 
+/// Speed |v(t)| of every episode, one panel per evaluation, on shared axes.
+pub fn speed_profiles_svg(evaluations: &[&Evaluation], title: &str) -> String {
+    const PANEL_W: f64 = 300.0;
+    const PANEL_H: f64 = 200.0;
+    let speed = |e: &crate::evaluate::Episode| -> Vec<(f64, f64)> {
+        let v = e.trajectory.velocity.as_deref().unwrap_or(&[]);
+        e.trajectory
+            .time
+            .iter()
+            .zip(v)
+            .map(|(&t, v)| (t, v[0].hypot(v[1])))
+            .collect()
+    };
+    let all = evaluations
+        .iter()
+        .flat_map(|ev| ev.episodes.iter().flat_map(speed));
+    let (t_max, v_max) = all.fold((0.0f64, 0.0f64), |(t, v), (a, b)| (t.max(a), v.max(b)));
+    let (t_max, v_max) = (t_max.max(1e-9), v_max.max(1e-9) * 1.05);
+    let width = MARGIN + evaluations.len() as f64 * (PANEL_W + MARGIN);
+    let height = PANEL_H + 3.0 * MARGIN;
+    let mut svg = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" \
+         viewBox=\"0 0 {width:.0} {height:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
+         <text x=\"{MARGIN}\" y=\"22\" font-size=\"15\">{}</text>\n",
+        escape(title)
+    );
+    for (k, evaluation) in evaluations.iter().enumerate() {
+        let (x0, y0) = (MARGIN + k as f64 * (PANEL_W + MARGIN), 1.5 * MARGIN);
+        let px = |t: f64| x0 + t / t_max * PANEL_W;
+        let py = |v: f64| y0 + PANEL_H - v / v_max * PANEL_H;
+        svg.push_str(&format!(
+            "<rect x=\"{x0:.1}\" y=\"{y0:.1}\" width=\"{PANEL_W}\" height=\"{PANEL_H}\" \
+             fill=\"none\" stroke=\"#999999\"/>\n\
+             <text x=\"{x0:.1}\" y=\"{:.1}\">{}</text>\n\
+             <text x=\"{x0:.1}\" y=\"{:.1}\">0</text>\
+             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{t_max:.2} s</text>\n\
+             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"start\">{v_max:.2} m/s</text>\n",
+            y0 - 6.0,
+            escape(&evaluation.agent),
+            y0 + PANEL_H + 14.0,
+            x0 + PANEL_W,
+            y0 + PANEL_H + 14.0,
+            x0 + 4.0,
+            y0 + 14.0,
+        ));
+        let colour = COLOURS[k % COLOURS.len()];
+        for episode in &evaluation.episodes {
+            let points: Vec<String> = speed(episode)
+                .iter()
+                .map(|&(t, v)| format!("{:.1},{:.1}", px(t), py(v)))
+                .collect();
+            svg.push_str(&format!(
+                "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1\" \
+                 opacity=\"0.6\"/>\n",
+                points.join(" ")
+            ));
+        }
+    }
+    svg.push_str("</svg>\n");
+    svg
+}
+
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -192,5 +257,8 @@ mod tests {
         // Two episode paths plus the arm itself.
         assert_eq!(svg.matches("<polyline").count(), 3);
         assert!(svg.contains("scripted &lt;torque&gt;: 2/2 targets reached"));
+        // No velocity column: the speed panel is drawn with empty traces, not a panic.
+        let speeds = speed_profiles_svg(&[&evaluation], "speeds");
+        assert_eq!(speeds.matches("<polyline").count(), 2);
     }
 }
