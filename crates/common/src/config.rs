@@ -104,8 +104,8 @@ pub struct EnvConfig {
     pub substeps: u32,
     /// Constraint solver iterations per physics step. Default `1`: rapier 0.36 rebuilds the
     /// multibody mass matrix on every iteration, so each one costs a whole step's dynamics;
-    /// measured here, 4 iterations ran 2.4x slower and changed the scripted scorecard by less
-    /// than its third significant digit.
+    /// measured here, 4 iterations ran 2.4x slower for a scripted scorecard whose means moved
+    /// by under 4% (the mean distance to the direct path, 6.7 mm against 7.4 mm, by 10%).
     pub solver_iterations: u32,
     /// Episode length T in control steps. Default `75` (3 s).
     pub episode_steps: u32,
