@@ -24,6 +24,10 @@ pub struct Config {
     pub scripted: ScriptedConfig,
     /// The grid of test targets the evaluator scores on.
     pub eval: EvalConfig,
+    /// Soft Actor-Critic hyperparameters.
+    pub sac: SacConfig,
+    /// The training run: budget, actors, evaluation and checkpoint periods.
+    pub train: TrainConfig,
 }
 
 /// How actions drive the joints.
@@ -259,6 +263,98 @@ impl Default for EvalConfig {
     }
 }
 
+/// Soft Actor-Critic (Haarnoja et al. 2018, with automatic entropy tuning), as SPEC.md fixes
+/// it: actor and twin critics are 2-layer MLPs with ReLU, a tanh-squashed Gaussian policy,
+/// Polyak-averaged target critics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Hidden units of each of the two layers of every network. Default `128`.
+    pub hidden: usize,
+    /// Minibatch size. Default `256`.
+    pub batch_size: usize,
+    /// Adam learning rate of the actor. Default `3e-4`.
+    pub actor_lr: f64,
+    /// Adam learning rate of the critics. Default `3e-4`.
+    pub critic_lr: f64,
+    /// Adam learning rate of log(alpha). Default `3e-4`.
+    pub alpha_lr: f64,
+    /// Initial entropy temperature alpha. Default `0.1`: an episode's task reward sums to 1
+    /// over tens of steps, so alpha = 1 would swamp it with entropy bonus for a long time.
+    pub initial_alpha: f64,
+    /// Target entropy; `None` means -|A| = -3. Default `None`.
+    pub target_entropy: Option<f64>,
+    /// Discount factor. Default `0.99`.
+    pub gamma: f64,
+    /// Polyak averaging rate of the target critics. Default `0.005`.
+    pub tau: f64,
+    /// Replay capacity in transitions. Default `300000`.
+    pub replay_capacity: usize,
+    /// Transitions collected with uniform random actions before learning starts.
+    /// Default `5000`.
+    pub learning_starts: u64,
+    /// Gradient updates per received transition. Default `1.0`.
+    pub update_to_data_ratio: f64,
+    /// The actors' policy weights are refreshed every this many updates. Default `50`.
+    pub weight_publish_period: u64,
+    /// Bounds of the policy's log standard deviation. Default `[-5, 2]`.
+    pub log_std_bounds: [f64; 2],
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            hidden: 128,
+            batch_size: 256,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            initial_alpha: 0.1,
+            target_entropy: None,
+            gamma: 0.99,
+            tau: 0.005,
+            replay_capacity: 300_000,
+            learning_starts: 5_000,
+            update_to_data_ratio: 1.0,
+            weight_publish_period: 50,
+            log_std_bounds: [-5.0, 2.0],
+        }
+    }
+}
+
+/// A training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Environment steps to collect, over all actors. Default `100000`.
+    pub steps: u64,
+    /// Arms simulated in parallel (each its own environment). Default `4`.
+    pub actors: usize,
+    /// Seed of the run: networks, replay sampling, the actors' episodes. Default `0`.
+    pub seed: u64,
+    /// Evaluate the deterministic policy on the grid every this many environment steps.
+    /// Default `10000`.
+    pub eval_period: u64,
+    /// Write a learning-curve row to metrics.csv every this many environment steps.
+    /// Default `1000`.
+    pub log_period: u64,
+    /// Intra-op threads of libtorch. Default `1`: on two shared cores one thread was fastest.
+    pub torch_threads: i32,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            steps: 100_000,
+            actors: 4,
+            seed: 0,
+            eval_period: 10_000,
+            log_period: 1_000,
+            torch_threads: 1,
+        }
+    }
+}
+
 impl Config {
     /// Parse a TOML document and validate it.
     pub fn from_toml(text: &str) -> Result<Self> {
@@ -355,6 +451,60 @@ impl Config {
         positive("scripted.torque_damping", s.torque_damping)?;
         non_negative("scripted.null_space_gain", s.null_space_gain)?;
         positive("scripted.pseudo_inverse_damping", s.pseudo_inverse_damping)?;
+        let sac = &self.sac;
+        at_least_one_usize("sac.hidden", sac.hidden)?;
+        at_least_one_usize("sac.batch_size", sac.batch_size)?;
+        positive("sac.actor_lr", sac.actor_lr)?;
+        positive("sac.critic_lr", sac.critic_lr)?;
+        positive("sac.alpha_lr", sac.alpha_lr)?;
+        positive("sac.initial_alpha", sac.initial_alpha)?;
+        positive("sac.update_to_data_ratio", sac.update_to_data_ratio)?;
+        if let Some(h) = sac.target_entropy {
+            finite("sac.target_entropy", &[h])?;
+        }
+        if !(sac.gamma > 0.0 && sac.gamma < 1.0) {
+            return Err(Error::Config(format!(
+                "sac.gamma = {}: need 0 < gamma < 1",
+                sac.gamma
+            )));
+        }
+        if !(sac.tau > 0.0 && sac.tau <= 1.0) {
+            return Err(Error::Config(format!(
+                "sac.tau = {}: need 0 < tau <= 1",
+                sac.tau
+            )));
+        }
+        if sac.replay_capacity < sac.batch_size {
+            return Err(Error::Config(format!(
+                "sac.replay_capacity = {} is below sac.batch_size = {}",
+                sac.replay_capacity, sac.batch_size
+            )));
+        }
+        at_least_one(
+            "sac.weight_publish_period",
+            sac.weight_publish_period.min(u32::MAX as u64) as u32,
+        )?;
+        let [lo, hi] = sac.log_std_bounds;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(Error::Config(format!(
+                "sac.log_std_bounds = {:?}: need finite lower < upper",
+                sac.log_std_bounds
+            )));
+        }
+        let t = &self.train;
+        at_least_one("train.steps", t.steps.min(u32::MAX as u64) as u32)?;
+        at_least_one_usize("train.actors", t.actors)?;
+        at_least_one(
+            "train.eval_period",
+            t.eval_period.min(u32::MAX as u64) as u32,
+        )?;
+        at_least_one("train.log_period", t.log_period.min(u32::MAX as u64) as u32)?;
+        if t.torch_threads < 1 {
+            return Err(Error::Config(format!(
+                "train.torch_threads = {}: need at least 1",
+                t.torch_threads
+            )));
+        }
         if self.eval.targets.is_empty() {
             at_least_one("eval.rings", self.eval.rings)?;
             at_least_one("eval.sectors", self.eval.sectors)?;
@@ -406,6 +556,10 @@ fn finite(name: &str, xs: &[f64]) -> Result<()> {
             "{name} = {xs:?}: need finite values"
         )))
     }
+}
+
+fn at_least_one_usize(name: &str, n: usize) -> Result<()> {
+    at_least_one(name, n.min(u32::MAX as usize) as u32)
 }
 
 fn at_least_one(name: &str, n: u32) -> Result<()> {

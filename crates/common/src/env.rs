@@ -333,7 +333,7 @@ impl ReachEnv {
 }
 
 /// A standard normal draw by Box-Muller (kept here so the core needs no extra crate).
-fn standard_normal(rng: &mut impl Rng) -> f64 {
+pub fn standard_normal(rng: &mut impl Rng) -> f64 {
     let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1], so the log is finite
     let u2: f64 = rng.random();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()

@@ -21,6 +21,9 @@ pub enum Error {
     /// A cost specification such as `energy=0.1,smoothness=0.5` that does not parse.
     #[error("invalid --costs: {0}")]
     Costs(String),
+    /// Policy weights with wrong shapes or non-finite values.
+    #[error("invalid policy weights: {0}")]
+    Weights(String),
     #[error("{path}: {source}")]
     Io {
         path: String,

@@ -15,8 +15,10 @@ pub mod kinematics;
 pub mod loss;
 pub mod metrics;
 pub mod policy;
+pub mod policy_net;
 pub mod sparc;
 pub mod trajectory;
+pub mod transition;
 
 pub use config::{Config, ControlMode};
 pub use costs::{CostTerms, CostWeights, COST_NAMES};
