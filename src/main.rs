@@ -21,6 +21,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Train a SAC policy with any cost mix (learner, actors and evaluator in one process).
+    Train(cli::train::TrainArgs),
     /// Score a policy on the grid of test targets and write its scorecard.
     Eval(cli::eval::EvalArgs),
     /// Print the movement metrics of one recorded trajectory (CSV) as JSON.
@@ -38,6 +40,7 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let result = match Cli::parse().command {
+        Command::Train(args) => cli::train::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),
         Command::Simbench(args) => cli::simbench::run(args),

@@ -240,7 +240,7 @@ fn bad_config_is_rejected_with_the_field_named() {
     let out = armprior(&["eval", "--policy", "clever"]);
     assert!(!out.status.success());
     assert!(
-        stderr(&out).contains("expected random or scripted"),
+        stderr(&out).contains("expected random, scripted or a training run"),
         "{}",
         stderr(&out)
     );

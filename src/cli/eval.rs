@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
+use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
 use armprior_common::{Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
@@ -13,8 +14,9 @@ use super::ConfigArgs;
 
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
-    /// The policy to score: `random` (uniform actions) or `scripted` (minimum-jerk reach by
-    /// inverse kinematics).
+    /// The policy to score: `random` (uniform actions), `scripted` (minimum-jerk reach by
+    /// inverse kinematics), or the folder of an `armprior train` run (its policy.json, under
+    /// its config.toml unless --config is given).
     #[arg(long, default_value = "scripted")]
     pub policy: String,
     #[command(flatten)]
@@ -30,6 +32,10 @@ pub struct EvalArgs {
     pub out: Option<PathBuf>,
 }
 
+fn is_reference(name: &str) -> bool {
+    matches!(name, "random" | "scripted")
+}
+
 fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
     Ok(match name {
         "random" => Box::new(RandomPolicy::new(seed)),
@@ -37,12 +43,30 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
             config.env.clone(),
             config.scripted.clone(),
         )),
-        other => bail!("unknown --policy {other:?}: expected random or scripted"),
+        run if Path::new(run).is_dir() => {
+            let path = Path::new(run).join("policy.json");
+            let text = std::fs::read_to_string(&path).with_context(|| {
+                format!("reading {} (is {run} a training run?)", path.display())
+            })?;
+            let weights: PolicyWeights = serde_json::from_str(&text)
+                .with_context(|| format!("parsing {}", path.display()))?;
+            let label = format!("sac ({})", config.costs.label());
+            Box::new(MlpPolicy::new(weights, label, false)?)
+        }
+        other => bail!(
+            "unknown --policy {other:?}: expected random, scripted or a training run's folder"
+        ),
     })
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    let mut config = args.config.resolve()?;
+    // A training run's folder brings its own config, so the policy meets the arm it learned on.
+    let run_config = Path::new(&args.policy).join("config.toml");
+    let mut config_args = args.config.clone();
+    if config_args.config.is_none() && !is_reference(&args.policy) && run_config.is_file() {
+        config_args.config = Some(run_config);
+    }
+    let mut config = config_args.resolve()?;
     if let Some(spec) = &args.grid {
         GridSpec::parse(spec)?.apply(&mut config.eval);
         config.validate()?;
@@ -56,7 +80,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         bail!("the grid has no target farther than 2 d_target from the home position");
     }
     let out = args.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!("runs/eval-{}-{}", args.policy, config.env.control))
+        let name = Path::new(&args.policy)
+            .file_name()
+            .map_or(args.policy.clone(), |n| n.to_string_lossy().into_owned());
+        PathBuf::from(format!("runs/eval-{name}-{}", config.env.control))
     });
 
     // The evaluated policy, and the random reference row beside it.

@@ -1,8 +1,10 @@
 //! The subcommands, one module each, and the config arguments they share.
 
+pub mod curve;
 pub mod eval;
 pub mod metrics;
 pub mod simbench;
+pub mod train;
 
 use std::path::PathBuf;
 
