@@ -4,7 +4,7 @@
 /// An SVG of `metrics.csv`; columns it cannot find are left out of the plot.
 pub fn learning_curve_svg(csv: &str, title: &str) -> String {
     const W: f64 = 640.0;
-    const H: f64 = 320.0;
+    const H: f64 = 340.0;
     const M: f64 = 48.0;
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
@@ -41,7 +41,7 @@ pub fn learning_curve_svg(csv: &str, title: &str) -> String {
         .flatten()
         .fold((0.0f64, 1.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
     let px = |x: f64| M + x / x_max * (W - 2.0 * M);
-    let py = |y: f64| H - M - (y - y_min) / (y_max - y_min) * (H - 2.0 * M);
+    let py = |y: f64| H - M - 20.0 - (y - y_min) / (y_max - y_min) * (H - 2.0 * M - 20.0);
     let mut svg = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{W}\" height=\"{H}\" \
          viewBox=\"0 0 {W} {H}\" font-family=\"sans-serif\" font-size=\"12\">\n\
@@ -53,14 +53,14 @@ pub fn learning_curve_svg(csv: &str, title: &str) -> String {
          <text x=\"{}\" y=\"{}\" text-anchor=\"end\">{y_max:.2}</text>\
          <text x=\"{}\" y=\"{}\" text-anchor=\"end\">{y_min:.2}</text>\n",
         W - 2.0 * M,
-        H - 2.0 * M,
-        H - M + 16.0,
+        H - 2.0 * M - 20.0,
+        H - M - 4.0,
         W - M,
-        H - M + 16.0,
+        H - M - 4.0,
         M - 4.0,
         M + 10.0,
         M - 4.0,
-        H - M,
+        H - M - 20.0,
     );
     for (k, ((_, colour, label), points)) in series.iter().zip(&data).enumerate() {
         if points.is_empty() {
@@ -74,8 +74,8 @@ pub fn learning_curve_svg(csv: &str, title: &str) -> String {
             "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"/>\n\
              <text x=\"{:.1}\" y=\"{:.1}\" fill=\"{colour}\">{label}</text>\n",
             path.join(" "),
-            M + 8.0,
-            M + 16.0 + 15.0 * k as f64
+            M + 200.0 * k as f64,
+            H - 10.0
         ));
     }
     svg.push_str("</svg>\n");
