@@ -29,6 +29,8 @@ enum Command {
     Metrics(cli::metrics::MetricsArgs),
     /// Measure the simulator's control steps per second.
     Simbench(cli::simbench::SimbenchArgs),
+    /// Measure SAC gradient updates per second.
+    Sacbench(cli::sacbench::SacbenchArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -44,6 +46,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),
         Command::Simbench(args) => cli::simbench::run(args),
+        Command::Sacbench(args) => cli::sacbench::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 pub mod curve;
 pub mod eval;
 pub mod metrics;
+pub mod sacbench;
 pub mod simbench;
 pub mod train;
 

@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# SAC gradient updates per second: armprior's learner (tch) beside the same update in
+# PyTorch from Python, same networks, batch and thread count, measured in one run.
+# Makes its own venv (bench/.venv-torch, torch 2.11.0 from PyPI) on first use.
+#
+#   bench/compare_sac_update.sh [UPDATES] [ROUNDS]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+updates=${1:-2000}
+rounds=${2:-3}
+venv=bench/.venv-torch
+if [[ ! -x $venv/bin/python ]]; then
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install --quiet torch==2.11.0 numpy==2.4.6
+fi
+cargo build --release --quiet --bin armprior
+# The defaults of [sac] and [train]: batch 256, hidden 128, one intra-op thread.
+batch=256 hidden=128 threads=1
+results=$(mktemp)
+trap 'rm -f "$results"' EXIT
+for round in $(seq "$rounds"); do
+    ./target/release/armprior sacbench --updates "$updates" >>"$results"
+    "$venv/bin/python" bench/sac_update_pytorch.py "$updates" "$batch" "$hidden" "$threads" >>"$results"
+    echo "round $round/$rounds done" >&2
+done
+"$venv/bin/python" - "$results" <<'PY'
+import json, sys
+best = {}
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    best[r["implementation"]] = max(best.get(r["implementation"], 0.0), r["updates_per_second"])
+ours = best["armprior (tch)"]
+print("| implementation | updates/s | armprior / this |")
+print("|---|---:|---:|")
+for name, ups in best.items():
+    print(f"| {name} | {ups:,.0f} | {ours / ups:.2f}x |")
+PY
