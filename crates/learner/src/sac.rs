@@ -99,6 +99,8 @@ pub struct Sac {
     q1_target: nn::Sequential,
     q2_target: nn::Sequential,
     log_alpha: Tensor,
+    /// (target, source) parameter pairs for Polyak averaging, matched by name once.
+    polyak: Vec<(Tensor, Tensor)>,
     actor_opt: nn::Optimizer,
     critic_opt: nn::Optimizer,
     alpha_opt: nn::Optimizer,
@@ -122,6 +124,12 @@ impl Sac {
         let q2_target = critic(&(target_vs.root() / "q2"), hidden);
         target_vs.copy(&critic_vs)?;
         target_vs.freeze();
+        let sources = critic_vs.variables();
+        let polyak = target_vs
+            .variables()
+            .into_iter()
+            .map(|(name, target)| (target, sources[&name].shallow_clone()))
+            .collect();
         let log_alpha =
             alpha_vs
                 .root()
@@ -142,6 +150,7 @@ impl Sac {
             q1_target,
             q2_target,
             log_alpha,
+            polyak,
             actor_opt,
             critic_opt,
             alpha_opt,
@@ -211,12 +220,10 @@ impl Sac {
         alpha_loss.backward();
         self.alpha_opt.step();
 
-        // Targets: Polyak averaging.
+        // Targets: Polyak averaging, t <- t + tau (s - t), in place.
         tch::no_grad(|| {
-            let source = self.critic_vs.variables();
-            for (name, mut t) in self.target_vs.variables() {
-                let s = &source[&name];
-                t.copy_(&(&t * (1.0 - self.cfg.tau) + s * self.cfg.tau));
+            for (target, source) in &mut self.polyak {
+                let _ = target.lerp_(source, self.cfg.tau);
             }
         });
         self.updates += 1;
