@@ -452,8 +452,8 @@ impl Config {
         non_negative("scripted.null_space_gain", s.null_space_gain)?;
         positive("scripted.pseudo_inverse_damping", s.pseudo_inverse_damping)?;
         let sac = &self.sac;
-        at_least_one_usize("sac.hidden", sac.hidden)?;
-        at_least_one_usize("sac.batch_size", sac.batch_size)?;
+        at_least_one("sac.hidden", sac.hidden as u64)?;
+        at_least_one("sac.batch_size", sac.batch_size as u64)?;
         positive("sac.actor_lr", sac.actor_lr)?;
         positive("sac.critic_lr", sac.critic_lr)?;
         positive("sac.alpha_lr", sac.alpha_lr)?;
@@ -480,10 +480,7 @@ impl Config {
                 sac.replay_capacity, sac.batch_size
             )));
         }
-        at_least_one(
-            "sac.weight_publish_period",
-            sac.weight_publish_period.min(u32::MAX as u64) as u32,
-        )?;
+        at_least_one("sac.weight_publish_period", sac.weight_publish_period)?;
         let [lo, hi] = sac.log_std_bounds;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(Error::Config(format!(
@@ -492,13 +489,10 @@ impl Config {
             )));
         }
         let t = &self.train;
-        at_least_one("train.steps", t.steps.min(u32::MAX as u64) as u32)?;
-        at_least_one_usize("train.actors", t.actors)?;
-        at_least_one(
-            "train.eval_period",
-            t.eval_period.min(u32::MAX as u64) as u32,
-        )?;
-        at_least_one("train.log_period", t.log_period.min(u32::MAX as u64) as u32)?;
+        at_least_one("train.steps", t.steps)?;
+        at_least_one("train.actors", t.actors as u64)?;
+        at_least_one("train.eval_period", t.eval_period)?;
+        at_least_one("train.log_period", t.log_period)?;
         if t.torch_threads < 1 {
             return Err(Error::Config(format!(
                 "train.torch_threads = {}: need at least 1",
@@ -558,11 +552,8 @@ fn finite(name: &str, xs: &[f64]) -> Result<()> {
     }
 }
 
-fn at_least_one_usize(name: &str, n: usize) -> Result<()> {
-    at_least_one(name, n.min(u32::MAX as usize) as u32)
-}
-
-fn at_least_one(name: &str, n: u32) -> Result<()> {
+fn at_least_one(name: &str, n: impl Into<u64>) -> Result<()> {
+    let n: u64 = n.into();
     if n >= 1 {
         Ok(())
     } else {
@@ -603,6 +594,17 @@ mod tests {
     fn home_pose_outside_limits_is_rejected() {
         let err = Config::from_toml("[env]\nhome_pose = [0.0, 3.0, 0.0]\n").unwrap_err();
         assert!(err.to_string().contains("env.home_pose[1]"), "{err}");
+    }
+
+    #[test]
+    fn sac_and_train_sections_are_checked() {
+        let err = Config::from_toml("[sac]\ngamma = 1.0\n").unwrap_err();
+        assert!(err.to_string().contains("sac.gamma = 1"), "{err}");
+        let err =
+            Config::from_toml("[sac]\nbatch_size = 512\nreplay_capacity = 100\n").unwrap_err();
+        assert!(err.to_string().contains("below sac.batch_size"), "{err}");
+        let err = Config::from_toml("[train]\nactors = 0\n").unwrap_err();
+        assert!(err.to_string().contains("train.actors = 0"), "{err}");
     }
 
     #[test]
