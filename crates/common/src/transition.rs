@@ -26,3 +26,32 @@ impl Transition {
                 .all(|a| a.is_finite() && (-1.0..=1.0).contains(a))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn good() -> Transition {
+        Transition {
+            obs: [0.1; OBS_DIM],
+            action: [1.0, -1.0, 0.0],
+            reward: 0.02,
+            next_obs: [0.2; OBS_DIM],
+            terminated: false,
+        }
+    }
+
+    #[test]
+    fn validity_rejects_nan_and_out_of_range_actions() {
+        assert!(good().is_valid());
+        let mut nan = good();
+        nan.next_obs[7] = f32::NAN;
+        assert!(!nan.is_valid());
+        let mut big = good();
+        big.action[2] = 1.5;
+        assert!(!big.is_valid());
+        let mut inf = good();
+        inf.reward = f32::INFINITY;
+        assert!(!inf.is_valid());
+    }
+}
