@@ -50,8 +50,11 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
             })?;
             let weights: PolicyWeights = serde_json::from_str(&text)
                 .with_context(|| format!("parsing {}", path.display()))?;
-            let label = format!("sac ({})", config.costs.label());
-            Box::new(MlpPolicy::new(weights, label, false)?)
+            Box::new(MlpPolicy::new(
+                weights,
+                super::sac_agent_name(config),
+                false,
+            )?)
         }
         other => bail!(
             "unknown --policy {other:?}: expected random, scripted or a training run's folder"

@@ -43,3 +43,9 @@ impl ConfigArgs {
         Ok(config)
     }
 }
+
+/// The scorecard row name of a trained SAC policy: the same whether `train` scores it at the
+/// end of the run or `eval --policy RUN_DIR` scores it later.
+pub fn sac_agent_name(config: &Config) -> String {
+    format!("sac ({})", config.costs.label())
+}

@@ -180,14 +180,14 @@ fn train(config: &Config, out: &Path) -> anyhow::Result<()> {
         }
         bar.set_position(steps);
 
-        let eval_now = steps / t.eval_period != (steps - t.actors as u64) / t.eval_period
-            && steps >= sac_cfg.learning_starts;
-        if eval_now {
+        // One pass of the actors advances `steps` by t.actors: act on the multiples crossed.
+        let crossed = |period: u64| steps / period != (steps - t.actors as u64) / period;
+        if crossed(t.eval_period) && steps >= sac_cfg.learning_starts {
             let mut greedy = MlpPolicy::new(sac.policy_weights()?, "sac", false)?;
             let evaluation = evaluate(config, &mut greedy, &targets, seed, |_| {})?;
             last_eval = Some(evaluation.success_rate());
         }
-        if steps / t.log_period != (steps - t.actors as u64) / t.log_period || steps >= t.steps {
+        if crossed(t.log_period) || steps >= t.steps {
             let (w_time, w_steps, w_updates) = window_start;
             let dt = w_time.elapsed().as_secs_f64().max(1e-9);
             let success = f64::from(window.successes) / f64::from(window.episodes.max(1));
@@ -234,8 +234,7 @@ fn train(config: &Config, out: &Path) -> anyhow::Result<()> {
             start.elapsed().as_secs_f64()
         ),
     )?;
-    let label = format!("sac ({})", config.costs.label());
-    let mut greedy = MlpPolicy::new(weights, label, false)?;
+    let mut greedy = MlpPolicy::new(weights, super::sac_agent_name(config), false)?;
     let trained = evaluate(config, &mut greedy, &targets, seed, |_| {})?;
     let mut random = RandomPolicy::new(seed);
     let reference = evaluate(config, &mut random, &targets, seed, |_| {})?;
