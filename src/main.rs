@@ -23,6 +23,16 @@ struct Cli {
 enum Command {
     /// Train a SAC policy with any cost mix (learner, actors and evaluator in one process).
     Train(cli::train::TrainArgs),
+    /// The SAC learner role: trains on the transitions actors stream over the bus.
+    Learner(cli::roles::LearnerArgs),
+    /// The actor role: simulates arms with the published policy and streams transitions.
+    Actor(cli::roles::ActorArgs),
+    /// The evaluator role: scores each policy version and publishes its scorecard.
+    Evaluator(cli::roles::EvaluatorArgs),
+    /// A Zenoh router for deployments without zenohd.
+    Router(cli::roles::RouterArgs),
+    /// Print a run's live metrics and scorecards.
+    Watch(cli::roles::WatchArgs),
     /// Score a policy on the grid of test targets and write its scorecard.
     Eval(cli::eval::EvalArgs),
     /// Print the movement metrics of one recorded trajectory (CSV) as JSON.
@@ -43,6 +53,11 @@ fn main() -> std::process::ExitCode {
         .init();
     let result = match Cli::parse().command {
         Command::Train(args) => cli::train::run(args),
+        Command::Learner(args) => cli::roles::learner(args),
+        Command::Actor(args) => cli::roles::actor(args),
+        Command::Evaluator(args) => cli::roles::evaluator(args),
+        Command::Router(args) => cli::roles::router(args),
+        Command::Watch(args) => cli::roles::watch(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),
         Command::Simbench(args) => cli::simbench::run(args),

@@ -1,7 +1,10 @@
 //! `armprior train` at a tiny size: the run folder it writes, and that `armprior eval
 //! --policy DIR` scores the trained policy exactly as the run's own final scorecard did.
 
+mod support;
+
 use std::process::Command;
+use std::time::Duration;
 
 use serde_json::Value;
 
@@ -57,6 +60,8 @@ fn tiny_training_run_writes_its_folder_and_evaluates_from_it() {
         "checkpoint/actor.safetensors",
         "checkpoint/critic.safetensors",
         "checkpoint/counters.json",
+        "checkpoint/critic.adam.safetensors",
+        "checkpoint/replay.bin",
     ] {
         assert!(run.join(file).is_file(), "missing {file}");
     }
@@ -111,4 +116,51 @@ fn eval_of_a_folder_without_a_policy_says_so() {
         err.contains("is") && err.contains("a training run?"),
         "{err}"
     );
+}
+
+#[test]
+fn killed_run_resumes_from_its_checkpoint_and_continues_the_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = support::write_tiny(dir.path());
+    let run = dir.path().join("run");
+    let run_arg = run.to_str().unwrap();
+    let mut first = support::Proc::spawn(
+        "first",
+        dir.path(),
+        &[
+            "train", "--config", &config, "--steps", "1000000", "--out", run_arg,
+        ],
+    );
+    // Kill the run (SIGKILL, no chance to clean up) once it has checkpointed past 800 steps.
+    let counters = run.join("checkpoint/counters.json");
+    let saved = support::eventually(Duration::from_secs(120), "a checkpoint", || {
+        let text = std::fs::read_to_string(&counters).ok()?;
+        let v: Value = serde_json::from_str(&text).ok()?;
+        (v["env_steps"].as_u64()? >= 800).then_some(v)
+    });
+    first.kill();
+    let at = saved["env_steps"].as_u64().unwrap();
+
+    let target = (at + 600).to_string();
+    let out = armprior(&["train", "--resume", run_arg, "--steps", &target]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let end: Value = serde_json::from_str(&std::fs::read_to_string(&counters).unwrap()).unwrap();
+    assert_eq!(end["env_steps"].as_u64(), Some(at + 600));
+    // UTD 1 after 400 learning-start steps, over both parts of the run.
+    assert_eq!(end["updates"].as_u64(), Some(at + 600 - 400));
+    // One learning curve: rows every 200 steps, strictly increasing, ending at the target.
+    let curve = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let steps: Vec<u64> = curve
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    assert_eq!(steps.last(), Some(&(at + 600)));
+    assert!(steps.len() as u64 >= (at + 600) / 200, "{steps:?}");
+    assert!(run.join("scorecard.json").is_file());
 }

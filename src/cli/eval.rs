@@ -52,7 +52,7 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
                 .with_context(|| format!("parsing {}", path.display()))?;
             Box::new(MlpPolicy::new(
                 weights,
-                super::sac_agent_name(config),
+                armprior_evaluator::sac_agent_name(config),
                 false,
             )?)
         }

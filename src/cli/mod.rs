@@ -3,6 +3,7 @@
 pub mod curve;
 pub mod eval;
 pub mod metrics;
+pub mod roles;
 pub mod sacbench;
 pub mod simbench;
 pub mod train;
@@ -42,10 +43,4 @@ impl ConfigArgs {
         config.validate().context("after command-line overrides")?;
         Ok(config)
     }
-}
-
-/// The scorecard row name of a trained SAC policy: the same whether `train` scores it at the
-/// end of the run or `eval --policy RUN_DIR` scores it later.
-pub fn sac_agent_name(config: &Config) -> String {
-    format!("sac ({})", config.costs.label())
 }

@@ -1,1 +1,361 @@
-//! Actor processes: simulate arms with the current policy and stream transitions to the learners (filled by the distributed-SAC issue).
+//! An actor: simulates one or more arms with the policy the learner publishes, in pure Rust
+//! (no libtorch), and streams the transitions to the learner over the bus.
+//!
+//! Until the first weights arrive it explores with uniform random actions (the learner first
+//! publishes once learning has started). Transitions go out in batches of
+//! `bus.batch_transitions`, and at every episode end with that episode's summary, each batch
+//! with the actor's next sequence number. An actor never has more than `bus.max_in_flight`
+//! transitions the learner has not acknowledged; beyond that it waits, which is what lets the
+//! learner hold its update-to-data ratio. Malformed weights are refused and counted, and the
+//! actor keeps acting with its last good policy.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use armprior_common::bus::{
+    self, ActorMetrics, BusOptions, EpisodeSummary, Inbox, Keys, Progress, RejectCounts,
+    TransitionBatch, WeightsMessage, JSON_SCHEMA,
+};
+use armprior_common::policy_net::MlpPolicy;
+use armprior_common::transition::Transition;
+use armprior_common::{Config, Error, Observation, Policy, RandomPolicy, ReachEnv, Result};
+use zenoh::qos::{CongestionControl, Reliability};
+use zenoh::Wait as _;
+use zenoh_ext::{AdvancedSubscriberBuilderExt as _, HistoryConfig};
+
+/// Who this actor is and which episodes it runs.
+#[derive(Debug, Clone)]
+pub struct ActorOptions {
+    /// Its id on the bus (one key chunk), e.g. `a0` or `host-1234`.
+    pub id: String,
+    /// Episode numbers start here (a resumed run passes its step count so no episode seed
+    /// repeats).
+    pub first_episode: u64,
+}
+
+/// What an actor did, when it stops.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ActorReport {
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub successes: u64,
+    pub weights_rejected: u64,
+    pub policy_version: u64,
+}
+
+/// The seed of episode `n` of actor `id` in a run seeded with `run_seed`: distinct streams per
+/// actor without any actor knowing how many others there are.
+pub fn episode_seed(run_seed: u64, id: &str, n: u64) -> u64 {
+    // FNV-1a over the id, then a splitmix64 finaliser over everything.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in id.bytes() {
+        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    let mut z =
+        h ^ run_seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ n.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+struct Arm {
+    env: ReachEnv,
+    obs: Observation,
+    seed: u64,
+    steps: u32,
+    episode_return: f64,
+}
+
+/// Sent batches the learner has not acknowledged yet.
+#[derive(Default)]
+struct FlowControl {
+    unacked: VecDeque<(u64, u64)>,
+    in_flight: u64,
+    /// Since when the actor has been waiting while the learner does not list it.
+    unknown_since: Option<Instant>,
+    /// Transitions given up on: sent while no learner took them in.
+    unacknowledged: u64,
+}
+
+impl FlowControl {
+    fn sent(&mut self, seq: u64, len: u64) {
+        self.unacked.push_back((seq, len));
+        self.in_flight += len;
+    }
+
+    /// Applies the learner's acknowledgement: `next` is one past the last sequence number it
+    /// took in from this actor, or `None` when it does not know this actor (it started after
+    /// the actor, or restarted from a checkpoint). Unknown for `patience` while waiting: the
+    /// window is given up on and counted.
+    fn acknowledge(&mut self, next: Option<u64>, blocked: bool, patience: Duration) {
+        match next {
+            Some(next) => {
+                self.unknown_since = None;
+                while let Some(&(seq, len)) = self.unacked.front() {
+                    if seq >= next {
+                        break;
+                    }
+                    self.unacked.pop_front();
+                    self.in_flight -= len;
+                }
+            }
+            None if blocked => {
+                let since = *self.unknown_since.get_or_insert_with(Instant::now);
+                if since.elapsed() >= patience {
+                    self.unacknowledged += self.in_flight;
+                    self.unacked.clear();
+                    self.in_flight = 0;
+                    self.unknown_since = None;
+                }
+            }
+            None => {}
+        }
+    }
+}
+
+/// Runs an actor on `session` until the learner says the run is done or `stop` is set.
+pub fn run(
+    session: &zenoh::Session,
+    keys: &Keys,
+    config: &Config,
+    options: &ActorOptions,
+    stop: &AtomicBool,
+) -> Result<ActorReport> {
+    bus::chunk("actor id", &options.id)?;
+    let zerr = |what: &str| {
+        let what = what.to_owned();
+        move |e: zenoh::Error| Error::Bus(format!("{what}: {e}"))
+    };
+    let b = &config.bus;
+    let (on_weights, weights_inbox) = Inbox::bounded(16);
+    let _weights_sub = session
+        .declare_subscriber(keys.weights())
+        .history(
+            HistoryConfig::default()
+                .detect_late_publishers()
+                .max_samples(1),
+        )
+        .callback(on_weights)
+        .wait()
+        .map_err(zerr("subscribing to weights"))?;
+    let (on_progress, progress_inbox) = Inbox::bounded(64);
+    let _progress_sub = session
+        .declare_subscriber(keys.progress())
+        .callback(on_progress)
+        .wait()
+        .map_err(zerr("subscribing to progress"))?;
+    let transitions = session
+        .declare_publisher(keys.transitions(&options.id))
+        .congestion_control(CongestionControl::Block)
+        .reliability(Reliability::Reliable)
+        .wait()
+        .map_err(zerr("declaring the transitions publisher"))?;
+    let metrics_key = keys.metrics("actor", &options.id);
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive("actor", &options.id))
+        .wait()
+        .map_err(zerr("declaring the liveliness token"))?;
+
+    let seed = config.train.seed;
+    let mut episode = options.first_episode;
+    let mut arms: Vec<Arm> = (0..config.train.arms_per_actor)
+        .map(|_| {
+            let mut env = ReachEnv::new(config.env.clone(), config.costs);
+            let s = episode_seed(seed, &options.id, episode);
+            episode += 1;
+            let obs = env.reset(s).0;
+            Arm {
+                env,
+                obs,
+                seed: s,
+                steps: 0,
+                episode_return: 0.0,
+            }
+        })
+        .collect();
+    let mut explore = RandomPolicy::new(episode_seed(seed, &options.id, u64::MAX));
+    let mut policy: Option<MlpPolicy> = None;
+    let mut report = ActorReport::default();
+    let mut rejected = RejectCounts::default();
+    let mut flow = FlowControl::default();
+    let mut seq = 0u64;
+    let mut batch = TransitionBatch::new(&options.id, seq);
+    let start = Instant::now();
+    let mut last_metrics = Instant::now();
+    let mut waiting = Duration::ZERO;
+    let patience = Duration::from_secs_f64((50.0 * b.progress_period).max(1.0));
+    let mut done = false;
+
+    while !done && !stop.load(Ordering::Relaxed) {
+        // New weights: keep the newest that validates.
+        while let Some((_, bytes)) = weights_inbox.try_recv() {
+            match bus::decode::<WeightsMessage>(&bytes) {
+                Ok(message) => {
+                    done |= message.last;
+                    let result = match policy.as_mut() {
+                        Some(p) => p.set_weights(message.policy),
+                        None => MlpPolicy::new(message.policy, "sac", true).map(|mut p| {
+                            p.reset(episode_seed(seed, &options.id, u64::MAX - 1));
+                            policy = Some(p);
+                        }),
+                    };
+                    if let Err(e) = result {
+                        report.weights_rejected += 1;
+                        tracing::warn!(actor = %options.id, "refused weights: {e}");
+                    }
+                }
+                Err(reject) => {
+                    rejected.count(&reject);
+                    report.weights_rejected += 1;
+                    tracing::warn!(actor = %options.id, "refused a weights message: {reject}");
+                }
+            }
+        }
+        let blocked = flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight;
+        while let Some((_, bytes)) = progress_inbox.try_recv() {
+            if let Ok(progress) = bus::decode::<Progress>(&bytes) {
+                done |= progress.done;
+                let mine = progress
+                    .acked
+                    .iter()
+                    .find(|(id, _)| *id == options.id)
+                    .map(|&(_, next)| next);
+                flow.acknowledge(mine, blocked, patience);
+            }
+        }
+        if last_metrics.elapsed().as_secs_f64() >= b.metrics_period {
+            last_metrics = Instant::now();
+            let metrics = ActorMetrics {
+                schema: JSON_SCHEMA,
+                run: keys.run().to_owned(),
+                role: "actor".into(),
+                id: options.id.clone(),
+                seconds: start.elapsed().as_secs_f64(),
+                env_steps: report.env_steps,
+                episodes: report.episodes,
+                success_rate: report.successes as f64 / report.episodes.max(1) as f64,
+                policy_version: report.policy_version,
+                weights_rejected: report.weights_rejected,
+                rejected,
+                waiting_seconds: waiting.as_secs_f64(),
+            };
+            let _ = session.put(&metrics_key, bus::to_json(&metrics)).wait();
+        }
+        if done {
+            break;
+        }
+        if flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight {
+            let t = Instant::now();
+            std::thread::sleep(Duration::from_micros(500));
+            waiting += t.elapsed();
+            continue;
+        }
+
+        // One control step of every arm.
+        let version = policy.as_ref().map_or(0, |p| p.weights().version);
+        report.policy_version = version;
+        let mut episode_ended = false;
+        for arm in &mut arms {
+            let action = match policy.as_mut() {
+                Some(p) => p.act(&arm.obs),
+                None => explore.act(&arm.obs),
+            };
+            let step = arm.env.step(&action)?;
+            batch.push(&Transition {
+                obs: arm.obs.to_array(),
+                action: action.map(|a| a as f32),
+                reward: step.reward as f32,
+                next_obs: step.obs.to_array(),
+                terminated: step.terminated,
+            });
+            report.env_steps += 1;
+            arm.steps += 1;
+            arm.episode_return += step.reward;
+            arm.obs = step.obs;
+            if step.terminated || step.truncated {
+                batch.episodes.push(EpisodeSummary {
+                    seed: arm.seed,
+                    steps: arm.steps,
+                    episode_return: arm.episode_return,
+                    success: step.terminated,
+                });
+                report.episodes += 1;
+                report.successes += u64::from(step.terminated);
+                arm.seed = episode_seed(seed, &options.id, episode);
+                episode += 1;
+                arm.steps = 0;
+                arm.episode_return = 0.0;
+                arm.obs = arm.env.reset(arm.seed).0;
+                episode_ended = true;
+            }
+        }
+        batch.policy_version = version;
+        if batch.len() >= b.batch_transitions || episode_ended {
+            transitions
+                .put(bus::encode(&batch))
+                .wait()
+                .map_err(zerr("sending transitions"))?;
+            flow.sent(seq, batch.len() as u64);
+            seq += 1;
+            batch = TransitionBatch::new(&options.id, seq);
+        }
+    }
+    tracing::info!(
+        actor = %options.id,
+        steps = report.env_steps,
+        episodes = report.episodes,
+        unacknowledged = flow.unacknowledged,
+        "actor stopping"
+    );
+    Ok(report)
+}
+
+/// Opens a client session to `connect` and runs an actor on it (the `armprior actor` role).
+pub fn run_client(
+    connect: &str,
+    keys: &Keys,
+    config: &Config,
+    options: &ActorOptions,
+    stop: &AtomicBool,
+) -> Result<ActorReport> {
+    let session = BusOptions::client(connect).open()?;
+    let report = run(&session, keys, config, options, stop);
+    let _ = session.close().wait();
+    report
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn episode_seeds_differ_across_actors_and_episodes() {
+        let mut seen = std::collections::HashSet::new();
+        for id in ["a0", "a1", "host-7"] {
+            for n in 0..100 {
+                assert!(seen.insert(episode_seed(0, id, n)));
+            }
+        }
+        assert_eq!(episode_seed(3, "a0", 5), episode_seed(3, "a0", 5));
+        assert_ne!(episode_seed(3, "a0", 5), episode_seed(4, "a0", 5));
+    }
+
+    #[test]
+    fn flow_control_releases_on_ack_and_gives_up_on_an_unknown_learner() {
+        let mut flow = FlowControl::default();
+        flow.sent(0, 32);
+        flow.sent(1, 32);
+        flow.sent(2, 10);
+        // The learner took in batches 0 and 1: 10 transitions remain in flight.
+        flow.acknowledge(Some(2), false, Duration::ZERO);
+        assert_eq!(flow.in_flight, 10);
+        // A learner that does not know this actor, while it is not blocked: nothing changes.
+        flow.acknowledge(None, false, Duration::ZERO);
+        assert_eq!(flow.in_flight, 10);
+        // Blocked and unknown beyond the patience (zero here): the window is written off.
+        flow.acknowledge(None, true, Duration::ZERO);
+        assert_eq!((flow.in_flight, flow.unacknowledged), (0, 10));
+    }
+}

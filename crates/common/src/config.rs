@@ -28,6 +28,8 @@ pub struct Config {
     pub sac: SacConfig,
     /// The training run: budget, actors, evaluation and checkpoint periods.
     pub train: TrainConfig,
+    /// How the roles use the Zenoh bus: batching, flow control, reporting.
+    pub bus: BusConfig,
 }
 
 /// How actions drive the joints.
@@ -286,6 +288,10 @@ pub struct SacConfig {
     pub target_entropy: Option<f64>,
     /// Discount factor. Default `0.99`.
     pub gamma: f64,
+    /// Factor on the reward inside the learner's Bellman target (Haarnoja et al., 2018).
+    /// The task reward sums to 1 over an episode; the scale sets how it weighs against the
+    /// entropy bonus while alpha adapts. Default `1.0`.
+    pub reward_scale: f64,
     /// Polyak averaging rate of the target critics. Default `0.005`.
     pub tau: f64,
     /// Replay capacity in transitions. Default `300000`.
@@ -312,6 +318,7 @@ impl Default for SacConfig {
             initial_alpha: 0.1,
             target_entropy: None,
             gamma: 0.99,
+            reward_scale: 1.0,
             tau: 0.005,
             replay_capacity: 300_000,
             learning_starts: 5_000,
@@ -340,6 +347,43 @@ pub struct TrainConfig {
     pub log_period: u64,
     /// Intra-op threads of libtorch. Default `1`: on two shared cores one thread was fastest.
     pub torch_threads: i32,
+    /// Arms each actor process simulates side by side. Default `1`.
+    pub arms_per_actor: usize,
+    /// The learner checkpoints (networks, optimisers, counters, replay) every this many
+    /// environment steps, and at the end. Default `20000`.
+    pub checkpoint_period: u64,
+}
+
+/// How roles use the bus. Defaults keep the learner's update-to-data ratio exact with a
+/// policy lag of a few hundred updates, at a message rate Zenoh does not notice.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusConfig {
+    /// Transitions per message an actor sends (it also sends at every episode end).
+    /// Default `32`.
+    pub batch_transitions: usize,
+    /// Transitions an actor may have sent that the learner has not acknowledged; beyond it
+    /// the actor waits (flow control). Default `256`.
+    pub max_in_flight: u64,
+    /// Messages a receiver holds between its Zenoh callback and its loop; beyond it, new
+    /// samples are dropped and counted. Default `4096`.
+    pub inbox_capacity: usize,
+    /// Seconds between the learner's acknowledgements. Default `0.02`.
+    pub progress_period: f64,
+    /// Seconds between two live-metrics messages of a role. Default `1.0`.
+    pub metrics_period: f64,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        Self {
+            batch_transitions: 32,
+            max_in_flight: 256,
+            inbox_capacity: 4096,
+            progress_period: 0.02,
+            metrics_period: 1.0,
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -351,6 +395,8 @@ impl Default for TrainConfig {
             eval_period: 10_000,
             log_period: 1_000,
             torch_threads: 1,
+            arms_per_actor: 1,
+            checkpoint_period: 20_000,
         }
     }
 }
@@ -458,6 +504,7 @@ impl Config {
         positive("sac.critic_lr", sac.critic_lr)?;
         positive("sac.alpha_lr", sac.alpha_lr)?;
         positive("sac.initial_alpha", sac.initial_alpha)?;
+        positive("sac.reward_scale", sac.reward_scale)?;
         positive("sac.update_to_data_ratio", sac.update_to_data_ratio)?;
         if let Some(h) = sac.target_entropy {
             finite("sac.target_entropy", &[h])?;
@@ -493,6 +540,20 @@ impl Config {
         at_least_one("train.actors", t.actors as u64)?;
         at_least_one("train.eval_period", t.eval_period)?;
         at_least_one("train.log_period", t.log_period)?;
+        at_least_one("train.arms_per_actor", t.arms_per_actor as u64)?;
+        at_least_one("train.checkpoint_period", t.checkpoint_period)?;
+        let b = &self.bus;
+        at_least_one("bus.batch_transitions", b.batch_transitions as u64)?;
+        at_least_one("bus.max_in_flight", b.max_in_flight)?;
+        at_least_one("bus.inbox_capacity", b.inbox_capacity as u64)?;
+        positive("bus.progress_period", b.progress_period)?;
+        positive("bus.metrics_period", b.metrics_period)?;
+        if b.max_in_flight < b.batch_transitions as u64 {
+            return Err(Error::Config(format!(
+                "bus.max_in_flight = {} is below bus.batch_transitions = {}: an actor could never send",
+                b.max_in_flight, b.batch_transitions
+            )));
+        }
         if t.torch_threads < 1 {
             return Err(Error::Config(format!(
                 "train.torch_threads = {}: need at least 1",

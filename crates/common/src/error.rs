@@ -24,6 +24,9 @@ pub enum Error {
     /// Policy weights with wrong shapes or non-finite values.
     #[error("invalid policy weights: {0}")]
     Weights(String),
+    /// The Zenoh session or a key name.
+    #[error("bus: {0}")]
+    Bus(String),
     #[error("{path}: {source}")]
     Io {
         path: String,

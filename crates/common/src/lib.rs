@@ -1,12 +1,13 @@
 //! The pure core of armprior: the reaching arm on rapier3d, the five human-prior costs, the
-//! task reward, the movement metrics, the reference policies and the typed config. Nothing
-//! here does I/O beyond reading a config file on request, reads a clock, or draws randomness
-//! it was not seeded with.
+//! task reward, the movement metrics, the reference policies and the typed config, and the
+//! bus every role talks over ([`bus`]). Outside `bus`, nothing here does I/O beyond reading a
+//! config file on request, reads a clock, or draws randomness it was not seeded with.
 
 // Index loops read like the matrix maths they implement (as in rapier itself).
 #![allow(clippy::needless_range_loop)]
 
 pub mod arm;
+pub mod bus;
 pub mod config;
 pub mod costs;
 pub mod env;

@@ -12,6 +12,8 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    #[error("bus: {0}")]
+    Bus(String),
     #[error("scorecard JSON: {0}")]
     Json(#[from] serde_json::Error),
 }

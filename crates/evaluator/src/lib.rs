@@ -1,14 +1,17 @@
 //! Evaluators: score a policy on a grid of test targets and report the result as a scorecard
 //! in the layout of the paper's Table 1 (`[min, max] ~ mean` per metric), beside the human
-//! reference row, with the trajectories and a plot of the end-effector paths.
+//! reference row, with the trajectories and a plot of the end-effector paths; and the
+//! evaluator role that scores every policy version a run publishes ([`worker`]).
 
 pub mod error;
 pub mod evaluate;
 pub mod grid;
 pub mod plot;
 pub mod scorecard;
+pub mod worker;
 
 pub use error::{Error, Result};
 pub use evaluate::{evaluate, Episode, Evaluation};
 pub use grid::{grid_targets, GridSpec};
 pub use scorecard::{Row, Scorecard, Stat};
+pub use worker::{sac_agent_name, ScorecardMessage};

@@ -1,7 +1,10 @@
 //! The Soft Actor-Critic learner on libtorch (tch): the replay buffer, the networks and one
-//! flat update, and the export of the policy for the pure-Rust forward pass actors run.
+//! flat update, the export of the policy for the pure-Rust forward pass actors run, and the
+//! learner role that feeds it from the bus ([`role`]).
 
+pub mod adam;
 pub mod replay;
+pub mod role;
 pub mod sac;
 
 pub use replay::{Batch, ReplayBuffer};
@@ -13,6 +16,10 @@ pub enum Error {
     Torch(#[from] tch::TchError),
     #[error("checkpoint: {0}")]
     Checkpoint(String),
+    #[error("bus: {0}")]
+    Bus(String),
+    #[error(transparent)]
+    Core(#[from] armprior_common::Error),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

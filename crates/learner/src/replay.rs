@@ -3,6 +3,9 @@
 
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::transition::Transition;
+use std::io::{BufReader, BufWriter, Read as _, Write as _};
+use std::path::Path;
+
 use rand::Rng;
 
 /// A sampled minibatch, row-major: `obs` is `[batch][OBS_DIM]`, and so on.
@@ -90,6 +93,106 @@ impl ReplayBuffer {
     }
 }
 
+const MAGIC: &[u8; 8] = b"APREPLAY";
+const FORMAT: u32 = 1;
+
+impl ReplayBuffer {
+    /// Writes the buffer to `path`: magic, format, the dimensions, capacity, length, write
+    /// position, then each column as little-endian f32. Written to `path.tmp` first and
+    /// renamed, so a kill mid-write leaves the previous file whole.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        let tmp = path.with_extension("tmp");
+        {
+            let mut w = BufWriter::new(std::fs::File::create(&tmp)?);
+            w.write_all(MAGIC)?;
+            w.write_all(&FORMAT.to_le_bytes())?;
+            for n in [OBS_DIM, ACTION_DIM, self.capacity, self.len, self.next] {
+                w.write_all(&(n as u64).to_le_bytes())?;
+            }
+            for column in self.columns() {
+                for v in &column[..self.stored(column.len())] {
+                    w.write_all(&v.to_le_bytes())?;
+                }
+            }
+            w.flush()?;
+        }
+        std::fs::rename(tmp, path)
+    }
+
+    /// Reads what [`Self::save`] wrote, into a buffer of `capacity` (which must equal the
+    /// saved one: the ring's order depends on it).
+    pub fn load(path: &Path, capacity: usize) -> std::io::Result<Self> {
+        let bad = |why: String| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("{}: {why}", path.display()),
+            )
+        };
+        let mut r = BufReader::new(std::fs::File::open(path)?);
+        let mut magic = [0u8; 8];
+        r.read_exact(&mut magic)?;
+        let mut word = [0u8; 4];
+        r.read_exact(&mut word)?;
+        if &magic != MAGIC || u32::from_le_bytes(word) != FORMAT {
+            return Err(bad("not an armprior replay file of format 1".into()));
+        }
+        let mut header = [0usize; 5];
+        for h in &mut header {
+            let mut b = [0u8; 8];
+            r.read_exact(&mut b)?;
+            *h = u64::from_le_bytes(b) as usize;
+        }
+        let [obs_dim, action_dim, saved_capacity, len, next] = header;
+        if obs_dim != OBS_DIM || action_dim != ACTION_DIM {
+            return Err(bad(format!(
+                "transitions of {obs_dim}/{action_dim} values, expected {OBS_DIM}/{ACTION_DIM}"
+            )));
+        }
+        if saved_capacity != capacity || len > capacity || next >= capacity.max(1) {
+            return Err(bad(format!(
+                "capacity {saved_capacity} (len {len}), the config says sac.replay_capacity = {capacity}"
+            )));
+        }
+        let mut buffer = Self::new(capacity);
+        buffer.len = len;
+        buffer.next = next;
+        let mut b = [0u8; 4];
+        for column in buffer.columns_mut() {
+            let n = column.len() / capacity * len;
+            for v in &mut column[..n] {
+                r.read_exact(&mut b)?;
+                *v = f32::from_le_bytes(b);
+            }
+        }
+        Ok(buffer)
+    }
+
+    /// The filled prefix of a column of `column_len` values: the ring fills from slot 0.
+    fn stored(&self, column_len: usize) -> usize {
+        column_len / self.capacity * self.len
+    }
+
+    fn columns(&self) -> [&Vec<f32>; 5] {
+        [
+            &self.obs,
+            &self.actions,
+            &self.rewards,
+            &self.next_obs,
+            &self.terminated,
+        ]
+    }
+
+    fn columns_mut(&mut self) -> [&mut Vec<f32>; 5] {
+        [
+            &mut self.obs,
+            &mut self.actions,
+            &mut self.rewards,
+            &mut self.next_obs,
+            &mut self.terminated,
+        ]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -123,5 +226,23 @@ mod tests {
             assert_eq!(batch.next_obs[b * OBS_DIM + OBS_DIM - 1], r + 1.0);
             assert_eq!(batch.terminated[b], if r == 2.0 { 1.0 } else { 0.0 });
         }
+    }
+
+    #[test]
+    fn replay_file_round_trips_a_wrapped_ring() {
+        let mut buffer = ReplayBuffer::new(3);
+        for k in 0..4 {
+            buffer.push(&transition(k as f32));
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("replay.bin");
+        buffer.save(&path).unwrap();
+        let back = ReplayBuffer::load(&path, 3).unwrap();
+        assert_eq!((back.len, back.next), (3, 1));
+        assert_eq!(back.rewards, vec![3.0, 1.0, 2.0]);
+        assert_eq!(back.obs, buffer.obs);
+        assert_eq!(back.terminated, buffer.terminated);
+        let err = ReplayBuffer::load(&path, 4).err().unwrap();
+        assert!(err.to_string().contains("replay_capacity = 4"), "{err}");
     }
 }

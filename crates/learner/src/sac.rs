@@ -7,9 +7,10 @@
 use armprior_common::config::SacConfig;
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::policy_net::{DenseLayer, PolicyWeights};
-use tch::nn::{self, Module, OptimizerConfig};
+use tch::nn::{self, Module};
 use tch::{Device, Kind, Tensor};
 
+use crate::adam::Adam;
 use crate::replay::Batch;
 use crate::{Error, Result};
 
@@ -101,9 +102,9 @@ pub struct Sac {
     log_alpha: Tensor,
     /// (target, source) parameter pairs for Polyak averaging, matched by name once.
     polyak: Vec<(Tensor, Tensor)>,
-    actor_opt: nn::Optimizer,
-    critic_opt: nn::Optimizer,
-    alpha_opt: nn::Optimizer,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    alpha_opt: Adam,
     updates: u64,
 }
 
@@ -134,9 +135,9 @@ impl Sac {
             alpha_vs
                 .root()
                 .var("log_alpha", &[1], nn::Init::Const(cfg.initial_alpha.ln()));
-        let actor_opt = nn::Adam::default().build(&actor_vs, cfg.actor_lr)?;
-        let critic_opt = nn::Adam::default().build(&critic_vs, cfg.critic_lr)?;
-        let alpha_opt = nn::Adam::default().build(&alpha_vs, cfg.alpha_lr)?;
+        let actor_opt = Adam::new(&actor_vs, cfg.actor_lr);
+        let critic_opt = Adam::new(&critic_vs, cfg.critic_lr);
+        let alpha_opt = Adam::new(&alpha_vs, cfg.alpha_lr);
         Ok(Self {
             target_entropy: cfg.target_entropy.unwrap_or(-(ACTION_DIM as f64)),
             cfg: cfg.clone(),
@@ -172,7 +173,7 @@ impl Sac {
         let n = batch.size as i64;
         let obs = Tensor::from_slice(&batch.obs).view([n, OBS_DIM as i64]);
         let actions = Tensor::from_slice(&batch.actions).view([n, ACTION_DIM as i64]);
-        let rewards = Tensor::from_slice(&batch.rewards).view([n, 1]);
+        let rewards = Tensor::from_slice(&batch.rewards).view([n, 1]) * self.cfg.reward_scale;
         let next_obs = Tensor::from_slice(&batch.next_obs).view([n, OBS_DIM as i64]);
         let terminated = Tensor::from_slice(&batch.terminated).view([n, 1]);
         let alpha = self.log_alpha.exp().detach();
@@ -273,11 +274,18 @@ impl Sac {
         )
     }
 
-    /// Save every network and the temperature as safetensors files in `dir` (readable from
-    /// Python with `safetensors.torch.load_file`).
+    /// Save every network, the temperature and the three optimisers' moments as safetensors
+    /// files in `dir` (readable from Python with `safetensors.torch.load_file`).
     pub fn save(&self, dir: &std::path::Path) -> Result<()> {
         for (vs, name) in self.stores() {
             vs.save(dir.join(format!("{name}.safetensors")))?;
+        }
+        for (opt, name) in [
+            (&self.actor_opt, "actor"),
+            (&self.critic_opt, "critic"),
+            (&self.alpha_opt, "log_alpha"),
+        ] {
+            opt.save(&dir.join(format!("{name}.adam.safetensors")))?;
         }
         Ok(())
     }
@@ -295,6 +303,17 @@ impl Sac {
                 return Err(Error::Checkpoint(format!("missing {}", path.display())));
             }
             vs.load(&path)?;
+        }
+        for (name, opt) in [
+            ("actor", &mut self.actor_opt),
+            ("critic", &mut self.critic_opt),
+            ("log_alpha", &mut self.alpha_opt),
+        ] {
+            let path = dir.join(format!("{name}.adam.safetensors"));
+            if !path.is_file() {
+                return Err(Error::Checkpoint(format!("missing {}", path.display())));
+            }
+            opt.load(&path)?;
         }
         self.updates = updates;
         Ok(())

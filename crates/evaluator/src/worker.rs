@@ -1,0 +1,187 @@
+//! The evaluator role: takes policy versions from the bus, scores each on the grid, publishes
+//! the scorecard JSON on `armprior/<run>/scorecards/<policy_version>` and writes it into the
+//! run folder (`scorecards/<policy_version>.json`).
+//!
+//! The learner publishes weights every few dozen updates; scoring every version would cost
+//! more than training, so the worker scores the first version at or past each multiple of
+//! `train.eval_period` environment steps (the learner publishes one exactly there) and the
+//! run's last version. On the last one it also writes the final `scorecard.json` and
+//! `scorecard.md` (the trained row beside the random and human rows) and returns.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use armprior_common::bus::{self, Inbox, Keys, RejectCounts, WeightsMessage, JSON_SCHEMA};
+use armprior_common::policy_net::MlpPolicy;
+use armprior_common::{Config, RandomPolicy};
+use serde::{Deserialize, Serialize};
+use zenoh::Wait as _;
+use zenoh_ext::{AdvancedSubscriberBuilderExt as _, HistoryConfig};
+
+use crate::error::io_error;
+use crate::{evaluate, grid_targets, Error, Result, Scorecard};
+
+/// What an evaluator publishes for one policy version: JSON, readable by any Zenoh client.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScorecardMessage {
+    pub schema: u32,
+    pub run: String,
+    pub policy_version: u64,
+    pub env_steps: u64,
+    /// The run's final policy.
+    pub last: bool,
+    pub success_rate: f64,
+    /// The policy's row beside the human (and, for the last version, random) rows.
+    pub scorecard: Scorecard,
+}
+
+/// The scorecard row name of a trained SAC policy: the same whether the evaluator scores it
+/// during a run or `armprior eval --policy RUN_DIR` scores it later.
+pub fn sac_agent_name(config: &Config) -> String {
+    format!("sac ({})", config.costs.label())
+}
+
+/// Scores `weights` with the deterministic policy (tanh of the mean) on the config's grid.
+pub fn score(
+    config: &Config,
+    message: &WeightsMessage,
+    run: &str,
+    with_random: bool,
+) -> Result<ScorecardMessage> {
+    let (targets, _) = grid_targets(&config.env, &config.eval);
+    let mut greedy = MlpPolicy::new(message.policy.clone(), sac_agent_name(config), false)?;
+    let seed = config.train.seed;
+    let trained = evaluate(config, &mut greedy, &targets, seed, |_| {})?;
+    let mut rows = vec![trained.row()];
+    if with_random {
+        let mut random = RandomPolicy::new(seed);
+        rows.push(evaluate(config, &mut random, &targets, seed, |_| {})?.row());
+    }
+    Ok(ScorecardMessage {
+        schema: JSON_SCHEMA,
+        run: run.to_owned(),
+        policy_version: message.policy.version,
+        env_steps: message.env_steps,
+        last: message.last,
+        success_rate: trained.success_rate(),
+        scorecard: Scorecard::with_human(rows),
+    })
+}
+
+/// Runs an evaluator until the run's last policy is scored (returned) or `stop` is set.
+pub fn run(
+    session: &zenoh::Session,
+    keys: &Keys,
+    config: &Config,
+    out: Option<&Path>,
+    id: &str,
+    stop: &AtomicBool,
+) -> Result<Option<ScorecardMessage>> {
+    let zerr = |what: &'static str| move |e: zenoh::Error| Error::Bus(format!("{what}: {e}"));
+    let (on_weights, inbox) = Inbox::bounded(64);
+    let _sub = session
+        .declare_subscriber(keys.weights())
+        .history(
+            HistoryConfig::default()
+                .detect_late_publishers()
+                .max_samples(1),
+        )
+        .callback(on_weights)
+        .wait()
+        .map_err(zerr("subscribing to weights"))?;
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive("evaluator", id))
+        .wait()
+        .map_err(zerr("declaring the liveliness token"))?;
+    let metrics_key = keys.metrics("evaluator", id);
+    let period = config.train.eval_period;
+    let mut next_due = 0u64;
+    let mut rejected = RejectCounts::default();
+    let mut scored = 0u64;
+    if let Some(out) = out {
+        let dir = out.join("scorecards");
+        std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+    }
+
+    while !stop.load(Ordering::Relaxed) {
+        let Some((_, bytes)) = inbox.recv_timeout(Duration::from_millis(100)) else {
+            continue;
+        };
+        // Only the newest message matters: drain what queued up meanwhile.
+        let mut newest = bytes;
+        while let Some((_, bytes)) = inbox.try_recv() {
+            newest = bytes;
+        }
+        let message = match bus::decode::<WeightsMessage>(&newest) {
+            Ok(m) => m,
+            Err(reject) => {
+                rejected.count(&reject);
+                tracing::warn!("evaluator refused a weights message: {reject}");
+                continue;
+            }
+        };
+        if !message.last && message.env_steps < next_due {
+            continue;
+        }
+        next_due = (message.env_steps / period + 1) * period;
+        let card = match score(config, &message, keys.run(), message.last) {
+            Ok(card) => card,
+            Err(e) => {
+                rejected.bad_value += 1;
+                tracing::warn!(
+                    "evaluator could not score version {}: {e}",
+                    message.policy.version
+                );
+                continue;
+            }
+        };
+        scored += 1;
+        let json = serde_json::to_vec_pretty(&card)?;
+        session
+            .put(keys.scorecard(card.policy_version), json.clone())
+            .wait()
+            .map_err(zerr("publishing a scorecard"))?;
+        let metrics = serde_json::json!({
+            "schema": JSON_SCHEMA,
+            "run": keys.run(),
+            "role": "evaluator",
+            "id": id,
+            "scored": scored,
+            "policy_version": card.policy_version,
+            "env_steps": card.env_steps,
+            "success_rate": card.success_rate,
+            "rejected": rejected,
+        });
+        let _ = session.put(&metrics_key, metrics.to_string()).wait();
+        if let Some(out) = out {
+            let path: PathBuf = out
+                .join("scorecards")
+                .join(format!("{}.json", card.policy_version));
+            std::fs::write(&path, &json).map_err(io_error(&path))?;
+            if card.last {
+                write_final(out, &card.scorecard)?;
+            }
+        }
+        tracing::info!(
+            version = card.policy_version,
+            env_steps = card.env_steps,
+            success = card.success_rate,
+            "scored"
+        );
+        if card.last {
+            return Ok(Some(card));
+        }
+    }
+    Ok(None)
+}
+
+/// `scorecard.json` and `scorecard.md` in the run folder.
+pub fn write_final(out: &Path, card: &Scorecard) -> Result<()> {
+    let json = out.join("scorecard.json");
+    std::fs::write(&json, serde_json::to_string_pretty(card)? + "\n").map_err(io_error(&json))?;
+    let md = out.join("scorecard.md");
+    std::fs::write(&md, card.to_markdown()).map_err(io_error(&md))?;
+    Ok(())
+}

@@ -1,0 +1,122 @@
+//! Adam (Kingma & Ba, 2015) over a set of libtorch parameters, with its state in plain tensors
+//! so a checkpoint can save and restore it. tch's own `nn::Optimizer` wraps the C++ optimiser
+//! and exposes no state, so a resumed run would restart its moment estimates from zero.
+//!
+//! Per parameter p with gradient g, step t (defaults of PyTorch: beta1 0.9, beta2 0.999,
+//! eps 1e-8):
+//! m <- beta1 m + (1 - beta1) g;  v <- beta2 v + (1 - beta2) g^2;
+//! p <- p - lr (m / (1 - beta1^t)) / (sqrt(v / (1 - beta2^t)) + eps).
+
+use std::path::Path;
+
+use tch::{Kind, Tensor};
+
+use crate::{Error, Result};
+
+const BETA1: f64 = 0.9;
+const BETA2: f64 = 0.999;
+const EPS: f64 = 1e-8;
+
+pub struct Adam {
+    lr: f64,
+    /// (name, parameter, first moment, second moment), in a fixed order.
+    slots: Vec<(String, Tensor, Tensor, Tensor)>,
+    steps: i64,
+}
+
+impl Adam {
+    /// An optimiser for the trainable variables of `vs`.
+    pub fn new(vs: &tch::nn::VarStore, lr: f64) -> Self {
+        let mut vars: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        let slots = vars
+            .into_iter()
+            .filter(|(_, p)| p.requires_grad())
+            .map(|(name, p)| {
+                let m = p.zeros_like();
+                let v = p.zeros_like();
+                (name, p, m, v)
+            })
+            .collect();
+        Self {
+            lr,
+            slots,
+            steps: 0,
+        }
+    }
+
+    pub fn zero_grad(&mut self) {
+        for (_, p, _, _) in &self.slots {
+            let mut g = p.grad();
+            if g.defined() {
+                let _ = g.detach_().zero_();
+            }
+        }
+    }
+
+    /// One Adam step from the gradients the last `backward` left.
+    pub fn step(&mut self) {
+        self.steps += 1;
+        let bias1 = 1.0 - BETA1.powi(self.steps as i32);
+        let bias2_sqrt = (1.0 - BETA2.powi(self.steps as i32)).sqrt();
+        let step_size = -self.lr / bias1;
+        tch::no_grad(|| {
+            for (_, p, m, v) in &mut self.slots {
+                let g = p.grad();
+                if !g.defined() {
+                    continue;
+                }
+                let _ = m.lerp_(&g, 1.0 - BETA1);
+                let _ = v.lerp_(&g.square(), 1.0 - BETA2);
+                let denom = (v.sqrt() / bias2_sqrt) + EPS;
+                let _ = p.addcdiv_(&(&*m * step_size), &denom);
+            }
+        });
+    }
+
+    /// The moments and step count as a safetensors file.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let steps = Tensor::from_slice(&[self.steps]);
+        let mut named: Vec<(String, &Tensor)> = vec![("steps".into(), &steps)];
+        for (name, _, m, v) in &self.slots {
+            named.push((format!("{name}.m"), m));
+            named.push((format!("{name}.v"), v));
+        }
+        Tensor::write_safetensors(&named, path)?;
+        Ok(())
+    }
+
+    /// Restores what [`Self::save`] wrote; every moment must match its parameter's shape.
+    pub fn load(&mut self, path: &Path) -> Result<()> {
+        let saved: std::collections::HashMap<String, Tensor> =
+            Tensor::read_safetensors(path)?.into_iter().collect();
+        let bad = |why: String| Error::Checkpoint(format!("{}: {why}", path.display()));
+        let steps = saved
+            .get("steps")
+            .ok_or_else(|| bad("no step count".into()))?;
+        let mut restored = Vec::with_capacity(self.slots.len());
+        for (name, p, _, _) in &self.slots {
+            let get = |suffix: &str| -> Result<Tensor> {
+                let t = saved
+                    .get(&format!("{name}.{suffix}"))
+                    .ok_or_else(|| bad(format!("no {name}.{suffix}")))?;
+                if t.size() != p.size() || t.kind() != Kind::Float {
+                    return Err(bad(format!(
+                        "{name}.{suffix} is {:?} {:?}, the parameter {:?}",
+                        t.kind(),
+                        t.size(),
+                        p.size()
+                    )));
+                }
+                Ok(t.copy())
+            };
+            restored.push((get("m")?, get("v")?));
+        }
+        for ((_, _, m, v), (m2, v2)) in self.slots.iter_mut().zip(restored) {
+            *m = m2;
+            *v = v2;
+        }
+        self.steps = steps.int64_value(&[0]);
+        Ok(())
+    }
+}

@@ -1,0 +1,491 @@
+//! The learner role: SAC fed from the bus.
+//!
+//! It takes transition batches from every actor (`armprior/<run>/transitions/*`), refuses and
+//! counts malformed ones, holds `sac.update_to_data_ratio` gradient updates per transition
+//! taken in (it takes in no more data while updates are due), publishes the policy every
+//! `sac.weight_publish_period` updates (and at every `train.eval_period` steps, so evaluators
+//! score the policy there), acknowledges each actor's batches for flow control, publishes live
+//! metrics, writes the learning curve (`metrics.csv`) and checkpoints the whole learner state
+//! every `train.checkpoint_period` steps, at the end and when stopped.
+
+use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use armprior_common::bus::{
+    self, Inbox, Keys, LearnerMetrics, Progress, RejectCounts, TransitionBatch, WeightsMessage,
+    JSON_SCHEMA,
+};
+use armprior_common::Config;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use zenoh::qos::{CongestionControl, Reliability};
+use zenoh::Wait as _;
+use zenoh_ext::{AdvancedPublisherBuilderExt as _, CacheConfig};
+
+use crate::{Batch, Error, ReplayBuffer, Result, Sac, UpdateStats};
+
+/// The columns of `metrics.csv`, one row per `train.log_period` steps.
+pub const CURVE_HEADER: &str = "env_steps,updates,seconds,episodes,train/episode_return,\
+train/success_rate,losses/critic,losses/actor,losses/alpha,alpha,entropy,buffer_size,\
+updates_per_second,transitions_per_second,transitions_rejected,eval/success_rate";
+
+#[derive(Debug, Clone)]
+pub struct LearnerOptions {
+    /// The run folder: `metrics.csv`, `policy.json`, `checkpoint/`.
+    pub out: PathBuf,
+    /// Continue from `out/checkpoint` instead of starting afresh.
+    pub resume: bool,
+    /// Id on the bus.
+    pub id: String,
+}
+
+/// The learner's counters, saved with every checkpoint.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    pub env_steps: u64,
+    pub updates: u64,
+    pub seconds: f64,
+    pub episodes: u64,
+    pub successes: u64,
+    pub transitions_rejected: u64,
+    pub batches_lost: u64,
+}
+
+/// Counters between two rows of the learning curve.
+#[derive(Default)]
+struct Window {
+    episodes: u64,
+    successes: u64,
+    returns: f64,
+    stats: UpdateStats,
+    start_steps: u64,
+    start_updates: u64,
+}
+
+/// Work that fell due at a step count, done once the updates owed are taken.
+#[derive(Default)]
+struct Due {
+    eval: bool,
+    row: bool,
+    checkpoint: bool,
+}
+
+/// A checkpoint's files, in `dir`.
+pub fn checkpoint_dir(out: &Path) -> PathBuf {
+    out.join("checkpoint")
+}
+
+/// The counters of the checkpoint in run folder `out`, if it has one.
+pub fn read_counters(out: &Path) -> Result<Counters> {
+    let path = checkpoint_dir(out).join("counters.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
+    serde_json::from_str(&text).map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))
+}
+
+struct State {
+    sac: Sac,
+    replay: ReplayBuffer,
+    counters: Counters,
+}
+
+impl State {
+    fn save(&self, out: &Path, started: Instant, seconds_before: f64) -> Result<()> {
+        // Written beside the old checkpoint and swapped in by renames, so a kill at any
+        // moment leaves one whole checkpoint (`checkpoint`, or `checkpoint.old` mid-swap).
+        let dir = checkpoint_dir(out);
+        let tmp = out.join("checkpoint.tmp");
+        let old = out.join("checkpoint.old");
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+        self.sac.save(&tmp)?;
+        self.replay
+            .save(&tmp.join("replay.bin"))
+            .map_err(io(&tmp))?;
+        let mut counters = self.counters;
+        counters.updates = self.sac.updates();
+        counters.seconds = seconds_before + started.elapsed().as_secs_f64();
+        let json = serde_json::to_string_pretty(&counters).expect("counters serialise");
+        std::fs::write(tmp.join("counters.json"), json + "\n").map_err(io(&tmp))?;
+        let weights = self.sac.policy_weights()?;
+        let policy = serde_json::to_string(&weights).expect("weights serialise");
+        std::fs::write(out.join("policy.json.tmp"), policy).map_err(io(out))?;
+        std::fs::rename(out.join("policy.json.tmp"), out.join("policy.json")).map_err(io(out))?;
+        let _ = std::fs::remove_dir_all(&old);
+        if dir.exists() {
+            std::fs::rename(&dir, &old).map_err(io(&dir))?;
+        }
+        std::fs::rename(&tmp, &dir).map_err(io(&dir))?;
+        let _ = std::fs::remove_dir_all(&old);
+        Ok(())
+    }
+
+    fn load(config: &Config, out: &Path) -> Result<Self> {
+        let mut dir = checkpoint_dir(out);
+        if !dir.is_dir() && out.join("checkpoint.old").is_dir() {
+            dir = out.join("checkpoint.old");
+            std::fs::rename(&dir, checkpoint_dir(out)).map_err(io(&dir))?;
+            dir = checkpoint_dir(out);
+        }
+        let counters = read_counters(out)?;
+        let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates)?;
+        sac.load(&dir, counters.updates)?;
+        let replay = ReplayBuffer::load(&dir.join("replay.bin"), config.sac.replay_capacity)
+            .map_err(|e| Error::Checkpoint(e.to_string()))?;
+        Ok(Self {
+            sac,
+            replay,
+            counters,
+        })
+    }
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |e| Error::Checkpoint(format!("{}: {e}", path.display()))
+}
+
+fn zerr(what: &'static str) -> impl Fn(zenoh::Error) -> Error {
+    move |e| Error::Bus(format!("{what}: {e}"))
+}
+
+/// Runs the learner until `train.steps` transitions are in (or `stop` is set), calling
+/// `on_log` with every metrics row. Returns the final counters.
+pub fn run(
+    session: &zenoh::Session,
+    keys: &Keys,
+    config: &Config,
+    options: &LearnerOptions,
+    stop: &AtomicBool,
+    mut on_log: impl FnMut(&LearnerMetrics, Option<f64>),
+) -> Result<Counters> {
+    let sac_cfg = &config.sac;
+    let t = &config.train;
+    let b = &config.bus;
+    std::fs::create_dir_all(&options.out).map_err(io(&options.out))?;
+    let mut state = if options.resume {
+        State::load(config, &options.out)?
+    } else {
+        State {
+            sac: Sac::new(sac_cfg, t.seed)?,
+            replay: ReplayBuffer::new(sac_cfg.replay_capacity),
+            counters: Counters::default(),
+        }
+    };
+    let seconds_before = state.counters.seconds;
+    let mut curve = open_curve(&options.out, options.resume, state.counters.env_steps)?;
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ state.counters.env_steps.rotate_left(17));
+
+    let (on_batch, inbox) = Inbox::bounded(b.inbox_capacity);
+    let _transitions_sub = session
+        .declare_subscriber(keys.all_transitions())
+        .callback(on_batch)
+        .wait()
+        .map_err(zerr("subscribing to transitions"))?;
+    let (on_card, cards) = Inbox::bounded(64);
+    let _cards_sub = session
+        .declare_subscriber(keys.all_scorecards())
+        .callback(on_card)
+        .wait()
+        .map_err(zerr("subscribing to scorecards"))?;
+    let weights_pub = session
+        .declare_publisher(keys.weights())
+        .congestion_control(CongestionControl::Block)
+        .reliability(Reliability::Reliable)
+        .cache(CacheConfig::default().max_samples(1))
+        .publisher_detection()
+        .wait()
+        .map_err(zerr("declaring the weights publisher"))?;
+    let progress_pub = session
+        .declare_publisher(keys.progress())
+        .wait()
+        .map_err(zerr("declaring the progress publisher"))?;
+    let metrics_key = keys.metrics("learner", &options.id);
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.alive("learner", &options.id))
+        .wait()
+        .map_err(zerr("declaring the liveliness token"))?;
+
+    let publish_weights = |state: &State, last: bool| -> Result<()> {
+        let message = WeightsMessage {
+            env_steps: state.counters.env_steps,
+            last,
+            policy: state.sac.policy_weights()?,
+        };
+        weights_pub
+            .put(bus::encode(&message))
+            .wait()
+            .map_err(zerr("publishing weights"))
+    };
+
+    let started = Instant::now();
+    let mut acked: BTreeMap<String, u64> = BTreeMap::new();
+    let mut rejected = RejectCounts::default();
+    let mut batch = Batch::default();
+    let mut updates_due = 0.0f64;
+    let mut window = Window {
+        start_steps: state.counters.env_steps,
+        start_updates: state.sac.updates(),
+        ..Window::default()
+    };
+    let mut window_time = Instant::now();
+    let mut last_progress = Instant::now();
+    let mut last_eval: Option<f64> = None;
+    let mut latest = LearnerMetrics::default();
+    let progress_period = Duration::from_secs_f64(b.progress_period);
+    let mut due = Due::default();
+
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            tracing::info!("learner stopped: checkpointing");
+            break;
+        }
+        let steps = state.counters.env_steps;
+        if steps >= t.steps && updates_due < 1.0 {
+            break;
+        }
+        if updates_due >= 1.0 {
+            state
+                .replay
+                .sample_into(sac_cfg.batch_size, &mut rng, &mut batch);
+            window.stats = state.sac.update(&batch);
+            updates_due -= 1.0;
+            if state.sac.updates() % sac_cfg.weight_publish_period == 0 {
+                publish_weights(&state, false)?;
+            }
+        } else if let Some((key, bytes)) = inbox.recv_timeout(progress_period) {
+            let before = state.counters.env_steps;
+            match ingest(&bytes, &mut state, &mut acked, t.steps) {
+                Ok((taken, summary)) => {
+                    window.episodes += summary.0;
+                    window.successes += summary.1;
+                    window.returns += summary.2;
+                    let learning_from = before.max(sac_cfg.learning_starts);
+                    let counted = state.counters.env_steps.saturating_sub(learning_from);
+                    updates_due += sac_cfg.update_to_data_ratio * counted.min(taken) as f64;
+                }
+                Err(reject) => {
+                    rejected.count(&reject);
+                    state.counters.transitions_rejected += 1;
+                    tracing::warn!(%key, "refused a transitions message: {reject}");
+                }
+            }
+            let after = state.counters.env_steps;
+            let crossed = |period: u64| after / period != before / period || after >= t.steps;
+            due.eval |= crossed(t.eval_period) && after < t.steps;
+            due.row |= crossed(t.log_period);
+            due.checkpoint |= crossed(t.checkpoint_period) && after < t.steps;
+        }
+        // What falls due at a step count waits for the updates that data owes, so rows,
+        // evaluations and checkpoints all see the exact update-to-data ratio.
+        if updates_due < 1.0 {
+            if std::mem::take(&mut due.eval) && state.sac.updates() > 0 {
+                publish_weights(&state, false)?;
+            }
+            if std::mem::take(&mut due.row) {
+                while let Some((_, card)) = cards.try_recv() {
+                    if let Some(rate) = scorecard_success(&card) {
+                        last_eval = Some(rate);
+                    }
+                }
+                latest = metrics_row(
+                    keys,
+                    &options.id,
+                    &state,
+                    &window,
+                    window_time.elapsed(),
+                    seconds_before + started.elapsed().as_secs_f64(),
+                    rejected,
+                    inbox.dropped(),
+                    acked.len(),
+                );
+                writeln!(curve, "{}", csv_row(&latest, last_eval)).map_err(io(&options.out))?;
+                curve.flush().map_err(io(&options.out))?;
+                on_log(&latest, last_eval);
+                window = Window {
+                    start_steps: state.counters.env_steps,
+                    start_updates: state.sac.updates(),
+                    ..Window::default()
+                };
+                window_time = Instant::now();
+            }
+            if std::mem::take(&mut due.checkpoint) {
+                state.save(&options.out, started, seconds_before)?;
+            }
+        }
+        if last_progress.elapsed() >= progress_period {
+            last_progress = Instant::now();
+            let progress = Progress {
+                env_steps: state.counters.env_steps,
+                updates: state.sac.updates(),
+                acked: acked.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+                done: false,
+            };
+            progress_pub
+                .put(bus::encode(&progress))
+                .wait()
+                .map_err(zerr("publishing progress"))?;
+        }
+        if latest.seconds + b.metrics_period <= seconds_before + started.elapsed().as_secs_f64() {
+            latest.seconds = seconds_before + started.elapsed().as_secs_f64();
+            latest.transitions_rejected = state.counters.transitions_rejected;
+            latest.rejected = rejected;
+            latest.updates = state.sac.updates();
+            latest.env_steps = state.counters.env_steps;
+            let _ = session.put(&metrics_key, bus::to_json(&latest)).wait();
+        }
+    }
+
+    state.save(&options.out, started, seconds_before)?;
+    let finished = state.counters.env_steps >= t.steps;
+    if finished {
+        publish_weights(&state, true)?;
+        let progress = Progress {
+            env_steps: state.counters.env_steps,
+            updates: state.sac.updates(),
+            acked: Vec::new(),
+            done: true,
+        };
+        progress_pub
+            .put(bus::encode(&progress))
+            .wait()
+            .map_err(zerr("publishing progress"))?;
+    }
+    latest.seconds = seconds_before + started.elapsed().as_secs_f64();
+    latest.rejected = rejected;
+    latest.transitions_rejected = state.counters.transitions_rejected;
+    let _ = session.put(&metrics_key, bus::to_json(&latest)).wait();
+    let mut counters = state.counters;
+    counters.updates = state.sac.updates();
+    counters.seconds = latest.seconds;
+    Ok(counters)
+}
+
+/// Decodes, validates and stores one batch; returns the transitions taken in and the batch's
+/// (episodes, successes, sum of returns).
+fn ingest(
+    bytes: &[u8],
+    state: &mut State,
+    acked: &mut BTreeMap<String, u64>,
+    budget: u64,
+) -> std::result::Result<(u64, (u64, u64, f64)), bus::Reject> {
+    let batch: TransitionBatch = bus::decode(bytes)?;
+    batch.validate()?;
+    if let Some(&next) = acked.get(&batch.actor) {
+        state.counters.batches_lost += batch.seq.saturating_sub(next);
+    }
+    acked.insert(batch.actor.clone(), batch.seq + 1);
+    let room = budget.saturating_sub(state.counters.env_steps) as usize;
+    let taken = batch.len().min(room);
+    for i in 0..taken {
+        state.replay.push(&batch.get(i));
+    }
+    state.counters.env_steps += taken as u64;
+    let episodes = batch.episodes.len() as u64;
+    let successes = batch.episodes.iter().filter(|e| e.success).count() as u64;
+    let returns: f64 = batch.episodes.iter().map(|e| e.episode_return).sum();
+    state.counters.episodes += episodes;
+    state.counters.successes += successes;
+    Ok((taken as u64, (episodes, successes, returns)))
+}
+
+/// The grid success rate of a scorecard message (JSON with a `success_rate` field).
+fn scorecard_success(bytes: &[u8]) -> Option<f64> {
+    let value: serde_json::Value = serde_json::from_slice(bytes).ok()?;
+    value
+        .get("success_rate")?
+        .as_f64()
+        .filter(|r| r.is_finite())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn metrics_row(
+    keys: &Keys,
+    id: &str,
+    state: &State,
+    window: &Window,
+    window_time: Duration,
+    seconds: f64,
+    rejected: RejectCounts,
+    inbox_dropped: u64,
+    actors: usize,
+) -> LearnerMetrics {
+    let dt = window_time.as_secs_f64().max(1e-9);
+    let episodes = window.episodes.max(1) as f64;
+    LearnerMetrics {
+        schema: JSON_SCHEMA,
+        run: keys.run().to_owned(),
+        role: "learner".into(),
+        id: id.to_owned(),
+        seconds,
+        env_steps: state.counters.env_steps,
+        updates: state.sac.updates(),
+        updates_per_second: (state.sac.updates() - window.start_updates) as f64 / dt,
+        transitions_per_second: (state.counters.env_steps - window.start_steps) as f64 / dt,
+        transitions_rejected: state.counters.transitions_rejected,
+        rejected,
+        batches_lost: state.counters.batches_lost,
+        inbox_dropped,
+        buffer_size: state.replay.len() as u64,
+        critic_loss: window.stats.critic_loss,
+        actor_loss: window.stats.actor_loss,
+        alpha_loss: window.stats.alpha_loss,
+        alpha: state.sac.alpha(),
+        entropy: window.stats.entropy,
+        episodes: window.episodes,
+        episode_return: window.returns / episodes,
+        success_rate: window.successes as f64 / episodes,
+        actors: actors as u64,
+    }
+}
+
+fn csv_row(m: &LearnerMetrics, eval: Option<f64>) -> String {
+    format!(
+        "{},{},{:.2},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{},{:.1},{:.1},{},{}",
+        m.env_steps,
+        m.updates,
+        m.seconds,
+        m.episodes,
+        m.episode_return,
+        m.success_rate,
+        m.critic_loss,
+        m.actor_loss,
+        m.alpha_loss,
+        m.alpha,
+        m.entropy,
+        m.buffer_size,
+        m.updates_per_second,
+        m.transitions_per_second,
+        m.transitions_rejected,
+        eval.map_or(String::new(), |e| format!("{e:.4}")),
+    )
+}
+
+/// `metrics.csv`, fresh or (on resume) cut back to the checkpoint's step count so the curve
+/// continues without repeated rows.
+fn open_curve(out: &Path, resume: bool, env_steps: u64) -> Result<std::fs::File> {
+    let path = out.join("metrics.csv");
+    let mut text = String::from(CURVE_HEADER);
+    text.push('\n');
+    if resume {
+        if let Ok(old) = std::fs::read_to_string(&path) {
+            for line in old.lines().skip(1) {
+                let steps = line.split(',').next().and_then(|s| s.parse::<u64>().ok());
+                if steps.is_some_and(|s| s <= env_steps) {
+                    text.push_str(line);
+                    text.push('\n');
+                }
+            }
+        }
+    }
+    std::fs::write(&path, text).map_err(io(out))?;
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(&path)
+        .map_err(io(out))
+}

@@ -1,0 +1,50 @@
+# A distributed armprior run: one router, one learner, one evaluator and N actors, each its
+# own container on a private network. Build the image first (deploy/build-image.sh), then
+#
+#   docker-compose -f deploy/docker-compose.yml up --scale actor=4
+#
+# The run folder (metrics.csv, checkpoints, scorecards) lands in deploy/runs/. Override the
+# run with environment variables: ARMPRIOR_RUN, ARMPRIOR_STEPS, ARMPRIOR_COSTS,
+# ARMPRIOR_CONTROL.
+version: "3.8"
+
+x-role: &role
+  image: armprior:latest
+  depends_on: [router]
+  restart: on-failure
+
+services:
+  router:
+    image: armprior:latest
+    command: ["router", "--listen", "tcp/0.0.0.0:7447"]
+    ports: ["127.0.0.1:7447:7447"]
+
+  learner:
+    <<: *role
+    command:
+      - learner
+      - --connect=tcp/router:7447
+      - --run=${ARMPRIOR_RUN:-compose}
+      - --steps=${ARMPRIOR_STEPS:-100000}
+      - --costs=${ARMPRIOR_COSTS:-}
+      - --control=${ARMPRIOR_CONTROL:-torque}
+      - --out=/runs/${ARMPRIOR_RUN:-compose}
+    volumes: ["./runs:/runs"]
+    # Finished runs stay finished; a crashed learner restarts from its checkpoint.
+    restart: "no"
+
+  evaluator:
+    <<: *role
+    command:
+      - evaluator
+      - --connect=tcp/router:7447
+      - --run=${ARMPRIOR_RUN:-compose}
+      - --out=/runs/${ARMPRIOR_RUN:-compose}
+    volumes: ["./runs:/runs"]
+
+  actor:
+    <<: *role
+    command:
+      - actor
+      - --connect=tcp/router:7447
+      - --run=${ARMPRIOR_RUN:-compose}

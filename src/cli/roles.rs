@@ -1,0 +1,288 @@
+//! The distributed roles, one process each: `armprior learner | actor | evaluator | router |
+//! watch`. Roles are Zenoh clients of a router (`armprior router` or a real `zenohd`), so N
+//! actors do not gossip into a full mesh. The learner owns the run's config and answers for
+//! it on the bus; actors and evaluators take it from there.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use armprior_actor::ActorOptions;
+use armprior_common::bus::{self, BusOptions, Keys, Mode};
+use armprior_learner::role::LearnerOptions;
+use zenoh::Wait as _;
+
+use super::ConfigArgs;
+
+/// Where the run lives on the bus.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BusArgs {
+    /// The router (or zenohd) to connect to, e.g. tcp/127.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: String,
+    /// The run's name on the bus.
+    #[arg(long)]
+    pub run: String,
+}
+
+impl BusArgs {
+    fn open(&self) -> anyhow::Result<(zenoh::Session, Keys)> {
+        let keys = Keys::new(&self.run)?;
+        let session = BusOptions::client(&self.connect)
+            .open()
+            .with_context(|| format!("is a router listening on {}?", self.connect))?;
+        Ok((session, keys))
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct LearnerArgs {
+    #[command(flatten)]
+    pub bus: BusArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Environment steps to train for [config: train.steps].
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Seed of the run [config: train.seed].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run folder [default: runs/RUN].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Continue from the run folder's checkpoint (under its config.toml).
+    #[arg(long, conflicts_with_all = ["config", "control", "costs", "seed"])]
+    pub resume: bool,
+}
+
+pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
+    let mut config = if args.resume {
+        armprior_common::Config::load(&out.join("config.toml"))?
+    } else {
+        let mut config = args.config.resolve()?;
+        if let Some(seed) = args.seed {
+            config.train.seed = seed;
+        }
+        config
+    };
+    if let Some(steps) = args.steps {
+        config.train.steps = steps;
+    }
+    config.validate()?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(out.join("config.toml"), config.to_toml())?;
+    tch::set_num_threads(config.train.torch_threads);
+    let (session, keys) = args.bus.open()?;
+    let _server = bus::serve_config(&session, &keys, &config)?;
+    let options = LearnerOptions {
+        out: out.clone(),
+        resume: args.resume,
+        id: "l0".into(),
+    };
+    let stop = AtomicBool::new(false);
+    let counters =
+        armprior_learner::role::run(&session, &keys, &config, &options, &stop, |m, eval| {
+            eprintln!(
+                "steps {} updates {} ({:.0}/s, {:.0} transitions/s) success {:.0}%{} rejected {}",
+                m.env_steps,
+                m.updates,
+                m.updates_per_second,
+                m.transitions_per_second,
+                100.0 * m.success_rate,
+                eval.map_or(String::new(), |e| format!(" eval {:.0}%", 100.0 * e)),
+                m.transitions_rejected
+            );
+        })?;
+    let _ = session.close().wait();
+    eprintln!(
+        "learner done: {} steps, {} updates in {:.0} s; wrote {}",
+        counters.env_steps,
+        counters.updates,
+        counters.seconds,
+        out.display()
+    );
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ActorArgs {
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Id on the bus [default: HOSTNAME-PID].
+    #[arg(long)]
+    pub id: Option<String>,
+    /// Seconds to wait for the learner's config.
+    #[arg(long, default_value_t = 60.0)]
+    pub wait: f64,
+}
+
+fn default_id(prefix: &str) -> String {
+    let host = std::fs::read_to_string("/etc/hostname").unwrap_or_default();
+    let host: String = host
+        .trim()
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
+        .take(32)
+        .collect();
+    let host = if host.is_empty() {
+        prefix.to_owned()
+    } else {
+        host
+    };
+    format!("{host}-{}", std::process::id())
+}
+
+pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
+    let (session, keys) = args.bus.open()?;
+    let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
+    let options = ActorOptions {
+        id: args.id.unwrap_or_else(|| default_id("actor")),
+        first_episode: 0,
+    };
+    let stop = AtomicBool::new(false);
+    let report = armprior_actor::run(&session, &keys, &config, &options, &stop)?;
+    let _ = session.close().wait();
+    eprintln!(
+        "actor {} done: {} steps, {} episodes ({} successful), policy version {}, {} weights refused",
+        options.id,
+        report.env_steps,
+        report.episodes,
+        report.successes,
+        report.policy_version,
+        report.weights_rejected
+    );
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct EvaluatorArgs {
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Where to write the scorecards [default: runs/RUN].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Id on the bus [default: HOSTNAME-PID].
+    #[arg(long)]
+    pub id: Option<String>,
+    /// Seconds to wait for the learner's config.
+    #[arg(long, default_value_t = 60.0)]
+    pub wait: f64,
+}
+
+pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
+    let (session, keys) = args.bus.open()?;
+    let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
+    let id = args.id.unwrap_or_else(|| default_id("evaluator"));
+    let stop = AtomicBool::new(false);
+    let card = armprior_evaluator::worker::run(&session, &keys, &config, Some(&out), &id, &stop)?;
+    let _ = session.close().wait();
+    if let Some(card) = card {
+        print!("{}", card.scorecard.to_markdown());
+    }
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RouterArgs {
+    /// Where to accept connections, e.g. tcp/0.0.0.0:7447.
+    #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
+    pub listen: Vec<String>,
+}
+
+pub fn router(args: RouterArgs) -> anyhow::Result<()> {
+    let session = BusOptions {
+        mode: Mode::Router,
+        listen: args.listen.clone(),
+        connect: Vec::new(),
+    }
+    .open()?;
+    eprintln!(
+        "armprior router {} listening on {}",
+        session.zid(),
+        args.listen.join(", ")
+    );
+    loop {
+        std::thread::sleep(Duration::from_secs(3600));
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct WatchArgs {
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Exit after the run's last scorecard.
+    #[arg(long)]
+    pub until_done: bool,
+}
+
+/// Prints the run's live metrics (one line each) and its scorecards (as tables).
+pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
+    let (session, keys) = args.bus.open()?;
+    let (on_sample, inbox) = bus::Inbox::bounded(1024);
+    let _metrics = session
+        .declare_subscriber(keys.all_metrics())
+        .callback(on_sample)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to metrics: {e}"))?;
+    let (on_card, cards) = bus::Inbox::bounded(64);
+    let _cards = session
+        .declare_subscriber(keys.all_scorecards())
+        .callback(on_card)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to scorecards: {e}"))?;
+    eprintln!("watching {} (Ctrl-C to stop)", keys.all());
+    loop {
+        if let Some((key, bytes)) = inbox.recv_timeout(Duration::from_millis(50)) {
+            match serde_json::from_slice::<serde_json::Value>(&bytes) {
+                Ok(v) => println!("{key} {}", summarise(&v)),
+                Err(_) => println!("{key} (not JSON, {} bytes)", bytes.len()),
+            }
+        }
+        while let Some((key, bytes)) = cards.try_recv() {
+            let Ok(card) = serde_json::from_slice::<armprior_evaluator::ScorecardMessage>(&bytes)
+            else {
+                println!("{key} (not a scorecard)");
+                continue;
+            };
+            println!(
+                "{key}: policy {} after {} steps, success {:.0}%{}",
+                card.policy_version,
+                card.env_steps,
+                100.0 * card.success_rate,
+                if card.last { " (final)" } else { "" }
+            );
+            print!("{}", card.scorecard.to_markdown());
+            if card.last && args.until_done {
+                return Ok(());
+            }
+        }
+    }
+}
+
+/// `name=value` pairs of a metrics message's numbers, by name.
+fn summarise(v: &serde_json::Value) -> String {
+    let Some(map) = v.as_object() else {
+        return v.to_string();
+    };
+    map.iter()
+        .filter(|(k, _)| !matches!(k.as_str(), "schema" | "run" | "role" | "id"))
+        .filter_map(|(k, v)| {
+            let n = v.as_f64()?;
+            Some(if n.fract() == 0.0 && n.abs() < 1e15 {
+                format!("{k}={n:.0}")
+            } else {
+                format!("{k}={n:.4}")
+            })
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}

@@ -1,0 +1,130 @@
+//! Helpers the process-level tests share: free ports, child processes that die with the
+//! test, and a tiny training config.
+
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A training config small enough for a test: 32-unit networks, learning after 400 steps,
+/// a 2x4 grid, frequent logs, evaluations and checkpoints.
+pub const TINY: &str = "\
+[sac]
+hidden = 32
+batch_size = 64
+learning_starts = 400
+weight_publish_period = 10
+
+[train]
+actors = 2
+eval_period = 600
+log_period = 200
+checkpoint_period = 400
+
+[eval]
+rings = 2
+sectors = 4
+
+[bus]
+metrics_period = 0.2
+";
+
+pub fn write_tiny(dir: &Path) -> String {
+    let path = dir.join("tiny.toml");
+    std::fs::write(&path, TINY).unwrap();
+    path.to_str().unwrap().to_owned()
+}
+
+/// A loopback port nothing listens on right now.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A child process killed when dropped, its stderr kept in a file for failure messages.
+pub struct Proc {
+    pub name: String,
+    pub child: Child,
+    log: std::path::PathBuf,
+}
+
+impl Proc {
+    pub fn spawn(name: &str, dir: &Path, args: &[&str]) -> Self {
+        let log = dir.join(format!("{name}.log"));
+        let child = Command::new(env!("CARGO_BIN_EXE_armprior"))
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .expect("the armprior binary starts");
+        Self {
+            name: name.to_owned(),
+            child,
+            log,
+        }
+    }
+
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Waits for the process to exit on its own and asserts it succeeded.
+    pub fn wait_success(&mut self, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                assert!(
+                    status.success(),
+                    "{} failed ({status}):\n{}",
+                    self.name,
+                    self.log()
+                );
+                return;
+            }
+            if Instant::now() > deadline {
+                panic!(
+                    "{} still running after {timeout:?}:\n{}",
+                    self.name,
+                    self.log()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Polls `f` until it returns `Some`, failing with `what` after `timeout`.
+pub fn eventually<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        if Instant::now() > deadline {
+            panic!("timed out waiting for {what}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Waits until something accepts TCP connections on `127.0.0.1:port`.
+pub fn wait_for_port(port: u16, timeout: Duration) {
+    eventually(timeout, &format!("a listener on port {port}"), || {
+        std::net::TcpStream::connect(("127.0.0.1", port)).ok()
+    });
+}
