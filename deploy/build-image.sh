@@ -24,8 +24,9 @@ stage=target/image-rootfs
 rm -rf "$stage"
 mkdir -p "$stage/tmp" "$stage/runs" "$stage/etc"
 cp "$binary" "$stage/armprior"
+strip --strip-debug "$stage/armprior"
 # Every library the binary loads, at the path the loader will look for it.
-ldd "$binary" | awk '/=> \// { print $3 } /^\s*\/lib/ { print $1 }' | sort -u | while read -r lib; do
+ldd "$binary" | awk '$2 == "=>" && $3 ~ /^\// { print $3 } $1 ~ /^\// { print $1 }' | sort -u | while read -r lib; do
     mkdir -p "$stage$(dirname "$lib")"
     cp -L "$lib" "$stage$lib"
 done

@@ -41,6 +41,8 @@ enum Command {
     Simbench(cli::simbench::SimbenchArgs),
     /// Measure SAC gradient updates per second.
     Sacbench(cli::sacbench::SacbenchArgs),
+    /// Measure the learner's intake of transitions over Zenoh against in-process.
+    Busbench(cli::busbench::BusbenchArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -62,6 +64,7 @@ fn main() -> std::process::ExitCode {
         Command::Metrics(args) => cli::metrics::run(args),
         Command::Simbench(args) => cli::simbench::run(args),
         Command::Sacbench(args) => cli::sacbench::run(args),
+        Command::Busbench(args) => cli::busbench::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

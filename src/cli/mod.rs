@@ -1,5 +1,6 @@
 //! The subcommands, one module each, and the config arguments they share.
 
+pub mod busbench;
 pub mod curve;
 pub mod eval;
 pub mod metrics;

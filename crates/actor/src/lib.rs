@@ -214,7 +214,20 @@ pub fn run(
             }
         }
         let blocked = flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight;
-        while let Some((_, bytes)) = progress_inbox.try_recv() {
+        // Blocked: sleep until the learner's next acknowledgement (it publishes one every
+        // bus.progress_period), rather than poll.
+        let first = if blocked {
+            let t = Instant::now();
+            let message = progress_inbox.recv_timeout(Duration::from_millis(50));
+            waiting += t.elapsed();
+            message
+        } else {
+            None
+        };
+        for (_, bytes) in first
+            .into_iter()
+            .chain(std::iter::from_fn(|| progress_inbox.try_recv()))
+        {
             if let Ok(progress) = bus::decode::<Progress>(&bytes) {
                 done |= progress.done;
                 let mine = progress
@@ -247,9 +260,6 @@ pub fn run(
             break;
         }
         if flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight {
-            let t = Instant::now();
-            std::thread::sleep(Duration::from_micros(500));
-            waiting += t.elapsed();
             continue;
         }
 
@@ -268,7 +278,8 @@ pub fn run(
                 action: action.map(|a| a as f32),
                 reward: step.reward as f32,
                 next_obs: step.obs.to_array(),
-                terminated: step.terminated,
+                // The replay's flag means "do not bootstrap from next_obs".
+                terminated: step.terminated || (step.truncated && !config.sac.bootstrap_truncated),
             });
             report.env_steps += 1;
             arm.steps += 1;

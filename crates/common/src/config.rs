@@ -305,6 +305,11 @@ pub struct SacConfig {
     pub weight_publish_period: u64,
     /// Bounds of the policy's log standard deviation. Default `[-5, 2]`.
     pub log_std_bounds: [f64; 2],
+    /// Bootstrap from the last state of an episode cut at T steps (SPEC.md: only success
+    /// stops bootstrapping). `false` treats the time limit as the end, which is what the
+    /// time-aware observation (t/T is in it) makes exact: no state at t/T = 1 is ever trained
+    /// on, so its value is the critic's extrapolation (Pardo et al., 2018). Default `true`.
+    pub bootstrap_truncated: bool,
 }
 
 impl Default for SacConfig {
@@ -325,6 +330,7 @@ impl Default for SacConfig {
             update_to_data_ratio: 1.0,
             weight_publish_period: 50,
             log_std_bounds: [-5.0, 2.0],
+            bootstrap_truncated: true,
         }
     }
 }

@@ -260,14 +260,21 @@ pub fn run(
             }
         } else if let Some((key, bytes)) = inbox.recv_timeout(progress_period) {
             let before = state.counters.env_steps;
-            match ingest(&bytes, &mut state, &mut acked, t.steps) {
-                Ok((taken, summary)) => {
-                    window.episodes += summary.0;
-                    window.successes += summary.1;
-                    window.returns += summary.2;
+            let intake = ingest(
+                &bytes,
+                &mut state.replay,
+                &mut state.counters,
+                &mut acked,
+                t.steps,
+            );
+            match intake {
+                Ok(batch) => {
+                    window.episodes += batch.episodes;
+                    window.successes += batch.successes;
+                    window.returns += batch.returns;
                     let learning_from = before.max(sac_cfg.learning_starts);
                     let counted = state.counters.env_steps.saturating_sub(learning_from);
-                    updates_due += sac_cfg.update_to_data_ratio * counted.min(taken) as f64;
+                    updates_due += sac_cfg.update_to_data_ratio * counted.min(batch.taken) as f64;
                 }
                 Err(reject) => {
                     rejected.count(&reject);
@@ -366,32 +373,47 @@ pub fn run(
     Ok(counters)
 }
 
-/// Decodes, validates and stores one batch; returns the transitions taken in and the batch's
-/// (episodes, successes, sum of returns).
-fn ingest(
+/// What one batch brought in.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Ingested {
+    /// Transitions stored (a batch past the step budget is cut).
+    pub taken: u64,
+    pub episodes: u64,
+    pub successes: u64,
+    pub returns: f64,
+}
+
+/// Decodes, validates and stores one transitions message: the learner's whole intake path,
+/// public so the bus benchmark times exactly it. `acked` maps each actor to one past its last
+/// sequence number; gaps count as lost batches.
+pub fn ingest(
     bytes: &[u8],
-    state: &mut State,
+    replay: &mut ReplayBuffer,
+    counters: &mut Counters,
     acked: &mut BTreeMap<String, u64>,
     budget: u64,
-) -> std::result::Result<(u64, (u64, u64, f64)), bus::Reject> {
+) -> std::result::Result<Ingested, bus::Reject> {
     let batch: TransitionBatch = bus::decode(bytes)?;
     batch.validate()?;
     if let Some(&next) = acked.get(&batch.actor) {
-        state.counters.batches_lost += batch.seq.saturating_sub(next);
+        counters.batches_lost += batch.seq.saturating_sub(next);
     }
     acked.insert(batch.actor.clone(), batch.seq + 1);
-    let room = budget.saturating_sub(state.counters.env_steps) as usize;
+    let room = budget.saturating_sub(counters.env_steps) as usize;
     let taken = batch.len().min(room);
     for i in 0..taken {
-        state.replay.push(&batch.get(i));
+        replay.push(&batch.get(i));
     }
-    state.counters.env_steps += taken as u64;
-    let episodes = batch.episodes.len() as u64;
-    let successes = batch.episodes.iter().filter(|e| e.success).count() as u64;
-    let returns: f64 = batch.episodes.iter().map(|e| e.episode_return).sum();
-    state.counters.episodes += episodes;
-    state.counters.successes += successes;
-    Ok((taken as u64, (episodes, successes, returns)))
+    counters.env_steps += taken as u64;
+    let ingested = Ingested {
+        taken: taken as u64,
+        episodes: batch.episodes.len() as u64,
+        successes: batch.episodes.iter().filter(|e| e.success).count() as u64,
+        returns: batch.episodes.iter().map(|e| e.episode_return).sum(),
+    };
+    counters.episodes += ingested.episodes;
+    counters.successes += ingested.successes;
+    Ok(ingested)
 }
 
 /// The grid success rate of a scorecard message (JSON with a `success_rate` field).
