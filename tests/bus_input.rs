@@ -98,7 +98,7 @@ fn learner_rejects_and_counts_bad_transitions_and_stays_finite() {
     assert_eq!(seen.rejected.unknown_version, 1, "{seen:?}");
     assert_eq!(seen.rejected.wrong_dimensions, 1, "{seen:?}");
     assert_eq!(seen.rejected.bad_value, 1, "{seen:?}");
-    assert_eq!(seen.transitions_rejected, 4);
+    assert_eq!(seen.batches_rejected, 4);
     train.wait_success(Duration::from_secs(240));
 
     // Weights and every stored transition are finite.

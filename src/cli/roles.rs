@@ -95,7 +95,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
                 m.transitions_per_second,
                 100.0 * m.success_rate,
                 eval.map_or(String::new(), |e| format!(" eval {:.0}%", 100.0 * e)),
-                m.transitions_rejected
+                m.batches_rejected
             );
         })?;
     let _ = session.close().wait();

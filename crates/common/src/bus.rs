@@ -346,10 +346,13 @@ pub struct LearnerMetrics {
     pub env_steps: u64,
     pub updates: u64,
     pub updates_per_second: f64,
+    /// Transitions taken in per second over the last curve row.
     pub transitions_per_second: f64,
-    pub transitions_rejected: u64,
+    /// Transition messages refused, in all.
+    pub batches_rejected: u64,
+    /// The same, by kind.
     pub rejected: RejectCounts,
-    /// Transitions lost in transit, from gaps in the actors' sequence numbers.
+    /// Batches lost in transit, from gaps in the actors' sequence numbers.
     pub batches_lost: u64,
     /// Samples that found the inbox full.
     pub inbox_dropped: u64,

@@ -4,8 +4,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{ACTION_DIM, OBS_DIM};
 
-/// (s, a, r, s', terminated). Only `terminated` (success) stops bootstrapping; a truncated
-/// episode's last transition bootstraps from s' like any other.
+/// (s, a, r, s', terminated). `terminated` means "do not bootstrap from s'": set on success,
+/// and at the time limit unless `sac.bootstrap_truncated` is on.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Transition {
     pub obs: [f32; OBS_DIM],

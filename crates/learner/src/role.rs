@@ -31,7 +31,7 @@ use crate::{Batch, Error, ReplayBuffer, Result, Sac, UpdateStats};
 /// The columns of `metrics.csv`, one row per `train.log_period` steps.
 pub const CURVE_HEADER: &str = "env_steps,updates,seconds,episodes,train/episode_return,\
 train/success_rate,losses/critic,losses/actor,losses/alpha,alpha,entropy,buffer_size,\
-updates_per_second,transitions_per_second,transitions_rejected,eval/success_rate";
+updates_per_second,transitions_per_second,batches_rejected,eval/success_rate";
 
 #[derive(Debug, Clone)]
 pub struct LearnerOptions {
@@ -51,7 +51,7 @@ pub struct Counters {
     pub seconds: f64,
     pub episodes: u64,
     pub successes: u64,
-    pub transitions_rejected: u64,
+    pub batches_rejected: u64,
     pub batches_lost: u64,
 }
 
@@ -278,7 +278,7 @@ pub fn run(
                 }
                 Err(reject) => {
                     rejected.count(&reject);
-                    state.counters.transitions_rejected += 1;
+                    state.counters.batches_rejected += 1;
                     tracing::warn!(%key, "refused a transitions message: {reject}");
                 }
             }
@@ -340,7 +340,7 @@ pub fn run(
         }
         if latest.seconds + b.metrics_period <= seconds_before + started.elapsed().as_secs_f64() {
             latest.seconds = seconds_before + started.elapsed().as_secs_f64();
-            latest.transitions_rejected = state.counters.transitions_rejected;
+            latest.batches_rejected = state.counters.batches_rejected;
             latest.rejected = rejected;
             latest.updates = state.sac.updates();
             latest.env_steps = state.counters.env_steps;
@@ -365,7 +365,7 @@ pub fn run(
     }
     latest.seconds = seconds_before + started.elapsed().as_secs_f64();
     latest.rejected = rejected;
-    latest.transitions_rejected = state.counters.transitions_rejected;
+    latest.batches_rejected = state.counters.batches_rejected;
     let _ = session.put(&metrics_key, bus::to_json(&latest)).wait();
     let mut counters = state.counters;
     counters.updates = state.sac.updates();
@@ -449,7 +449,7 @@ fn metrics_row(
         updates: state.sac.updates(),
         updates_per_second: (state.sac.updates() - window.start_updates) as f64 / dt,
         transitions_per_second: (state.counters.env_steps - window.start_steps) as f64 / dt,
-        transitions_rejected: state.counters.transitions_rejected,
+        batches_rejected: state.counters.batches_rejected,
         rejected,
         batches_lost: state.counters.batches_lost,
         inbox_dropped,
@@ -483,7 +483,7 @@ fn csv_row(m: &LearnerMetrics, eval: Option<f64>) -> String {
         m.buffer_size,
         m.updates_per_second,
         m.transitions_per_second,
-        m.transitions_rejected,
+        m.batches_rejected,
         eval.map_or(String::new(), |e| format!("{e:.4}")),
     )
 }

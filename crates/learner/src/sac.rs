@@ -178,8 +178,8 @@ impl Sac {
         let terminated = Tensor::from_slice(&batch.terminated).view([n, 1]);
         let alpha = self.log_alpha.exp().detach();
 
-        // Critics: soft Bellman target from the target critics. Only termination (success)
-        // masks the bootstrap; a truncated episode's last step still bootstraps.
+        // Critics: soft Bellman target from the target critics. The actor's `terminated` flag
+        // masks the bootstrap (success, and the time limit unless sac.bootstrap_truncated).
         let target = tch::no_grad(|| {
             let (next_action, next_log_prob) = self.actor.sample(&next_obs);
             let next_input = Tensor::cat(&[&next_obs, &next_action], 1);
