@@ -8,19 +8,6 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-const TINY: &str = "\
-[sac]
-hidden = 32
-batch_size = 64
-learning_starts = 400
-weight_publish_period = 10
-
-[train]
-actors = 2
-eval_period = 600
-log_period = 200
-";
-
 fn armprior(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_armprior"))
         .args(args)
@@ -31,13 +18,12 @@ fn armprior(args: &[&str]) -> std::process::Output {
 #[test]
 fn tiny_training_run_writes_its_folder_and_evaluates_from_it() {
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("tiny.toml");
-    std::fs::write(&config, TINY).unwrap();
+    let config = support::write_tiny(dir.path());
     let run = dir.path().join("run");
     let out = armprior(&[
         "train",
         "--config",
-        config.to_str().unwrap(),
+        &config,
         "--steps",
         "1000",
         "--costs",

@@ -227,18 +227,8 @@ pub struct WatchArgs {
 /// Prints the run's live metrics (one line each) and its scorecards (as tables).
 pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
     let (session, keys) = args.bus.open()?;
-    let (on_sample, inbox) = bus::Inbox::bounded(1024);
-    let _metrics = session
-        .declare_subscriber(keys.all_metrics())
-        .callback(on_sample)
-        .wait()
-        .map_err(|e| anyhow::anyhow!("subscribing to metrics: {e}"))?;
-    let (on_card, cards) = bus::Inbox::bounded(64);
-    let _cards = session
-        .declare_subscriber(keys.all_scorecards())
-        .callback(on_card)
-        .wait()
-        .map_err(|e| anyhow::anyhow!("subscribing to scorecards: {e}"))?;
+    let (_metrics, inbox) = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
+    let (_cards, cards) = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
     eprintln!("watching {} (Ctrl-C to stop)", keys.all());
     loop {
         if let Some((key, bytes)) = inbox.recv_timeout(Duration::from_millis(50)) {

@@ -14,15 +14,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use armprior_common::bus::{
-    self, ActorMetrics, BusOptions, EpisodeSummary, Inbox, Keys, Progress, RejectCounts,
-    TransitionBatch, WeightsMessage, JSON_SCHEMA,
+    self, ActorMetrics, BusOptions, EpisodeSummary, Keys, Progress, RejectCounts, TransitionBatch,
+    WeightsMessage, JSON_SCHEMA,
 };
 use armprior_common::policy_net::MlpPolicy;
 use armprior_common::transition::Transition;
 use armprior_common::{Config, Error, Observation, Policy, RandomPolicy, ReachEnv, Result};
 use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Wait as _;
-use zenoh_ext::{AdvancedSubscriberBuilderExt as _, HistoryConfig};
 
 /// Who this actor is and which episodes it runs.
 #[derive(Debug, Clone)]
@@ -128,23 +127,8 @@ pub fn run(
         move |e: zenoh::Error| Error::Bus(format!("{what}: {e}"))
     };
     let b = &config.bus;
-    let (on_weights, weights_inbox) = Inbox::bounded(16);
-    let _weights_sub = session
-        .declare_subscriber(keys.weights())
-        .history(
-            HistoryConfig::default()
-                .detect_late_publishers()
-                .max_samples(1),
-        )
-        .callback(on_weights)
-        .wait()
-        .map_err(zerr("subscribing to weights"))?;
-    let (on_progress, progress_inbox) = Inbox::bounded(64);
-    let _progress_sub = session
-        .declare_subscriber(keys.progress())
-        .callback(on_progress)
-        .wait()
-        .map_err(zerr("subscribing to progress"))?;
+    let (_weights_sub, weights_inbox) = bus::subscribe_weights(session, keys, 16)?;
+    let (_progress_sub, progress_inbox) = bus::subscribe(session, &keys.progress(), 64)?;
     let transitions = session
         .declare_publisher(keys.transitions(&options.id))
         .congestion_control(CongestionControl::Block)

@@ -561,6 +561,61 @@ pub fn fetch_config(
     }
 }
 
+/// Subscribes to `key` (any key expression); samples land in a bounded [`Inbox`]. Dropping
+/// the returned subscriber unsubscribes.
+pub fn subscribe(
+    session: &zenoh::Session,
+    key: &str,
+    capacity: usize,
+) -> Result<(zenoh::pubsub::Subscriber<()>, Inbox)> {
+    let (callback, inbox) = Inbox::bounded(capacity);
+    let subscriber = session
+        .declare_subscriber(key.to_owned())
+        .callback(callback)
+        .wait()
+        .map_err(|e| Error::Bus(format!("subscribing to {key}: {e}")))?;
+    Ok((subscriber, inbox))
+}
+
+/// Subscribes to the run's weights with history: a subscriber that joins late gets the
+/// learner's cached last weights at once.
+pub fn subscribe_weights(
+    session: &zenoh::Session,
+    keys: &Keys,
+    capacity: usize,
+) -> Result<(zenoh_ext::AdvancedSubscriber<()>, Inbox)> {
+    use zenoh_ext::AdvancedSubscriberBuilderExt as _;
+    let (callback, inbox) = Inbox::bounded(capacity);
+    let subscriber = session
+        .declare_subscriber(keys.weights())
+        .history(
+            zenoh_ext::HistoryConfig::default()
+                .detect_late_publishers()
+                .max_samples(1),
+        )
+        .callback(callback)
+        .wait()
+        .map_err(|e| Error::Bus(format!("subscribing to {}: {e}", keys.weights())))?;
+    Ok((subscriber, inbox))
+}
+
+/// The learner's weights publisher: reliable, congestion control Block, with a one-sample
+/// cache and publisher detection for late joiners.
+pub fn weights_publisher(
+    session: &zenoh::Session,
+    keys: &Keys,
+) -> Result<zenoh_ext::AdvancedPublisher<'static>> {
+    use zenoh_ext::AdvancedPublisherBuilderExt as _;
+    session
+        .declare_publisher(keys.weights())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .reliability(zenoh::qos::Reliability::Reliable)
+        .cache(zenoh_ext::CacheConfig::default().max_samples(1))
+        .publisher_detection()
+        .wait()
+        .map_err(|e| Error::Bus(format!("declaring the weights publisher: {e}")))
+}
+
 /// Serialises `value` as JSON for the metrics and scorecard keys.
 pub fn to_json<T: Serialize>(value: &T) -> Vec<u8> {
     serde_json::to_vec(value).expect("metrics serialise")

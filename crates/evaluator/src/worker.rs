@@ -12,12 +12,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use armprior_common::bus::{self, Inbox, Keys, RejectCounts, WeightsMessage, JSON_SCHEMA};
+use armprior_common::bus::{self, Keys, RejectCounts, WeightsMessage, JSON_SCHEMA};
 use armprior_common::policy_net::MlpPolicy;
 use armprior_common::{Config, RandomPolicy};
 use serde::{Deserialize, Serialize};
 use zenoh::Wait as _;
-use zenoh_ext::{AdvancedSubscriberBuilderExt as _, HistoryConfig};
 
 use crate::error::io_error;
 use crate::{evaluate, grid_targets, Error, Result, Scorecard};
@@ -79,17 +78,7 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<Option<ScorecardMessage>> {
     let zerr = |what: &'static str| move |e: zenoh::Error| Error::Bus(format!("{what}: {e}"));
-    let (on_weights, inbox) = Inbox::bounded(64);
-    let _sub = session
-        .declare_subscriber(keys.weights())
-        .history(
-            HistoryConfig::default()
-                .detect_late_publishers()
-                .max_samples(1),
-        )
-        .callback(on_weights)
-        .wait()
-        .map_err(zerr("subscribing to weights"))?;
+    let (_sub, inbox) = bus::subscribe_weights(session, keys, 64)?;
     let _alive = session
         .liveliness()
         .declare_token(keys.alive("evaluator", id))

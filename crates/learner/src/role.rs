@@ -15,16 +15,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use armprior_common::bus::{
-    self, Inbox, Keys, LearnerMetrics, Progress, RejectCounts, TransitionBatch, WeightsMessage,
+    self, Keys, LearnerMetrics, Progress, RejectCounts, TransitionBatch, WeightsMessage,
     JSON_SCHEMA,
 };
 use armprior_common::Config;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Wait as _;
-use zenoh_ext::{AdvancedPublisherBuilderExt as _, CacheConfig};
 
 use crate::{Batch, Error, ReplayBuffer, Result, Sac, UpdateStats};
 
@@ -180,26 +178,10 @@ pub fn run(
     let mut rng =
         ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ state.counters.env_steps.rotate_left(17));
 
-    let (on_batch, inbox) = Inbox::bounded(b.inbox_capacity);
-    let _transitions_sub = session
-        .declare_subscriber(keys.all_transitions())
-        .callback(on_batch)
-        .wait()
-        .map_err(zerr("subscribing to transitions"))?;
-    let (on_card, cards) = Inbox::bounded(64);
-    let _cards_sub = session
-        .declare_subscriber(keys.all_scorecards())
-        .callback(on_card)
-        .wait()
-        .map_err(zerr("subscribing to scorecards"))?;
-    let weights_pub = session
-        .declare_publisher(keys.weights())
-        .congestion_control(CongestionControl::Block)
-        .reliability(Reliability::Reliable)
-        .cache(CacheConfig::default().max_samples(1))
-        .publisher_detection()
-        .wait()
-        .map_err(zerr("declaring the weights publisher"))?;
+    let (_transitions_sub, inbox) =
+        bus::subscribe(session, &keys.all_transitions(), b.inbox_capacity)?;
+    let (_cards_sub, cards) = bus::subscribe(session, &keys.all_scorecards(), 64)?;
+    let weights_pub = bus::weights_publisher(session, keys)?;
     let progress_pub = session
         .declare_publisher(keys.progress())
         .wait()
