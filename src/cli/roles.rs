@@ -224,11 +224,26 @@ pub struct WatchArgs {
     pub until_done: bool,
 }
 
-/// Prints the run's live metrics (one line each) and its scorecards (as tables).
+/// Prints the run's live metrics (one line each), its scorecards (as tables), and roles as
+/// they join and leave.
 pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
     let (session, keys) = args.bus.open()?;
     let (_metrics, inbox) = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
     let (_cards, cards) = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
+    // Roles joining (liveliness token declared; history: those already up) and leaving.
+    let _alive = session
+        .liveliness()
+        .declare_subscriber(keys.all_alive())
+        .history(true)
+        .callback(|sample| {
+            let sign = match sample.kind() {
+                zenoh::sample::SampleKind::Put => "joined",
+                zenoh::sample::SampleKind::Delete => "left",
+            };
+            println!("{} {sign}", sample.key_expr());
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to liveliness: {e}"))?;
     eprintln!("watching {} (Ctrl-C to stop)", keys.all());
     loop {
         if let Some((key, bytes)) = inbox.recv_timeout(Duration::from_millis(50)) {
