@@ -49,7 +49,10 @@ pub struct Counters {
     pub seconds: f64,
     pub episodes: u64,
     pub successes: u64,
-    pub batches_rejected: u64,
+    /// Transition messages refused, by kind (their total is `batches_rejected` in the
+    /// metrics); kept with the checkpoint so a resumed run's counts continue.
+    #[serde(default)]
+    pub rejected: RejectCounts,
     pub batches_lost: u64,
 }
 
@@ -207,7 +210,6 @@ pub fn run(
 
     let started = Instant::now();
     let mut acked: BTreeMap<String, u64> = BTreeMap::new();
-    let mut rejected = RejectCounts::default();
     let mut batch = Batch::default();
     let mut updates_due = 0.0f64;
     let mut window = Window {
@@ -259,8 +261,7 @@ pub fn run(
                     updates_due += sac_cfg.update_to_data_ratio * counted.min(batch.taken) as f64;
                 }
                 Err(reject) => {
-                    rejected.count(&reject);
-                    state.counters.batches_rejected += 1;
+                    state.counters.rejected.count(&reject);
                     tracing::warn!(%key, "refused a transitions message: {reject}");
                 }
             }
@@ -289,7 +290,6 @@ pub fn run(
                     &window,
                     window_time.elapsed(),
                     seconds_before + started.elapsed().as_secs_f64(),
-                    rejected,
                     inbox.dropped(),
                     acked.len(),
                 );
@@ -322,8 +322,8 @@ pub fn run(
         }
         if latest.seconds + b.metrics_period <= seconds_before + started.elapsed().as_secs_f64() {
             latest.seconds = seconds_before + started.elapsed().as_secs_f64();
-            latest.batches_rejected = state.counters.batches_rejected;
-            latest.rejected = rejected;
+            latest.batches_rejected = state.counters.rejected.total();
+            latest.rejected = state.counters.rejected;
             latest.updates = state.sac.updates();
             latest.env_steps = state.counters.env_steps;
             let _ = session.put(&metrics_key, bus::to_json(&latest)).wait();
@@ -346,8 +346,8 @@ pub fn run(
             .map_err(zerr("publishing progress"))?;
     }
     latest.seconds = seconds_before + started.elapsed().as_secs_f64();
-    latest.rejected = rejected;
-    latest.batches_rejected = state.counters.batches_rejected;
+    latest.rejected = state.counters.rejected;
+    latest.batches_rejected = state.counters.rejected.total();
     let _ = session.put(&metrics_key, bus::to_json(&latest)).wait();
     let mut counters = state.counters;
     counters.updates = state.sac.updates();
@@ -415,7 +415,6 @@ fn metrics_row(
     window: &Window,
     window_time: Duration,
     seconds: f64,
-    rejected: RejectCounts,
     inbox_dropped: u64,
     actors: usize,
 ) -> LearnerMetrics {
@@ -431,8 +430,8 @@ fn metrics_row(
         updates: state.sac.updates(),
         updates_per_second: (state.sac.updates() - window.start_updates) as f64 / dt,
         transitions_per_second: (state.counters.env_steps - window.start_steps) as f64 / dt,
-        batches_rejected: state.counters.batches_rejected,
-        rejected,
+        batches_rejected: state.counters.rejected.total(),
+        rejected: state.counters.rejected,
         batches_lost: state.counters.batches_lost,
         inbox_dropped,
         buffer_size: state.replay.len() as u64,
