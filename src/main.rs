@@ -21,10 +21,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train a SAC policy with any cost mix (learner, actors and evaluator in one process).
+    /// Train SAC (costs in the reward) or PlaNet (costs at decision time) in one process.
     Train(cli::train::TrainArgs),
-    /// The SAC learner role: trains on the transitions actors stream over the bus.
+    /// The learner role: trains on the transitions actors stream over the bus.
     Learner(cli::roles::LearnerArgs),
+    /// The PlaNet model-trainer role (the learner role of an `--algo planet` run).
+    Planner(cli::roles::LearnerArgs),
     /// The actor role: simulates arms with the published policy and streams transitions.
     Actor(cli::roles::ActorArgs),
     /// The evaluator role: scores each policy version and publishes its scorecard.
@@ -56,6 +58,7 @@ fn main() -> std::process::ExitCode {
     let result = match Cli::parse().command {
         Command::Train(args) => cli::train::run(args),
         Command::Learner(args) => cli::roles::learner(args),
+        Command::Planner(args) => cli::roles::planner(args),
         Command::Actor(args) => cli::roles::actor(args),
         Command::Evaluator(args) => cli::roles::evaluator(args),
         Command::Router(args) => cli::roles::router(args),

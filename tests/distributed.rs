@@ -73,7 +73,7 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
             batch.validate().unwrap();
             senders.insert(batch.actor.clone());
             acted_with.insert(batch.policy_version);
-        } else if key == keys.weights() {
+        } else if key == keys.weights(armprior_common::Algo::Sac) {
             let message: WeightsMessage = bus::decode(&bytes).unwrap();
             message.policy.validate().unwrap();
             weight_versions.insert(message.policy.version);

@@ -129,7 +129,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
         let start = Instant::now();
         for (_, stream) in &streams {
             for m in stream {
-                ingest(m, &mut replay, &mut counters, &mut acked, u64::MAX)
+                ingest(m, &mut |t| replay.push(t), &mut counters, &mut acked, u64::MAX)
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
             }
         }
@@ -156,7 +156,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
                         counters.env_steps
                     );
                 };
-                ingest(&bytes, &mut replay, &mut counters, &mut acked, u64::MAX)
+                ingest(&bytes, &mut |t| replay.push(t), &mut counters, &mut acked, u64::MAX)
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
             }
             Ok(())

@@ -1,11 +1,14 @@
-//! `armprior eval --policy random|scripted`: score a policy on the grid of test targets, print
-//! the scorecard and write it, the trajectories and a plot of the paths into the run folder.
+//! `armprior eval --policy random|scripted|RUN_DIR`: score a policy on the grid of test
+//! targets, print the scorecard and write it, the trajectories and a plot of the paths into
+//! the output folder. A PlaNet run folder is scored by planning over its trained model with
+//! the decision-time costs of `--costs` (none by default), so one model serves every mix.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
-use armprior_common::{Config, Policy, RandomPolicy, ScriptedPolicy};
+use armprior_common::{Agent, Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
+use armprior_planner::PlanningAgent;
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -30,6 +33,35 @@ pub struct EvalArgs {
     /// Output folder [default: runs/eval-POLICY-CONTROL].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// PlaNet: imagined steps per candidate [config: planet.horizon, default 12].
+    #[arg(long)]
+    pub horizon: Option<usize>,
+    /// PlaNet: CEM iterations per action [config: planet.iterations, default 10].
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// PlaNet: CEM candidates per iteration [config: planet.candidates, default 1000].
+    #[arg(long)]
+    pub candidates: Option<usize>,
+    /// PlaNet: CEM elite size [config: planet.top_k, default 100].
+    #[arg(long)]
+    pub top_k: Option<usize>,
+}
+
+/// The trained PlaNet model of run folder `run`, planning without exploration noise with the
+/// config's cost weights as decision-time costs.
+pub fn planet_agent(run: &Path, config: &Config) -> anyhow::Result<PlanningAgent> {
+    let path = run.join(armprior_planner::algorithm::MODEL_FILE);
+    if !path.is_file() {
+        bail!(
+            "{} has no {} (was it trained with --algo planet, and has it checkpointed?)",
+            run.display(),
+            armprior_planner::algorithm::MODEL_FILE
+        );
+    }
+    let version = armprior_learner::role::read_counters(run).map_or(0, |c| c.updates);
+    let mut agent = PlanningAgent::new(&config.planet, &config.env, config.costs, false);
+    agent.load_file(&path, version)?;
+    Ok(agent)
 }
 
 fn is_reference(name: &str) -> bool {
@@ -43,6 +75,10 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
             config.env.clone(),
             config.scripted.clone(),
         )),
+        run if Path::new(run).is_dir() && config.train.algo == Algo::Planet => {
+            let agent = planet_agent(Path::new(run), config)?;
+            Box::new(PlannerPolicy(agent))
+        }
         run if Path::new(run).is_dir() => {
             let path = Path::new(run).join("policy.json");
             let text = std::fs::read_to_string(&path).with_context(|| {
@@ -62,6 +98,21 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
     })
 }
 
+/// A PlaNet agent as a single-arm policy that owns it.
+struct PlannerPolicy(PlanningAgent);
+
+impl Policy for PlannerPolicy {
+    fn name(&self) -> String {
+        Agent::name(&self.0)
+    }
+    fn reset(&mut self, seed: u64) {
+        Agent::reset(&mut self.0, 0, seed);
+    }
+    fn act(&mut self, obs: &armprior_common::Observation) -> armprior_common::kinematics::Joints {
+        Agent::act(&mut self.0, 0, obs)
+    }
+}
+
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     // A training run's folder brings its own config, so the policy meets the arm it learned on.
     let run_config = Path::new(&args.policy).join("config.toml");
@@ -72,8 +123,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut config = config_args.resolve()?;
     if let Some(spec) = &args.grid {
         GridSpec::parse(spec)?.apply(&mut config.eval);
-        config.validate()?;
     }
+    let p = &mut config.planet;
+    p.horizon = args.horizon.unwrap_or(p.horizon);
+    p.iterations = args.iterations.unwrap_or(p.iterations);
+    p.candidates = args.candidates.unwrap_or(p.candidates);
+    p.top_k = args.top_k.unwrap_or(p.top_k);
+    config.validate()?;
     let mut policy = make_policy(&args.policy, &config, args.seed)?;
     let (targets, skipped) = grid_targets(&config.env, &config.eval);
     if skipped > 0 {

@@ -1,5 +1,6 @@
 //! The subcommands, one module each, and the config arguments they share.
 
+pub mod agents;
 pub mod busbench;
 pub mod curve;
 pub mod eval;
@@ -12,7 +13,7 @@ pub mod train;
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use armprior_common::{Config, ControlMode, CostWeights};
+use armprior_common::{Algo, Config, ControlMode, CostWeights};
 
 /// Arguments every command that builds the arm shares: a config file, then overrides.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -23,9 +24,13 @@ pub struct ConfigArgs {
     /// Control mode, overriding the config's `env.control`.
     #[arg(long, value_name = "torque|velocity")]
     pub control: Option<ControlMode>,
-    /// Cost weights, e.g. `energy=0.1,smoothness=0.5`, overriding the config's `[costs]`.
+    /// Cost weights, e.g. `energy=0.1,smoothness=0.5`, overriding the config's `[costs]`
+    /// (SAC: in the training reward; PlaNet: in the planner's objective at decision time).
     #[arg(long, value_name = "NAME=W,...")]
     pub costs: Option<String>,
+    /// Learning algorithm, overriding the config's `train.algo`.
+    #[arg(long, value_name = "sac|planet")]
+    pub algo: Option<Algo>,
 }
 
 impl ConfigArgs {
@@ -40,6 +45,9 @@ impl ConfigArgs {
         }
         if let Some(costs) = &self.costs {
             config.costs = CostWeights::parse(costs)?;
+        }
+        if let Some(algo) = self.algo {
+            config.train.algo = algo;
         }
         config.validate().context("after command-line overrides")?;
         Ok(config)

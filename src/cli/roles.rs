@@ -1,5 +1,5 @@
-//! The distributed roles, one process each: `armprior learner | actor | evaluator | router |
-//! watch`. Roles are Zenoh clients of a router (`armprior router` or a real `zenohd`), so N
+//! The distributed roles, one process each: `armprior learner | planner | actor | evaluator |
+//! router | watch`. `planner` is the learner role of a PlaNet run (the model trainer). Roles are Zenoh clients of a router (`armprior router` or a real `zenohd`), so N
 //! actors do not gossip into a full mesh. The learner owns the run's config and answers for
 //! it on the bus; actors and evaluators take it from there.
 
@@ -56,6 +56,15 @@ pub struct LearnerArgs {
     pub resume: bool,
 }
 
+/// `armprior planner`: the learner role with `train.algo = planet`.
+pub fn planner(mut args: LearnerArgs) -> anyhow::Result<()> {
+    if args.resume {
+        return learner(args);
+    }
+    args.config.algo = Some(armprior_common::Algo::Planet);
+    learner(args)
+}
+
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     let out = args
         .out
@@ -86,7 +95,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     };
     let stop = AtomicBool::new(false);
     let counters =
-        armprior_learner::role::run(&session, &keys, &config, &options, &stop, |m, eval| {
+        super::agents::run_learner(&session, &keys, &config, &options, &stop, |m, eval| {
             eprintln!(
                 "steps {} updates {} ({:.0}/s, {:.0} transitions/s) success {:.0}%{} rejected {}",
                 m.env_steps,
@@ -145,7 +154,8 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
         first_episode: 0,
     };
     let stop = AtomicBool::new(false);
-    let report = armprior_actor::run(&session, &keys, &config, &options, &stop)?;
+    let mut agent = super::agents::actor_agent(&config, &options.id);
+    let report = armprior_actor::run(&session, &keys, &config, &options, agent.as_mut(), &stop)?;
     let _ = session.close().wait();
     eprintln!(
         "actor {} done: {} steps, {} episodes ({} successful), policy version {}, {} weights refused",
@@ -183,7 +193,16 @@ pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
     let id = args.id.unwrap_or_else(|| default_id("evaluator"));
     let stop = AtomicBool::new(false);
-    let card = armprior_evaluator::worker::run(&session, &keys, &config, Some(&out), &id, &stop)?;
+    let mut agent = super::agents::evaluator_agent(&config);
+    let card = armprior_evaluator::worker::run(
+        &session,
+        &keys,
+        &config,
+        agent.as_mut(),
+        Some(&out),
+        &id,
+        &stop,
+    )?;
     let _ = session.close().wait();
     if let Some(card) = card {
         print!("{}", card.scorecard.to_markdown());

@@ -1,10 +1,12 @@
-//! `armprior train`: the embedded default. The learner, N actors and an evaluator run in one
+//! `armprior train [--algo sac|planet]`: the embedded default. The learner (SAC's, or
+//! PlaNet's model trainer), N actors and an evaluator run in one
 //! process on one Zenoh peer session (multicast scouting off, no listener unless `--listen`),
 //! through exactly the code the distributed roles run, so what a newcomer trains here is what
 //! a cluster trains.
 //!
 //! Writes into the run folder: `config.toml`, `metrics.csv` (the learning curve),
-//! `learning_curve.svg`, `policy.json` (what `armprior eval --policy DIR` loads),
+//! `learning_curve.svg`, `policy.json` or `model.safetensors` (what `armprior eval --policy
+//! DIR` loads),
 //! `checkpoint/` (networks, optimisers, counters, replay), `scorecards/<version>.json` and the
 //! final `scorecard.json`/`.md`. `--resume DIR` continues the run from its checkpoint.
 
@@ -36,7 +38,7 @@ pub struct TrainArgs {
     /// Run folder [default: runs/RUN].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Run name on the bus [default: sac-CONTROL-COSTS-seedS].
+    /// Run name on the bus [default: ALGO-CONTROL-COSTS-seedS].
     #[arg(long)]
     pub run: Option<String>,
     /// Also accept Zenoh connections here (e.g. tcp/127.0.0.1:7447), so outside subscribers
@@ -44,14 +46,15 @@ pub struct TrainArgs {
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Continue the run in DIR from its checkpoint (its config.toml; --steps may extend it).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "config", "control", "costs", "seed", "actors"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "config", "control", "costs", "algo", "seed", "actors"])]
     pub resume: Option<PathBuf>,
 }
 
-/// The default run name: `sac-CONTROL-COSTS-seedS`, as one key chunk.
+/// The default run name: `ALGO-CONTROL-COSTS-seedS`, as one key chunk.
 pub fn default_run_name(config: &Config) -> String {
     format!(
-        "sac-{}-{}-seed{}",
+        "{}-{}-{}-seed{}",
+        config.train.algo,
         config.env.control,
         config.costs.label().replace(['=', ','], "_"),
         config.train.seed
@@ -140,7 +143,16 @@ fn train(
 
     let (learned, card) = std::thread::scope(|s| {
         let evaluator = s.spawn(|| {
-            armprior_evaluator::worker::run(session, keys, config, Some(out), "e0", &stop_evaluator)
+            let mut agent = super::agents::evaluator_agent(config);
+            armprior_evaluator::worker::run(
+                session,
+                keys,
+                config,
+                agent.as_mut(),
+                Some(out),
+                "e0",
+                &stop_evaluator,
+            )
         });
         let actors: Vec<_> = (0..t.actors)
             .map(|k| {
@@ -149,7 +161,10 @@ fn train(
                     first_episode,
                 };
                 let stop = &stop_actors;
-                s.spawn(move || armprior_actor::run(session, keys, config, &options, stop))
+                s.spawn(move || {
+                    let mut agent = super::agents::actor_agent(config, &options.id);
+                    armprior_actor::run(session, keys, config, &options, agent.as_mut(), stop)
+                })
             })
             .collect();
         let options = LearnerOptions {
@@ -157,7 +172,7 @@ fn train(
             resume,
             id: "l0".into(),
         };
-        let learned = armprior_learner::role::run(
+        let learned = super::agents::run_learner(
             session,
             keys,
             config,
@@ -197,7 +212,14 @@ fn train(
     let curve = std::fs::read_to_string(out.join("metrics.csv"))?;
     std::fs::write(
         out.join("learning_curve.svg"),
-        super::curve::learning_curve_svg(&curve, &format!("SAC, costs {}", config.costs.label())),
+        super::curve::learning_curve_svg(
+            &curve,
+            &format!(
+                "{}, costs {}",
+                config.train.algo.name().to_uppercase(),
+                config.costs.label()
+            ),
+        ),
     )?;
     match card {
         Some(card) => print!("{}", card.scorecard.to_markdown()),

@@ -1,5 +1,6 @@
-//! An actor: simulates one or more arms with the policy the learner publishes, in pure Rust
-//! (no libtorch), and streams the transitions to the learner over the bus.
+//! An actor: simulates one or more arms with the agent of the run (SAC's policy network in
+//! pure Rust, or PlaNet's planner) on the weights the learner publishes, and streams the
+//! transitions to the learner over the bus.
 //!
 //! Until the first weights arrive it explores with uniform random actions (the learner first
 //! publishes once learning has started). Transitions go out in batches of
@@ -7,7 +8,9 @@
 //! with the actor's next sequence number. An actor never has more than `bus.max_in_flight`
 //! transitions the learner has not acknowledged; beyond that it waits, which is what lets the
 //! learner hold its update-to-data ratio. Malformed weights are refused and counted, and the
-//! actor keeps acting with its last good policy.
+//! actor keeps acting with its last good policy. A planning agent also takes decision-time
+//! cost weights from `armprior/<run>/planner/costs` (JSON); malformed ones are refused and
+//! counted the same way.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,11 +18,13 @@ use std::time::{Duration, Instant};
 
 use armprior_common::bus::{
     self, ActorMetrics, BusOptions, EpisodeSummary, Keys, Progress, RejectCounts, TransitionBatch,
-    WeightsMessage, JSON_SCHEMA,
+    JSON_SCHEMA,
 };
-use armprior_common::policy_net::MlpPolicy;
 use armprior_common::transition::Transition;
-use armprior_common::{Config, Error, Observation, Policy, RandomPolicy, ReachEnv, Result};
+use armprior_common::{
+    Agent, Config, Error, Observation, Policy, RandomPolicy, ReachEnv, Refused,
+    Result,
+};
 use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Wait as _;
 
@@ -113,12 +118,37 @@ impl FlowControl {
     }
 }
 
-/// Runs an actor on `session` until the learner says the run is done or `stop` is set.
+/// Takes the newest valid decision-time cost weights from `inbox` into `agent`; malformed
+/// ones are refused (counted in `rejected`) and the agent keeps its weights.
+pub fn take_cost_weights(
+    inbox: &bus::Inbox,
+    agent: &mut dyn Agent,
+    rejected: &mut RejectCounts,
+    who: &str,
+) {
+    while let Some((_, bytes)) = inbox.try_recv() {
+        match bus::decode_cost_weights(&bytes) {
+            Ok(weights) => {
+                if agent.set_cost_weights(weights) {
+                    tracing::info!(%who, costs = %weights.label(), "planning with new cost weights");
+                }
+            }
+            Err(reject) => {
+                rejected.count(&reject);
+                tracing::warn!(%who, "refused cost weights: {reject}");
+            }
+        }
+    }
+}
+
+/// Runs an actor on `session` with `agent` until the learner says the run is done or `stop`
+/// is set.
 pub fn run(
     session: &zenoh::Session,
     keys: &Keys,
     config: &Config,
     options: &ActorOptions,
+    agent: &mut dyn Agent,
     stop: &AtomicBool,
 ) -> Result<ActorReport> {
     bus::chunk("actor id", &options.id)?;
@@ -127,7 +157,9 @@ pub fn run(
         move |e: zenoh::Error| Error::Bus(format!("{what}: {e}"))
     };
     let b = &config.bus;
-    let (_weights_sub, weights_inbox) = bus::subscribe_weights(session, keys, 16)?;
+    let (_weights_sub, weights_inbox) =
+        bus::subscribe_weights(session, keys, config.train.algo, 16)?;
+    let (_costs_sub, costs_inbox) = bus::subscribe(session, &keys.planner_costs(), 16)?;
     let (_progress_sub, progress_inbox) = bus::subscribe(session, &keys.progress(), 64)?;
     let transitions = session
         .declare_publisher(keys.transitions(&options.id))
@@ -160,7 +192,9 @@ pub fn run(
         })
         .collect();
     let mut explore = RandomPolicy::new(episode_seed(seed, &options.id, u64::MAX));
-    let mut policy: Option<MlpPolicy> = None;
+    for (i, arm) in arms.iter().enumerate() {
+        agent.reset(i, arm.seed);
+    }
     let mut report = ActorReport::default();
     let mut rejected = RejectCounts::default();
     let mut flow = FlowControl::default();
@@ -175,28 +209,18 @@ pub fn run(
     while !done && !stop.load(Ordering::Relaxed) {
         // New weights: keep the newest that validates.
         while let Some((_, bytes)) = weights_inbox.try_recv() {
-            match bus::decode::<WeightsMessage>(&bytes) {
-                Ok(message) => {
-                    done |= message.last;
-                    let result = match policy.as_mut() {
-                        Some(p) => p.set_weights(message.policy),
-                        None => MlpPolicy::new(message.policy, "sac", true).map(|mut p| {
-                            p.reset(episode_seed(seed, &options.id, u64::MAX - 1));
-                            policy = Some(p);
-                        }),
-                    };
-                    if let Err(e) = result {
-                        report.weights_rejected += 1;
-                        tracing::warn!(actor = %options.id, "refused weights: {e}");
+            match agent.apply_weights(&bytes) {
+                Ok(update) => done |= update.last,
+                Err(refused) => {
+                    if let Refused::Message(reject) = &refused {
+                        rejected.count(reject);
                     }
-                }
-                Err(reject) => {
-                    rejected.count(&reject);
                     report.weights_rejected += 1;
-                    tracing::warn!(actor = %options.id, "refused a weights message: {reject}");
+                    tracing::warn!(actor = %options.id, "refused weights: {refused}");
                 }
             }
         }
+        take_cost_weights(&costs_inbox, agent, &mut rejected, &options.id);
         let blocked = flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight;
         // Blocked: sleep until the learner's next acknowledgement (it publishes one every
         // bus.progress_period), rather than poll.
@@ -248,12 +272,13 @@ pub fn run(
         }
 
         // One control step of every arm.
-        let version = policy.as_ref().map_or(0, |p| p.weights().version);
+        let ready = agent.version();
+        let version = ready.unwrap_or(0);
         report.policy_version = version;
         let mut episode_ended = false;
-        for arm in &mut arms {
-            let action = match policy.as_mut() {
-                Some(p) => p.act(&arm.obs),
+        for (i, arm) in arms.iter_mut().enumerate() {
+            let action = match ready {
+                Some(_) => agent.act(i, &arm.obs),
                 None => explore.act(&arm.obs),
             };
             let step = arm.env.step(&action)?;
@@ -283,6 +308,7 @@ pub fn run(
                 arm.steps = 0;
                 arm.episode_return = 0.0;
                 arm.obs = arm.env.reset(arm.seed).0;
+                agent.reset(i, arm.seed);
                 episode_ended = true;
             }
         }
@@ -313,10 +339,11 @@ pub fn run_client(
     keys: &Keys,
     config: &Config,
     options: &ActorOptions,
+    agent: &mut dyn Agent,
     stop: &AtomicBool,
 ) -> Result<ActorReport> {
     let session = BusOptions::client(connect).open()?;
-    let report = run(&session, keys, config, options, stop);
+    let report = run(&session, keys, config, options, agent, stop);
     let _ = session.close().wait();
     report
 }

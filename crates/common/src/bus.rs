@@ -4,7 +4,9 @@
 //! | key expression | payload | sender |
 //! |---|---|---|
 //! | `armprior/<run>/transitions/<actor>` | [`TransitionBatch`], postcard | each actor |
-//! | `armprior/<run>/weights/sac` | [`WeightsMessage`], postcard, cached for late joiners | learner |
+//! | `armprior/<run>/weights/sac` | [`WeightsMessage`], postcard, cached for late joiners | SAC learner |
+//! | `armprior/<run>/weights/planet` | [`ModelMessage`], postcard, cached for late joiners | PlaNet model trainer |
+//! | `armprior/<run>/planner/costs` | JSON [`crate::CostWeights`] | anyone: the decision-time costs of planning actors and evaluators |
 //! | `armprior/<run>/learner/progress` | [`Progress`], postcard | learner |
 //! | `armprior/<run>/metrics/<role>/<id>` | JSON (one of the `*Metrics` structs) | every role |
 //! | `armprior/<run>/scorecards/<policy_version>` | JSON scorecard | evaluators |
@@ -22,6 +24,7 @@
 //! feed it. Nothing blocks inside a Zenoh callback: receivers hand samples to a bounded
 //! [`Inbox`] and count what did not fit.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
@@ -33,6 +36,7 @@ use zenoh::Wait as _;
 use crate::env::{ACTION_DIM, OBS_DIM};
 use crate::policy_net::PolicyWeights;
 use crate::transition::Transition;
+use crate::config::Algo;
 use crate::{Error, Result};
 
 /// Version of the binary messages; bump it whenever one of them changes shape.
@@ -72,8 +76,16 @@ impl Keys {
         format!("armprior/{}/transitions/*", self.run)
     }
 
-    pub fn weights(&self) -> String {
-        format!("armprior/{}/weights/sac", self.run)
+    /// Where the learner of `algo` publishes: `weights/sac` (the policy) or `weights/planet`
+    /// (the world model).
+    pub fn weights(&self, algo: Algo) -> String {
+        format!("armprior/{}/weights/{algo}", self.run)
+    }
+
+    /// Decision-time cost weights (JSON, a [`crate::CostWeights`]) for every planning actor
+    /// and evaluator of the run.
+    pub fn planner_costs(&self) -> String {
+        format!("armprior/{}/planner/costs", self.run)
     }
 
     pub fn progress(&self) -> String {
@@ -322,6 +334,27 @@ pub struct WeightsMessage {
     pub policy: PolicyWeights,
 }
 
+/// One named tensor of a model, row-major.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NamedTensor {
+    pub name: String,
+    pub shape: Vec<u32>,
+    pub data: Vec<f32>,
+}
+
+/// The PlaNet world model, published every `planet.weight_publish_period` training steps. The
+/// receiver checks every name and shape against its own model and every value for finiteness.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelMessage {
+    /// Training steps taken when the model was exported: its version.
+    pub version: u64,
+    /// Transitions the trainer had taken in.
+    pub env_steps: u64,
+    /// True for the run's last model.
+    pub last: bool,
+    pub tensors: Vec<NamedTensor>,
+}
+
 /// The learner's acknowledgements, published every `bus.progress_period`: for each actor,
 /// one past the last sequence number it took in. Actors wait when too far ahead (flow
 /// control).
@@ -357,11 +390,12 @@ pub struct LearnerMetrics {
     /// Samples that found the inbox full.
     pub inbox_dropped: u64,
     pub buffer_size: u64,
-    pub critic_loss: f64,
-    pub actor_loss: f64,
-    pub alpha_loss: f64,
-    pub alpha: f64,
-    pub entropy: f64,
+    /// `sac` or `planet`.
+    pub algo: String,
+    /// The algorithm's training statistics over the last curve row, by name (SAC:
+    /// `losses/critic`, `losses/actor`, `losses/alpha`, `alpha`, `entropy`; PlaNet:
+    /// `losses/observation`, `losses/reward`, `losses/kl`, `kl`).
+    pub losses: BTreeMap<String, f64>,
     pub episodes: u64,
     pub episode_return: f64,
     pub success_rate: f64,
@@ -582,12 +616,13 @@ pub fn subscribe(
 pub fn subscribe_weights(
     session: &zenoh::Session,
     keys: &Keys,
+    algo: Algo,
     capacity: usize,
 ) -> Result<(zenoh_ext::AdvancedSubscriber<()>, Inbox)> {
     use zenoh_ext::AdvancedSubscriberBuilderExt as _;
     let (callback, inbox) = Inbox::bounded(capacity);
     let subscriber = session
-        .declare_subscriber(keys.weights())
+        .declare_subscriber(keys.weights(algo))
         .history(
             zenoh_ext::HistoryConfig::default()
                 .detect_late_publishers()
@@ -595,7 +630,7 @@ pub fn subscribe_weights(
         )
         .callback(callback)
         .wait()
-        .map_err(|e| Error::Bus(format!("subscribing to {}: {e}", keys.weights())))?;
+        .map_err(|e| Error::Bus(format!("subscribing to {}: {e}", keys.weights(algo))))?;
     Ok((subscriber, inbox))
 }
 
@@ -604,16 +639,29 @@ pub fn subscribe_weights(
 pub fn weights_publisher(
     session: &zenoh::Session,
     keys: &Keys,
+    algo: Algo,
 ) -> Result<zenoh_ext::AdvancedPublisher<'static>> {
     use zenoh_ext::AdvancedPublisherBuilderExt as _;
     session
-        .declare_publisher(keys.weights())
+        .declare_publisher(keys.weights(algo))
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .reliability(zenoh::qos::Reliability::Reliable)
         .cache(zenoh_ext::CacheConfig::default().max_samples(1))
         .publisher_detection()
         .wait()
         .map_err(|e| Error::Bus(format!("declaring the weights publisher: {e}")))
+}
+
+/// Decision-time cost weights from the JSON on `armprior/<run>/planner/costs`, such as
+/// `{"energy": 0.1, "smoothness": 0.5}` (unnamed costs are 0): refused unless every weight is
+/// a known cost, finite and non-negative.
+pub fn decode_cost_weights(bytes: &[u8]) -> Result<crate::CostWeights, Reject> {
+    let weights: crate::CostWeights = serde_json::from_slice(bytes)
+        .map_err(|e| Reject::BadValue(format!("cost weights JSON: {e}")))?;
+    weights
+        .validate()
+        .map_err(|e| Reject::BadValue(e.to_string()))?;
+    Ok(weights)
 }
 
 /// Serialises `value` as JSON for the metrics and scorecard keys.

@@ -26,6 +26,8 @@ pub struct Config {
     pub eval: EvalConfig,
     /// Soft Actor-Critic hyperparameters.
     pub sac: SacConfig,
+    /// PlaNet: the world model, its training and the CEM planner.
+    pub planet: PlanetConfig,
     /// The training run: budget, actors, evaluation and checkpoint periods.
     pub train: TrainConfig,
     /// How the roles use the Zenoh bus: batching, flow control, reporting.
@@ -341,10 +343,137 @@ impl Default for SacConfig {
     }
 }
 
+/// PlaNet (Hafner et al., 2019) on state observations, as SPEC.md sizes it: a recurrent
+/// state-space model (deterministic GRU state, stochastic Gaussian state, 2-layer MLPs) trained
+/// on the task reward only, and CEM planning over it with the costs added at decision time.
+/// Defaults are the paper's unless said otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanetConfig {
+    /// Size of the deterministic (GRU) state. Default `200`.
+    pub deterministic: usize,
+    /// Size of the stochastic state. Default `30`.
+    pub stochastic: usize,
+    /// Hidden units of every 2-layer MLP (encoder, prior, posterior, decoders). Default `200`.
+    pub hidden: usize,
+    /// Lower bound of the stochastic state's standard deviation. Default `0.1`.
+    pub min_std: f64,
+    /// Free nats: the KL term of a step counts only above this. Default `3.0`.
+    pub free_nats: f64,
+    /// Weight of the KL term. Default `1.0`.
+    pub kl_scale: f64,
+    /// The reward decoder learns `reward_scale * r_task` and the planner divides it back out.
+    /// Default `10.0` (not in the paper): a step's task reward is about 0.03 (an episode's
+    /// sums to 1), so unscaled its squared error would be ~1e-4 beside the observation's ~1
+    /// and the model would learn it last.
+    pub reward_scale: f64,
+    /// Sequences per training batch. Default `50`.
+    pub batch_size: usize,
+    /// Steps per training sequence; shorter episodes are padded and masked. Default `50`.
+    pub chunk_length: usize,
+    /// Adam learning rate. Default `1e-3`.
+    pub lr: f64,
+    /// Adam epsilon. Default `1e-4`.
+    pub adam_eps: f64,
+    /// Gradients are rescaled to at most this global norm. Default `1000`.
+    pub grad_clip: f64,
+    /// Transitions collected with uniform random actions before training starts (the paper
+    /// seeds with 5 random episodes). Default `2000` (27 episodes of at most 75 steps).
+    pub learning_starts: u64,
+    /// Model training steps per received transition. Default `0.1` (the paper: 100 steps per
+    /// 1000 environment steps).
+    pub update_to_data_ratio: f64,
+    /// Transitions the sequence replay keeps (oldest episodes go first). Default `500000`.
+    pub replay_capacity: usize,
+    /// Model weights are published every this many training steps. Default `50`.
+    pub weight_publish_period: u64,
+    /// CEM: imagined steps per candidate. Default `12`.
+    pub horizon: usize,
+    /// CEM: refinement iterations per action. Default `10`.
+    pub iterations: usize,
+    /// CEM: candidate action sequences per iteration. Default `1000`.
+    pub candidates: usize,
+    /// CEM: best candidates the next iteration's Gaussian is refitted to. Default `100`.
+    pub top_k: usize,
+    /// Standard deviation of the Gaussian noise added to the planned action while collecting
+    /// data (not while evaluating). Default `0.3`.
+    pub exploration_noise: f64,
+}
+
+impl Default for PlanetConfig {
+    fn default() -> Self {
+        Self {
+            deterministic: 200,
+            stochastic: 30,
+            hidden: 200,
+            min_std: 0.1,
+            free_nats: 3.0,
+            kl_scale: 1.0,
+            reward_scale: 10.0,
+            batch_size: 50,
+            chunk_length: 50,
+            lr: 1e-3,
+            adam_eps: 1e-4,
+            grad_clip: 1000.0,
+            learning_starts: 2_000,
+            update_to_data_ratio: 0.1,
+            replay_capacity: 500_000,
+            weight_publish_period: 50,
+            horizon: 12,
+            iterations: 10,
+            candidates: 1000,
+            top_k: 100,
+            exploration_noise: 0.3,
+        }
+    }
+}
+
+/// The learning algorithm of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// Soft Actor-Critic: the costs enter the reward during training.
+    #[default]
+    Sac,
+    /// PlaNet: a world model trained on the task reward, CEM planning with the costs added at
+    /// decision time.
+    Planet,
+}
+
+impl Algo {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sac => "sac",
+            Self::Planet => "planet",
+        }
+    }
+}
+
+impl std::str::FromStr for Algo {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "sac" => Ok(Self::Sac),
+            "planet" => Ok(Self::Planet),
+            other => Err(Error::Config(format!(
+                "algorithm {other:?}: expected \"sac\" or \"planet\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Algo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// A training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
+    /// `sac` or `planet`. Default `sac`.
+    pub algo: Algo,
     /// Environment steps to collect, over all actors. Default `150000` (about 12 minutes
     /// here on one libtorch thread).
     pub steps: u64,
@@ -402,6 +531,7 @@ impl Default for BusConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
+            algo: Algo::Sac,
             steps: 150_000,
             actors: 4,
             seed: 0,
@@ -548,6 +678,32 @@ impl Config {
                 sac.log_std_bounds
             )));
         }
+        let p = &self.planet;
+        at_least_one("planet.deterministic", p.deterministic as u64)?;
+        at_least_one("planet.stochastic", p.stochastic as u64)?;
+        at_least_one("planet.hidden", p.hidden as u64)?;
+        positive("planet.min_std", p.min_std)?;
+        non_negative("planet.free_nats", p.free_nats)?;
+        non_negative("planet.kl_scale", p.kl_scale)?;
+        positive("planet.reward_scale", p.reward_scale)?;
+        at_least_one("planet.batch_size", p.batch_size as u64)?;
+        at_least_one("planet.chunk_length", p.chunk_length as u64)?;
+        positive("planet.lr", p.lr)?;
+        positive("planet.adam_eps", p.adam_eps)?;
+        positive("planet.grad_clip", p.grad_clip)?;
+        positive("planet.update_to_data_ratio", p.update_to_data_ratio)?;
+        at_least_one("planet.replay_capacity", p.replay_capacity as u64)?;
+        at_least_one("planet.weight_publish_period", p.weight_publish_period)?;
+        at_least_one("planet.horizon", p.horizon as u64)?;
+        at_least_one("planet.iterations", p.iterations as u64)?;
+        at_least_one("planet.top_k", p.top_k as u64)?;
+        if p.candidates < p.top_k {
+            return Err(Error::Config(format!(
+                "planet.candidates = {} is below planet.top_k = {}",
+                p.candidates, p.top_k
+            )));
+        }
+        non_negative("planet.exploration_noise", p.exploration_noise)?;
         let t = &self.train;
         at_least_one("train.steps", t.steps)?;
         at_least_one("train.actors", t.actors as u64)?;

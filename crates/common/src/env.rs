@@ -41,6 +41,48 @@ pub const OBS_DIM: usize = 1 + 3 * N_JOINTS + 4 * 2 + N_JOINTS;
 /// Length of the action vector.
 pub const ACTION_DIM: usize = N_JOINTS;
 
+/// Where each quantity sits in the observation vector (the table above).
+pub mod layout {
+    use std::ops::Range;
+    pub const TIME_FRACTION: usize = 0;
+    pub const JOINT_VELOCITIES: Range<usize> = 7..10;
+    pub const X_INI: Range<usize> = 10..12;
+    pub const X: Range<usize> = 12..14;
+    pub const V: Range<usize> = 14..16;
+    pub const TARGET: Range<usize> = 16..18;
+}
+
+/// The cost inputs of one step read from observation vectors, real or decoded by a world
+/// model: `prev` before the step, `next` after it. The planner prices imagined steps with
+/// this; x_ini and the target are passed apart (the planner knows them exactly) and the
+/// elapsed time is `elapsed_steps` control periods.
+pub fn cost_inputs_from_vectors(
+    cfg: &EnvConfig,
+    elapsed_steps: f64,
+    action: [f64; N_JOINTS],
+    prev: &[f32],
+    next: &[f32],
+    x_ini: Vec2,
+    target: Vec2,
+) -> CostInputs {
+    let pair = |v: &[f32], r: std::ops::Range<usize>| [f64::from(v[r.start]), f64::from(v[r.start + 1])];
+    let joints = |v: &[f32]| std::array::from_fn(|j| f64::from(v[layout::JOINT_VELOCITIES.start + j]));
+    CostInputs {
+        elapsed: elapsed_steps * cfg.control_period,
+        horizon: cfg.episode_duration(),
+        action: action.map(|a| a.clamp(-1.0, 1.0)),
+        x_ini,
+        x: pair(next, layout::X),
+        target,
+        v: pair(next, layout::V),
+        v_prev: pair(prev, layout::V),
+        qdot: joints(next),
+        qdot_prev: joints(prev),
+        target_tolerance: cfg.target_tolerance,
+        velocity_tolerance: cfg.velocity_tolerance,
+    }
+}
+
 /// One observation, with named fields; [`Observation::to_array`] gives the layout above.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Observation {
@@ -355,6 +397,33 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The planner prices imagined steps from observation vectors; on real vectors that must
+    /// give what the environment computed from its physics state (to f32 rounding).
+    #[test]
+    fn costs_from_observation_vectors_match_the_environment() {
+        let mut env = ReachEnv::new(EnvConfig::default(), CostWeights::default());
+        let (mut obs, _) = env.reset(5);
+        let cfg = EnvConfig::default();
+        for t in 0..20u32 {
+            let action = [0.8 - 0.1 * f64::from(t), 0.5, -0.7];
+            let step = env.step(&action).unwrap();
+            let inputs = cost_inputs_from_vectors(
+                &cfg,
+                f64::from(t + 1),
+                action,
+                &obs.to_array(),
+                &step.obs.to_array(),
+                obs.x_ini,
+                obs.target,
+            );
+            let from_vectors = CostTerms::compute(&inputs).as_array();
+            for (a, b) in from_vectors.iter().zip(step.info.costs.as_array()) {
+                assert!((a - b).abs() < 1e-5, "step {t}: {from_vectors:?} vs {:?}", step.info.costs);
+            }
+            obs = step.obs;
+        }
     }
 
     #[test]

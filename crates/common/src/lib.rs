@@ -6,6 +6,7 @@
 // Index loops read like the matrix maths they implement (as in rapier itself).
 #![allow(clippy::needless_range_loop)]
 
+pub mod agent;
 pub mod arm;
 pub mod bus;
 pub mod config;
@@ -21,7 +22,8 @@ pub mod sparc;
 pub mod trajectory;
 pub mod transition;
 
-pub use config::{Config, ControlMode};
+pub use agent::{Agent, ArmPolicy, Refused, SacAgent, WeightsUpdate};
+pub use config::{Algo, Config, ControlMode, PlanetConfig};
 pub use costs::{CostTerms, CostWeights, COST_NAMES};
 pub use env::{Observation, ReachEnv, Step, ACTION_DIM, OBS_DIM};
 pub use error::{Error, Result};

@@ -7,14 +7,18 @@
 //! `train.eval_period` environment steps (the learner publishes one exactly there) and the
 //! run's last version. On the last one it also writes the final `scorecard.json` and
 //! `scorecard.md` (the trained row beside the random and human rows) and returns.
+//!
+//! It scores with any [`Agent`]: SAC's deterministic policy, or PlaNet's planner without
+//! exploration noise. A planning evaluator takes new decision-time cost weights from
+//! `armprior/<run>/planner/costs` and scores the current model again with them at once, so
+//! one Zenoh put shows the new weights' scorecard.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use armprior_common::bus::{self, Keys, RejectCounts, WeightsMessage, JSON_SCHEMA};
-use armprior_common::policy_net::MlpPolicy;
-use armprior_common::{Config, RandomPolicy};
+use armprior_common::bus::{self, Keys, RejectCounts, JSON_SCHEMA};
+use armprior_common::{Agent, ArmPolicy, Config, RandomPolicy, Refused, WeightsUpdate};
 use serde::{Deserialize, Serialize};
 use zenoh::Wait as _;
 
@@ -30,6 +34,10 @@ pub struct ScorecardMessage {
     pub env_steps: u64,
     /// The run's final policy.
     pub last: bool,
+    /// The decision-time cost weights a planner scored with (`none` for SAC, whose costs
+    /// are in its training reward).
+    #[serde(default)]
+    pub planner_costs: String,
     pub success_rate: f64,
     /// The policy's row beside the human (and, for the last version, random) rows.
     pub scorecard: Scorecard,
@@ -41,17 +49,22 @@ pub fn sac_agent_name(config: &Config) -> String {
     format!("sac ({})", config.costs.label())
 }
 
-/// Scores `weights` with the deterministic policy (tanh of the mean) on the config's grid.
+/// Scores `agent` (its current weights, acting without exploration) on the config's grid.
 pub fn score(
     config: &Config,
-    message: &WeightsMessage,
+    agent: &mut dyn Agent,
+    update: WeightsUpdate,
     run: &str,
     with_random: bool,
 ) -> Result<ScorecardMessage> {
     let (targets, _) = grid_targets(&config.env, &config.eval);
-    let mut greedy = MlpPolicy::new(message.policy.clone(), sac_agent_name(config), false)?;
     let seed = config.train.seed;
-    let trained = evaluate(config, &mut greedy, &targets, seed, |_| {})?;
+    let mut policy = ArmPolicy { agent, arm: 0 };
+    let trained = evaluate(config, &mut policy, &targets, seed, |_| {})?;
+    let planner_costs = policy
+        .agent
+        .cost_weights()
+        .map_or_else(|| "none".to_owned(), |w| w.label());
     let mut rows = vec![trained.row()];
     if with_random {
         let mut random = RandomPolicy::new(seed);
@@ -60,25 +73,29 @@ pub fn score(
     Ok(ScorecardMessage {
         schema: JSON_SCHEMA,
         run: run.to_owned(),
-        policy_version: message.policy.version,
-        env_steps: message.env_steps,
-        last: message.last,
+        policy_version: update.version,
+        env_steps: update.env_steps,
+        last: update.last,
+        planner_costs,
         success_rate: trained.success_rate(),
         scorecard: Scorecard::with_human(rows),
     })
 }
 
-/// Runs an evaluator until the run's last policy is scored (returned) or `stop` is set.
+/// Runs an evaluator with `agent` until the run's last policy is scored (returned) or `stop`
+/// is set.
 pub fn run(
     session: &zenoh::Session,
     keys: &Keys,
     config: &Config,
+    agent: &mut dyn Agent,
     out: Option<&Path>,
     id: &str,
     stop: &AtomicBool,
 ) -> Result<Option<ScorecardMessage>> {
     let zerr = |what: &'static str| move |e: zenoh::Error| Error::Bus(format!("{what}: {e}"));
-    let (_sub, inbox) = bus::subscribe_weights(session, keys, 64)?;
+    let (_sub, inbox) = bus::subscribe_weights(session, keys, config.train.algo, 64)?;
+    let (_costs_sub, costs_inbox) = bus::subscribe(session, &keys.planner_costs(), 16)?;
     let _alive = session
         .liveliness()
         .declare_token(keys.alive("evaluator", id))
@@ -89,40 +106,63 @@ pub fn run(
     let mut next_due = 0u64;
     let mut rejected = RejectCounts::default();
     let mut scored = 0u64;
+    let mut current: Option<WeightsUpdate> = None;
     if let Some(out) = out {
         let dir = out.join("scorecards");
         std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
     }
 
     while !stop.load(Ordering::Relaxed) {
-        let Some((_, bytes)) = inbox.recv_timeout(Duration::from_millis(100)) else {
-            continue;
-        };
-        // Only the newest message matters: drain what queued up meanwhile.
-        let mut newest = bytes;
-        while let Some((_, bytes)) = inbox.try_recv() {
-            newest = bytes;
+        // New decision-time costs: score the current model again with them at once.
+        let mut rescore = false;
+        while let Some((_, bytes)) = costs_inbox.try_recv() {
+            match bus::decode_cost_weights(&bytes) {
+                Ok(weights) => {
+                    if agent.set_cost_weights(weights) {
+                        tracing::info!(costs = %weights.label(), "evaluator planning with new costs");
+                        rescore = current.is_some();
+                    }
+                }
+                Err(reject) => {
+                    rejected.count(&reject);
+                    tracing::warn!("evaluator refused cost weights: {reject}");
+                }
+            }
         }
-        let message = match bus::decode::<WeightsMessage>(&newest) {
-            Ok(m) => m,
-            Err(reject) => {
-                rejected.count(&reject);
-                tracing::warn!("evaluator refused a weights message: {reject}");
+        let update = if rescore {
+            current.expect("rescoring needs a model")
+        } else {
+            let Some((_, bytes)) = inbox.recv_timeout(Duration::from_millis(100)) else {
+                continue;
+            };
+            // Only the newest message matters: drain what queued up meanwhile.
+            let mut newest = bytes;
+            while let Some((_, bytes)) = inbox.try_recv() {
+                newest = bytes;
+            }
+            let update = match agent.apply_weights(&newest) {
+                Ok(update) => update,
+                Err(refused) => {
+                    match &refused {
+                        Refused::Message(reject) => rejected.count(reject),
+                        Refused::Weights(_) => rejected.bad_value += 1,
+                    }
+                    tracing::warn!("evaluator refused a weights message: {refused}");
+                    continue;
+                }
+            };
+            current = Some(update);
+            if !update.last && update.env_steps < next_due {
                 continue;
             }
+            next_due = (update.env_steps / period + 1) * period;
+            update
         };
-        if !message.last && message.env_steps < next_due {
-            continue;
-        }
-        next_due = (message.env_steps / period + 1) * period;
-        let card = match score(config, &message, keys.run(), message.last) {
+        let card = match score(config, agent, update, keys.run(), update.last) {
             Ok(card) => card,
             Err(e) => {
                 rejected.bad_value += 1;
-                tracing::warn!(
-                    "evaluator could not score version {}: {e}",
-                    message.policy.version
-                );
+                tracing::warn!("evaluator could not score version {}: {e}", update.version);
                 continue;
             }
         };
@@ -141,13 +181,16 @@ pub fn run(
             "policy_version": card.policy_version,
             "env_steps": card.env_steps,
             "success_rate": card.success_rate,
+            "planner_costs": card.planner_costs,
             "rejected": rejected,
         });
         let _ = session.put(&metrics_key, metrics.to_string()).wait();
         if let Some(out) = out {
-            let path: PathBuf = out
-                .join("scorecards")
-                .join(format!("{}.json", card.policy_version));
+            let name = match card.planner_costs.as_str() {
+                "none" => format!("{}.json", card.policy_version),
+                costs => format!("{}-{costs}.json", card.policy_version),
+            };
+            let path: PathBuf = out.join("scorecards").join(name);
             std::fs::write(&path, &json).map_err(io_error(&path))?;
             if card.last {
                 write_final(out, &card.scorecard)?;
@@ -157,6 +200,7 @@ pub fn run(
             version = card.policy_version,
             env_steps = card.env_steps,
             success = card.success_rate,
+            costs = %card.planner_costs,
             "scored"
         );
         if card.last {

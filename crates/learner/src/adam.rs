@@ -19,6 +19,7 @@ const EPS: f64 = 1e-8;
 
 pub struct Adam {
     lr: f64,
+    eps: f64,
     /// (name, parameter, first moment, second moment), in a fixed order.
     slots: Vec<(String, Tensor, Tensor, Tensor)>,
     steps: i64,
@@ -40,9 +41,41 @@ impl Adam {
             .collect();
         Self {
             lr,
+            eps: EPS,
             slots,
             steps: 0,
         }
+    }
+
+    /// The same with another epsilon (PlaNet uses 1e-4).
+    pub fn with_eps(mut self, eps: f64) -> Self {
+        self.eps = eps;
+        self
+    }
+
+    /// Rescales the gradients to a global L2 norm of at most `max_norm`; returns the norm
+    /// before rescaling.
+    pub fn clip_grad_norm(&mut self, max_norm: f64) -> f64 {
+        let grads: Vec<Tensor> = self
+            .slots
+            .iter()
+            .map(|(_, p, _, _)| p.grad())
+            .filter(|g| g.defined())
+            .collect();
+        if grads.is_empty() {
+            return 0.0;
+        }
+        let squares: Vec<Tensor> = grads.iter().map(|g| g.square().sum(Kind::Float)).collect();
+        let norm = Tensor::stack(&squares, 0).sum(Kind::Float).sqrt().double_value(&[]);
+        if norm > max_norm && norm.is_finite() {
+            let scale = max_norm / (norm + 1e-6);
+            tch::no_grad(|| {
+                for g in &grads {
+                    let _ = g.shallow_clone().g_mul_scalar_(scale);
+                }
+            });
+        }
+        norm
     }
 
     pub fn zero_grad(&mut self) {
@@ -68,7 +101,7 @@ impl Adam {
                 }
                 let _ = m.lerp_(&g, 1.0 - BETA1);
                 let _ = v.lerp_(&g.square(), 1.0 - BETA2);
-                let denom = (v.sqrt() / bias2_sqrt) + EPS;
+                let denom = (v.sqrt() / bias2_sqrt) + self.eps;
                 let _ = p.addcdiv_(&(&*m * step_size), &denom);
             }
         });

@@ -1,4 +1,5 @@
-//! The learner role: SAC fed from the bus.
+//! The learner role: an [`Algorithm`] (SAC here, PlaNet's model trainer in the `planner`
+//! crate) fed from the bus.
 //!
 //! It takes transition batches from every actor (`armprior/<run>/transitions/*`), refuses and
 //! counts malformed ones, holds `sac.update_to_data_ratio` gradient updates per transition
@@ -18,18 +19,164 @@ use armprior_common::bus::{
     self, Keys, LearnerMetrics, Progress, RejectCounts, TransitionBatch, WeightsMessage,
     JSON_SCHEMA,
 };
+use armprior_common::config::Algo;
+use armprior_common::transition::Transition;
 use armprior_common::Config;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use zenoh::Wait as _;
 
-use crate::{Batch, Error, ReplayBuffer, Result, Sac, UpdateStats};
+use crate::{Batch, Error, ReplayBuffer, Result, Sac};
 
-/// The columns of `metrics.csv`, one row per `train.log_period` steps.
-pub const CURVE_HEADER: &str = "env_steps,updates,seconds,episodes,train/episode_return,\
-train/success_rate,losses/critic,losses/actor,losses/alpha,alpha,entropy,buffer_size,\
-updates_per_second,transitions_per_second,batches_rejected,eval/success_rate";
+/// What the learner role trains: a replay, an update, weights to publish and a checkpoint.
+pub trait Algorithm: Sized {
+    /// A fresh learner from the run's config.
+    fn create(config: &Config) -> Result<Self>;
+    /// The learner saved in checkpoint folder `dir`, whose counters are `counters`.
+    fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self>;
+    fn algo(&self) -> Algo;
+    /// Stores one transition.
+    fn push(&mut self, transition: &Transition);
+    /// Transitions stored.
+    fn buffer_len(&self) -> usize;
+    /// Transitions before the first update.
+    fn learning_starts(&self) -> u64;
+    /// Updates per transition taken in past `learning_starts`.
+    fn update_to_data_ratio(&self) -> f64;
+    /// Weights go out every this many updates.
+    fn weight_publish_period(&self) -> u64;
+    /// One update; its statistics in [`Self::stat_names`] order.
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64>;
+    /// Updates taken so far.
+    fn updates(&self) -> u64;
+    /// Names of the update statistics (learning-curve columns).
+    fn stat_names(&self) -> &'static [&'static str];
+    /// The weights message actors and evaluators take, encoded.
+    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>>;
+    /// Writes the learner's whole state (networks, optimisers, replay) into `dir`.
+    fn save(&self, dir: &Path) -> Result<()>;
+    /// Writes what `armprior eval --policy RUN_DIR` reads into the run folder `out`.
+    fn export(&self, out: &Path) -> Result<()>;
+}
+
+/// The columns of `metrics.csv` (one row per `train.log_period` steps), with the
+/// algorithm's statistics in the middle.
+pub fn curve_header(stat_names: &[&str]) -> String {
+    format!(
+        "env_steps,updates,seconds,episodes,train/episode_return,train/success_rate,{},\
+buffer_size,updates_per_second,transitions_per_second,batches_rejected,eval/success_rate",
+        stat_names.join(",")
+    )
+}
+
+/// SAC as the learner role trains it: the networks and the uniform replay.
+pub struct SacLearner {
+    sac: Sac,
+    replay: ReplayBuffer,
+    batch: Batch,
+    cfg: armprior_common::config::SacConfig,
+}
+
+/// SAC's update statistics, in order.
+pub const SAC_STATS: [&str; 5] = [
+    "losses/critic",
+    "losses/actor",
+    "losses/alpha",
+    "alpha",
+    "entropy",
+];
+
+impl Algorithm for SacLearner {
+    fn create(config: &Config) -> Result<Self> {
+        Ok(Self {
+            sac: Sac::new(&config.sac, config.train.seed)?,
+            replay: ReplayBuffer::new(config.sac.replay_capacity),
+            batch: Batch::default(),
+            cfg: config.sac.clone(),
+        })
+    }
+
+    fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
+        let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates)?;
+        sac.load(dir, counters.updates)?;
+        let replay = ReplayBuffer::load(&dir.join("replay.bin"), config.sac.replay_capacity)
+            .map_err(|e| Error::Checkpoint(e.to_string()))?;
+        Ok(Self {
+            sac,
+            replay,
+            batch: Batch::default(),
+            cfg: config.sac.clone(),
+        })
+    }
+
+    fn algo(&self) -> Algo {
+        Algo::Sac
+    }
+
+    fn push(&mut self, transition: &Transition) {
+        self.replay.push(transition);
+    }
+
+    fn buffer_len(&self) -> usize {
+        self.replay.len()
+    }
+
+    fn learning_starts(&self) -> u64 {
+        self.cfg.learning_starts
+    }
+
+    fn update_to_data_ratio(&self) -> f64 {
+        self.cfg.update_to_data_ratio
+    }
+
+    fn weight_publish_period(&self) -> u64 {
+        self.cfg.weight_publish_period
+    }
+
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        self.replay
+            .sample_into(self.cfg.batch_size, rng, &mut self.batch);
+        let s = self.sac.update(&self.batch);
+        vec![s.critic_loss, s.actor_loss, s.alpha_loss, s.alpha, s.entropy]
+    }
+
+    fn updates(&self) -> u64 {
+        self.sac.updates()
+    }
+
+    fn stat_names(&self) -> &'static [&'static str] {
+        &SAC_STATS
+    }
+
+    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>> {
+        Ok(bus::encode(&WeightsMessage {
+            env_steps,
+            last,
+            policy: self.sac.policy_weights()?,
+        }))
+    }
+
+    fn save(&self, dir: &Path) -> Result<()> {
+        self.sac.save(dir)?;
+        self.replay
+            .save(&dir.join("replay.bin"))
+            .map_err(|e| Error::Checkpoint(format!("{}: {e}", dir.display())))
+    }
+
+    fn export(&self, out: &Path) -> Result<()> {
+        let weights = self.sac.policy_weights()?;
+        let policy = serde_json::to_string(&weights).expect("weights serialise");
+        write_atomically(&out.join("policy.json"), policy.as_bytes())
+    }
+}
+
+/// Writes `path` through a temporary file and a rename, so a reader never sees half of it.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| Error::Checkpoint(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))
+}
 
 #[derive(Debug, Clone)]
 pub struct LearnerOptions {
@@ -62,7 +209,8 @@ struct Window {
     episodes: u64,
     successes: u64,
     returns: f64,
-    stats: UpdateStats,
+    /// The last update's statistics.
+    stats: Vec<f64>,
     start_steps: u64,
     start_updates: u64,
 }
@@ -88,13 +236,12 @@ pub fn read_counters(out: &Path) -> Result<Counters> {
     serde_json::from_str(&text).map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))
 }
 
-struct State {
-    sac: Sac,
-    replay: ReplayBuffer,
+struct State<A> {
+    algorithm: A,
     counters: Counters,
 }
 
-impl State {
+impl<A: Algorithm> State<A> {
     fn save(&self, out: &Path, started: Instant, seconds_before: f64) -> Result<()> {
         // Written beside the old checkpoint and swapped in by renames, so a kill at any
         // moment leaves one whole checkpoint (`checkpoint`, or `checkpoint.old` mid-swap).
@@ -103,19 +250,13 @@ impl State {
         let old = out.join("checkpoint.old");
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-        self.sac.save(&tmp)?;
-        self.replay
-            .save(&tmp.join("replay.bin"))
-            .map_err(io(&tmp))?;
+        self.algorithm.save(&tmp)?;
         let mut counters = self.counters;
-        counters.updates = self.sac.updates();
+        counters.updates = self.algorithm.updates();
         counters.seconds = seconds_before + started.elapsed().as_secs_f64();
         let json = serde_json::to_string_pretty(&counters).expect("counters serialise");
         std::fs::write(tmp.join("counters.json"), json + "\n").map_err(io(&tmp))?;
-        let weights = self.sac.policy_weights()?;
-        let policy = serde_json::to_string(&weights).expect("weights serialise");
-        std::fs::write(out.join("policy.json.tmp"), policy).map_err(io(out))?;
-        std::fs::rename(out.join("policy.json.tmp"), out.join("policy.json")).map_err(io(out))?;
+        self.algorithm.export(out)?;
         let _ = std::fs::remove_dir_all(&old);
         if dir.exists() {
             std::fs::rename(&dir, &old).map_err(io(&dir))?;
@@ -133,13 +274,9 @@ impl State {
             dir = checkpoint_dir(out);
         }
         let counters = read_counters(out)?;
-        let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates)?;
-        sac.load(&dir, counters.updates)?;
-        let replay = ReplayBuffer::load(&dir.join("replay.bin"), config.sac.replay_capacity)
-            .map_err(|e| Error::Checkpoint(e.to_string()))?;
+        let algorithm = A::load(config, &dir, &counters)?;
         Ok(Self {
-            sac,
-            replay,
+            algorithm,
             counters,
         })
     }
@@ -155,7 +292,7 @@ fn zerr(what: &'static str) -> impl Fn(zenoh::Error) -> Error {
 
 /// Runs the learner until `train.steps` transitions are in (or `stop` is set), calling
 /// `on_log` with every metrics row. Returns the final counters.
-pub fn run(
+pub fn run<A: Algorithm>(
     session: &zenoh::Session,
     keys: &Keys,
     config: &Config,
@@ -163,28 +300,28 @@ pub fn run(
     stop: &AtomicBool,
     mut on_log: impl FnMut(&LearnerMetrics, Option<f64>),
 ) -> Result<Counters> {
-    let sac_cfg = &config.sac;
     let t = &config.train;
     let b = &config.bus;
     std::fs::create_dir_all(&options.out).map_err(io(&options.out))?;
-    let mut state = if options.resume {
+    let mut state: State<A> = if options.resume {
         State::load(config, &options.out)?
     } else {
         State {
-            sac: Sac::new(sac_cfg, t.seed)?,
-            replay: ReplayBuffer::new(sac_cfg.replay_capacity),
+            algorithm: A::create(config)?,
             counters: Counters::default(),
         }
     };
+    let algo = state.algorithm.algo();
     let seconds_before = state.counters.seconds;
-    let mut curve = open_curve(&options.out, options.resume, state.counters.env_steps)?;
+    let header = curve_header(state.algorithm.stat_names());
+    let mut curve = open_curve(&options.out, &header, options.resume, state.counters.env_steps)?;
     let mut rng =
         ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ state.counters.env_steps.rotate_left(17));
 
     let (_transitions_sub, inbox) =
         bus::subscribe(session, &keys.all_transitions(), b.inbox_capacity)?;
     let (_cards_sub, cards) = bus::subscribe(session, &keys.all_scorecards(), 64)?;
-    let weights_pub = bus::weights_publisher(session, keys)?;
+    let weights_pub = bus::weights_publisher(session, keys, algo)?;
     let progress_pub = session
         .declare_publisher(keys.progress())
         .wait()
@@ -196,25 +333,22 @@ pub fn run(
         .wait()
         .map_err(zerr("declaring the liveliness token"))?;
 
-    let publish_weights = |state: &State, last: bool| -> Result<()> {
-        let message = WeightsMessage {
-            env_steps: state.counters.env_steps,
-            last,
-            policy: state.sac.policy_weights()?,
-        };
+    let publish_weights = |state: &State<A>, last: bool| -> Result<()> {
+        let message = state
+            .algorithm
+            .weights_message(state.counters.env_steps, last)?;
         weights_pub
-            .put(bus::encode(&message))
+            .put(message)
             .wait()
             .map_err(zerr("publishing weights"))
     };
 
     let started = Instant::now();
     let mut acked: BTreeMap<String, u64> = BTreeMap::new();
-    let mut batch = Batch::default();
     let mut updates_due = 0.0f64;
     let mut window = Window {
         start_steps: state.counters.env_steps,
-        start_updates: state.sac.updates(),
+        start_updates: state.algorithm.updates(),
         ..Window::default()
     };
     let mut window_time = Instant::now();
@@ -234,19 +368,16 @@ pub fn run(
             break;
         }
         if updates_due >= 1.0 {
-            state
-                .replay
-                .sample_into(sac_cfg.batch_size, &mut rng, &mut batch);
-            window.stats = state.sac.update(&batch);
+            window.stats = state.algorithm.update(&mut rng);
             updates_due -= 1.0;
-            if state.sac.updates() % sac_cfg.weight_publish_period == 0 {
+            if state.algorithm.updates() % state.algorithm.weight_publish_period() == 0 {
                 publish_weights(&state, false)?;
             }
         } else if let Some((key, bytes)) = inbox.recv_timeout(progress_period) {
             let before = state.counters.env_steps;
             let intake = ingest(
                 &bytes,
-                &mut state.replay,
+                &mut |t| state.algorithm.push(t),
                 &mut state.counters,
                 &mut acked,
                 t.steps,
@@ -256,9 +387,10 @@ pub fn run(
                     window.episodes += batch.episodes;
                     window.successes += batch.successes;
                     window.returns += batch.returns;
-                    let learning_from = before.max(sac_cfg.learning_starts);
+                    let learning_from = before.max(state.algorithm.learning_starts());
                     let counted = state.counters.env_steps.saturating_sub(learning_from);
-                    updates_due += sac_cfg.update_to_data_ratio * counted.min(batch.taken) as f64;
+                    updates_due +=
+                        state.algorithm.update_to_data_ratio() * counted.min(batch.taken) as f64;
                 }
                 Err(reject) => {
                     state.counters.rejected.count(&reject);
@@ -274,7 +406,7 @@ pub fn run(
         // What falls due at a step count waits for the updates that data owes, so rows,
         // evaluations and checkpoints all see the exact update-to-data ratio.
         if updates_due < 1.0 {
-            if std::mem::take(&mut due.eval) && state.sac.updates() > 0 {
+            if std::mem::take(&mut due.eval) && state.algorithm.updates() > 0 {
                 publish_weights(&state, false)?;
             }
             if std::mem::take(&mut due.row) {
@@ -293,12 +425,13 @@ pub fn run(
                     inbox.dropped(),
                     acked.len(),
                 );
-                writeln!(curve, "{}", csv_row(&latest, last_eval)).map_err(io(&options.out))?;
+                let row = csv_row(&latest, state.algorithm.stat_names(), last_eval);
+                writeln!(curve, "{row}").map_err(io(&options.out))?;
                 curve.flush().map_err(io(&options.out))?;
                 on_log(&latest, last_eval);
                 window = Window {
                     start_steps: state.counters.env_steps,
-                    start_updates: state.sac.updates(),
+                    start_updates: state.algorithm.updates(),
                     ..Window::default()
                 };
                 window_time = Instant::now();
@@ -311,7 +444,7 @@ pub fn run(
             last_progress = Instant::now();
             let progress = Progress {
                 env_steps: state.counters.env_steps,
-                updates: state.sac.updates(),
+                updates: state.algorithm.updates(),
                 acked: acked.iter().map(|(k, v)| (k.clone(), *v)).collect(),
                 done: false,
             };
@@ -324,7 +457,7 @@ pub fn run(
             latest.seconds = seconds_before + started.elapsed().as_secs_f64();
             latest.batches_rejected = state.counters.rejected.total();
             latest.rejected = state.counters.rejected;
-            latest.updates = state.sac.updates();
+            latest.updates = state.algorithm.updates();
             latest.env_steps = state.counters.env_steps;
             let _ = session.put(&metrics_key, bus::to_json(&latest)).wait();
         }
@@ -336,7 +469,7 @@ pub fn run(
         publish_weights(&state, true)?;
         let progress = Progress {
             env_steps: state.counters.env_steps,
-            updates: state.sac.updates(),
+            updates: state.algorithm.updates(),
             acked: Vec::new(),
             done: true,
         };
@@ -350,7 +483,7 @@ pub fn run(
     latest.batches_rejected = state.counters.rejected.total();
     let _ = session.put(&metrics_key, bus::to_json(&latest)).wait();
     let mut counters = state.counters;
-    counters.updates = state.sac.updates();
+    counters.updates = state.algorithm.updates();
     counters.seconds = latest.seconds;
     Ok(counters)
 }
@@ -370,7 +503,7 @@ pub struct Ingested {
 /// sequence number; gaps count as lost batches.
 pub fn ingest(
     bytes: &[u8],
-    replay: &mut ReplayBuffer,
+    store: &mut dyn FnMut(&Transition),
     counters: &mut Counters,
     acked: &mut BTreeMap<String, u64>,
     budget: u64,
@@ -384,7 +517,7 @@ pub fn ingest(
     let room = budget.saturating_sub(counters.env_steps) as usize;
     let taken = batch.len().min(room);
     for i in 0..taken {
-        replay.push(&batch.get(i));
+        store(&batch.get(i));
     }
     counters.env_steps += taken as u64;
     let ingested = Ingested {
@@ -408,10 +541,10 @@ fn scorecard_success(bytes: &[u8]) -> Option<f64> {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn metrics_row(
+fn metrics_row<A: Algorithm>(
     keys: &Keys,
     id: &str,
-    state: &State,
+    state: &State<A>,
     window: &Window,
     window_time: Duration,
     seconds: f64,
@@ -427,19 +560,22 @@ fn metrics_row(
         id: id.to_owned(),
         seconds,
         env_steps: state.counters.env_steps,
-        updates: state.sac.updates(),
-        updates_per_second: (state.sac.updates() - window.start_updates) as f64 / dt,
+        updates: state.algorithm.updates(),
+        updates_per_second: (state.algorithm.updates() - window.start_updates) as f64 / dt,
         transitions_per_second: (state.counters.env_steps - window.start_steps) as f64 / dt,
         batches_rejected: state.counters.rejected.total(),
         rejected: state.counters.rejected,
         batches_lost: state.counters.batches_lost,
         inbox_dropped,
-        buffer_size: state.replay.len() as u64,
-        critic_loss: window.stats.critic_loss,
-        actor_loss: window.stats.actor_loss,
-        alpha_loss: window.stats.alpha_loss,
-        alpha: state.sac.alpha(),
-        entropy: window.stats.entropy,
+        buffer_size: state.algorithm.buffer_len() as u64,
+        algo: state.algorithm.algo().name().to_owned(),
+        losses: state
+            .algorithm
+            .stat_names()
+            .iter()
+            .zip(&window.stats)
+            .map(|(name, v)| ((*name).to_owned(), *v))
+            .collect(),
         episodes: window.episodes,
         episode_return: window.returns / episodes,
         success_rate: window.successes as f64 / episodes,
@@ -447,20 +583,20 @@ fn metrics_row(
     }
 }
 
-fn csv_row(m: &LearnerMetrics, eval: Option<f64>) -> String {
+fn csv_row(m: &LearnerMetrics, stat_names: &[&str], eval: Option<f64>) -> String {
+    let stats: Vec<String> = stat_names
+        .iter()
+        .map(|name| m.losses.get(*name).map_or(String::new(), |v| format!("{v:.6}")))
+        .collect();
     format!(
-        "{},{},{:.2},{},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{},{:.1},{:.1},{},{}",
+        "{},{},{:.2},{},{:.4},{:.4},{},{},{:.1},{:.1},{},{}",
         m.env_steps,
         m.updates,
         m.seconds,
         m.episodes,
         m.episode_return,
         m.success_rate,
-        m.critic_loss,
-        m.actor_loss,
-        m.alpha_loss,
-        m.alpha,
-        m.entropy,
+        stats.join(","),
         m.buffer_size,
         m.updates_per_second,
         m.transitions_per_second,
@@ -471,9 +607,9 @@ fn csv_row(m: &LearnerMetrics, eval: Option<f64>) -> String {
 
 /// `metrics.csv`, fresh or (on resume) cut back to the checkpoint's step count so the curve
 /// continues without repeated rows.
-fn open_curve(out: &Path, resume: bool, env_steps: u64) -> Result<std::fs::File> {
+fn open_curve(out: &Path, header: &str, resume: bool, env_steps: u64) -> Result<std::fs::File> {
     let path = out.join("metrics.csv");
-    let mut text = String::from(CURVE_HEADER);
+    let mut text = String::from(header);
     text.push('\n');
     if resume {
         if let Ok(old) = std::fs::read_to_string(&path) {
