@@ -43,6 +43,9 @@ enum Command {
     Simbench(cli::simbench::SimbenchArgs),
     /// Measure SAC gradient updates per second.
     Sacbench(cli::sacbench::SacbenchArgs),
+    /// Measure PlaNet: ms per planned action, planning time against horizon, FLOP/s against
+    /// the matmul peak, model training steps per second.
+    Planbench(cli::planbench::PlanbenchArgs),
     /// Measure the learner's intake of transitions over Zenoh against in-process.
     Busbench(cli::busbench::BusbenchArgs),
 }
@@ -68,6 +71,7 @@ fn main() -> std::process::ExitCode {
         Command::Simbench(args) => cli::simbench::run(args),
         Command::Sacbench(args) => cli::sacbench::run(args),
         Command::Busbench(args) => cli::busbench::run(args),
+        Command::Planbench(args) => cli::planbench::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -54,9 +54,9 @@ pub fn run_learner(
     on_log: impl FnMut(&LearnerMetrics, Option<f64>),
 ) -> armprior_learner::Result<Counters> {
     match config.train.algo {
-        Algo::Sac => armprior_learner::role::run::<SacLearner>(
-            session, keys, config, options, stop, on_log,
-        ),
+        Algo::Sac => {
+            armprior_learner::role::run::<SacLearner>(session, keys, config, options, stop, on_log)
+        }
         Algo::Planet => armprior_learner::role::run::<PlanetLearner>(
             session, keys, config, options, stop, on_log,
         ),

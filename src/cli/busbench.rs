@@ -129,8 +129,14 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
         let start = Instant::now();
         for (_, stream) in &streams {
             for m in stream {
-                ingest(m, &mut |t| replay.push(t), &mut counters, &mut acked, u64::MAX)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                ingest(
+                    m,
+                    &mut |t| replay.push(t),
+                    &mut counters,
+                    &mut acked,
+                    u64::MAX,
+                )
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
             }
         }
         let local = total as f64 / start.elapsed().as_secs_f64();
@@ -156,8 +162,14 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
                         counters.env_steps
                     );
                 };
-                ingest(&bytes, &mut |t| replay.push(t), &mut counters, &mut acked, u64::MAX)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                ingest(
+                    &bytes,
+                    &mut |t| replay.push(t),
+                    &mut counters,
+                    &mut acked,
+                    u64::MAX,
+                )
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
             }
             Ok(())
         })?;

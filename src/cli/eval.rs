@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context as _};
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
 use armprior_common::{Agent, Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
-use armprior_planner::PlanningAgent;
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
+use armprior_planner::PlanningAgent;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::ConfigArgs;

@@ -5,6 +5,7 @@ pub mod busbench;
 pub mod curve;
 pub mod eval;
 pub mod metrics;
+pub mod planbench;
 pub mod roles;
 pub mod sacbench;
 pub mod simbench;

@@ -22,7 +22,7 @@ use armprior_common::bus::{
 };
 use armprior_common::transition::Transition;
 use armprior_common::{
-    Agent, Config, Error, Observation, Policy, RandomPolicy, ReachEnv, Refused,
+    Agent, Algo, Config, CostWeights, Error, Observation, Policy, RandomPolicy, ReachEnv, Refused,
     Result,
 };
 use zenoh::qos::{CongestionControl, Reliability};
@@ -175,10 +175,16 @@ pub fn run(
         .map_err(zerr("declaring the liveliness token"))?;
 
     let seed = config.train.seed;
+    // SAC learns the costs from its reward; PlaNet's model learns the task reward alone and
+    // its planner adds the costs (config.costs, or later weights from the bus) at decision time.
+    let reward_costs = match config.train.algo {
+        Algo::Sac => config.costs,
+        Algo::Planet => CostWeights::default(),
+    };
     let mut episode = options.first_episode;
     let mut arms: Vec<Arm> = (0..config.train.arms_per_actor)
         .map(|_| {
-            let mut env = ReachEnv::new(config.env.clone(), config.costs);
+            let mut env = ReachEnv::new(config.env.clone(), reward_costs);
             let s = episode_seed(seed, &options.id, episode);
             episode += 1;
             let obs = env.reset(s).0;

@@ -81,7 +81,10 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
         // Random exploration first: policy version 0.
         batch_where(&batches, |v| v == 0);
         session
-            .put(keys.weights(armprior_common::Algo::Sac), message(weights(7)))
+            .put(
+                keys.weights(armprior_common::Algo::Sac),
+                message(weights(7)),
+            )
             .wait()
             .unwrap();
         batch_where(&batches, |v| v == 7);
@@ -98,7 +101,10 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
             message(wrong_shape),
             message(nan),
         ] {
-            session.put(keys.weights(armprior_common::Algo::Sac), bad).wait().unwrap();
+            session
+                .put(keys.weights(armprior_common::Algo::Sac), bad)
+                .wait()
+                .unwrap();
         }
         // Give the actor time to see all four, then check it still acts with version 7.
         std::thread::sleep(Duration::from_millis(500));

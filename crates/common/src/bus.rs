@@ -33,10 +33,10 @@ use std::time::Duration;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use zenoh::Wait as _;
 
+use crate::config::Algo;
 use crate::env::{ACTION_DIM, OBS_DIM};
 use crate::policy_net::PolicyWeights;
 use crate::transition::Transition;
-use crate::config::Algo;
 use crate::{Error, Result};
 
 /// Version of the binary messages; bump it whenever one of them changes shape.

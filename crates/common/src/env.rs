@@ -65,8 +65,10 @@ pub fn cost_inputs_from_vectors(
     x_ini: Vec2,
     target: Vec2,
 ) -> CostInputs {
-    let pair = |v: &[f32], r: std::ops::Range<usize>| [f64::from(v[r.start]), f64::from(v[r.start + 1])];
-    let joints = |v: &[f32]| std::array::from_fn(|j| f64::from(v[layout::JOINT_VELOCITIES.start + j]));
+    let pair =
+        |v: &[f32], r: std::ops::Range<usize>| [f64::from(v[r.start]), f64::from(v[r.start + 1])];
+    let joints =
+        |v: &[f32]| std::array::from_fn(|j| f64::from(v[layout::JOINT_VELOCITIES.start + j]));
     CostInputs {
         elapsed: elapsed_steps * cfg.control_period,
         horizon: cfg.episode_duration(),
@@ -420,7 +422,11 @@ mod tests {
             );
             let from_vectors = CostTerms::compute(&inputs).as_array();
             for (a, b) in from_vectors.iter().zip(step.info.costs.as_array()) {
-                assert!((a - b).abs() < 1e-5, "step {t}: {from_vectors:?} vs {:?}", step.info.costs);
+                assert!(
+                    (a - b).abs() < 1e-5,
+                    "step {t}: {from_vectors:?} vs {:?}",
+                    step.info.costs
+                );
             }
             obs = step.obs;
         }

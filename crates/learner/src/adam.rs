@@ -66,7 +66,10 @@ impl Adam {
             return 0.0;
         }
         let squares: Vec<Tensor> = grads.iter().map(|g| g.square().sum(Kind::Float)).collect();
-        let norm = Tensor::stack(&squares, 0).sum(Kind::Float).sqrt().double_value(&[]);
+        let norm = Tensor::stack(&squares, 0)
+            .sum(Kind::Float)
+            .sqrt()
+            .double_value(&[]);
         if norm > max_norm && norm.is_finite() {
             let scale = max_norm / (norm + 1e-6);
             tch::no_grad(|| {

@@ -138,7 +138,13 @@ impl Algorithm for SacLearner {
         self.replay
             .sample_into(self.cfg.batch_size, rng, &mut self.batch);
         let s = self.sac.update(&self.batch);
-        vec![s.critic_loss, s.actor_loss, s.alpha_loss, s.alpha, s.entropy]
+        vec![
+            s.critic_loss,
+            s.actor_loss,
+            s.alpha_loss,
+            s.alpha,
+            s.entropy,
+        ]
     }
 
     fn updates(&self) -> u64 {
@@ -174,7 +180,8 @@ impl Algorithm for SacLearner {
 /// Writes `path` through a temporary file and a rename, so a reader never sees half of it.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(|e| Error::Checkpoint(format!("{}: {e}", tmp.display())))?;
+    std::fs::write(&tmp, bytes)
+        .map_err(|e| Error::Checkpoint(format!("{}: {e}", tmp.display())))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))
 }
 
@@ -314,7 +321,12 @@ pub fn run<A: Algorithm>(
     let algo = state.algorithm.algo();
     let seconds_before = state.counters.seconds;
     let header = curve_header(state.algorithm.stat_names());
-    let mut curve = open_curve(&options.out, &header, options.resume, state.counters.env_steps)?;
+    let mut curve = open_curve(
+        &options.out,
+        &header,
+        options.resume,
+        state.counters.env_steps,
+    )?;
     let mut rng =
         ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ state.counters.env_steps.rotate_left(17));
 
@@ -586,7 +598,11 @@ fn metrics_row<A: Algorithm>(
 fn csv_row(m: &LearnerMetrics, stat_names: &[&str], eval: Option<f64>) -> String {
     let stats: Vec<String> = stat_names
         .iter()
-        .map(|name| m.losses.get(*name).map_or(String::new(), |v| format!("{v:.6}")))
+        .map(|name| {
+            m.losses
+                .get(*name)
+                .map_or(String::new(), |v| format!("{v:.6}"))
+        })
         .collect();
     format!(
         "{},{},{:.2},{},{:.4},{:.4},{},{},{:.1},{:.1},{},{}",

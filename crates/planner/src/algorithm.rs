@@ -54,9 +54,7 @@ impl Algorithm for PlanetLearner {
 
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
         let mut trainer = ModelTrainer::new(&config.planet, config.train.seed ^ counters.updates);
-        trainer
-            .load(dir, counters.updates)
-            .map_err(planner_error)?;
+        trainer.load(dir, counters.updates).map_err(planner_error)?;
         let path = dir.join("sequences.bin");
         let replay = SequenceReplay::load(&path, config.planet.replay_capacity)
             .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;

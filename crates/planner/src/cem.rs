@@ -90,14 +90,23 @@ pub struct PlanningAgent {
 impl PlanningAgent {
     /// An agent with an untrained model (it acts once weights arrive); `explore` adds the
     /// exploration noise (actors), without it the plan is taken as is (evaluators).
-    pub fn new(planet: &PlanetConfig, env: &EnvConfig, weights: CostWeights, explore: bool) -> Self {
+    pub fn new(
+        planet: &PlanetConfig,
+        env: &EnvConfig,
+        weights: CostWeights,
+        explore: bool,
+    ) -> Self {
         let vs = nn::VarStore::new(Device::Cpu);
         let model = Rssm::new(&vs.root(), Sizes::new(planet));
         Self {
             env: env.clone(),
             cem: CemSettings::new(planet),
             reward_scale: planet.reward_scale,
-            exploration_noise: if explore { planet.exploration_noise } else { 0.0 },
+            exploration_noise: if explore {
+                planet.exploration_noise
+            } else {
+                0.0
+            },
             vs,
             model,
             version: None,
@@ -118,10 +127,14 @@ impl PlanningAgent {
 
     /// Loads a model saved by the trainer (`model.safetensors` of a run folder) as version
     /// `version`.
-    pub fn load_file(&mut self, path: &std::path::Path, version: u64) -> armprior_common::Result<()> {
-        self.vs.load(path).map_err(|e| {
-            armprior_common::Error::Weights(format!("{}: {e}", path.display()))
-        })?;
+    pub fn load_file(
+        &mut self,
+        path: &std::path::Path,
+        version: u64,
+    ) -> armprior_common::Result<()> {
+        self.vs
+            .load(path)
+            .map_err(|e| armprior_common::Error::Weights(format!("{}: {e}", path.display())))?;
         self.version = Some(version);
         Ok(())
     }
@@ -225,10 +238,10 @@ impl PlanningAgent {
                 features.push(Tensor::cat(&[&h, &z], -1));
             }
             let features = Tensor::stack(&features, 0);
-            let returns = self
-                .model
-                .decode_reward(&features)
-                .sum_dim_intlist(0, false, Kind::Float);
+            let returns =
+                self.model
+                    .decode_reward(&features)
+                    .sum_dim_intlist(0, false, Kind::Float);
             let returns = Vec::<f32>::try_from(&returns).expect("float returns");
             for (s, r) in scores.iter_mut().zip(&returns) {
                 *s = f64::from(*r) / self.reward_scale;

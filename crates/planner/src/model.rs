@@ -168,7 +168,13 @@ impl Rssm {
     /// h_t from h_{t-1}, z_{t-1} and a_{t-1}, batched over the first dimension.
     pub fn deterministic(&self, h: &Tensor, z: &Tensor, action: &Tensor) -> Tensor {
         let x = self.input.forward(&Tensor::cat(&[z, action], -1)).relu();
-        x.gru_cell(h, &self.w_ih, &self.w_hh, Some(&self.b_ih), Some(&self.b_hh))
+        x.gru_cell(
+            h,
+            &self.w_ih,
+            &self.w_hh,
+            Some(&self.b_ih),
+            Some(&self.b_hh),
+        )
     }
 
     fn gaussian(&self, out: Tensor) -> Gaussian {
@@ -214,7 +220,11 @@ impl Rssm {
         let transition = (s + action) * h + 3 * d * h + 3 * d * d;
         let prior = d * h + h * 2 * s;
         let reward = Mlp::macs(d + s, h, 1);
-        let decoded = if with_obs { Mlp::macs(d + s, h, obs) } else { 0 };
+        let decoded = if with_obs {
+            Mlp::macs(d + s, h, obs)
+        } else {
+            0
+        };
         transition + prior + reward + decoded
     }
 }
@@ -246,7 +256,10 @@ mod tests {
         // By hand for d = 200, s = 30, h = 200, 21 observations, 3 actions:
         // input 33*200 = 6600; GRU 3*200*200 * 2 = 240000; prior 200*200 + 200*60 = 52000;
         // reward 230*200 + 200*200 + 200 = 86200; observation 230*200 + 40000 + 4200 = 90200.
-        assert_eq!(model.planning_macs_per_step(false), 6600 + 240000 + 52000 + 86200);
+        assert_eq!(
+            model.planning_macs_per_step(false),
+            6600 + 240000 + 52000 + 86200
+        );
         assert_eq!(model.planning_macs_per_step(true), 384800 + 90200);
     }
 }

@@ -204,14 +204,14 @@ impl SequenceReplay {
     /// Loads what [`Self::save`] wrote; episodes resume as closed.
     pub fn load(path: &Path, capacity: usize) -> std::io::Result<Self> {
         let bytes = std::fs::read(path)?;
-        let mut replay: Self = postcard::from_bytes(&bytes).map_err(|e| {
-            std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{e}"))
-        })?;
+        let mut replay: Self = postcard::from_bytes(&bytes)
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{e}")))?;
         let consistent = replay.episodes.iter().all(|e| {
             e.obs.len() == e.frames() * OBS_DIM
                 && e.frames() == e.steps() + 1
                 && e.actions.len() == e.steps() * ACTION_DIM
-        }) && replay.episodes.iter().map(Episode::steps).sum::<usize>() == replay.steps;
+        }) && replay.episodes.iter().map(Episode::steps).sum::<usize>()
+            == replay.steps;
         if !consistent {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
@@ -336,7 +336,10 @@ mod tests {
         let path = dir.path().join("sequences.bin");
         replay.save(&path).unwrap();
         let back = SequenceReplay::load(&path, 5).unwrap();
-        assert_eq!(back.episodes().collect::<Vec<_>>(), replay.episodes().collect::<Vec<_>>());
+        assert_eq!(
+            back.episodes().collect::<Vec<_>>(),
+            replay.episodes().collect::<Vec<_>>()
+        );
         std::fs::write(&path, b"garbage").unwrap();
         assert!(SequenceReplay::load(&path, 5).is_err());
     }

@@ -108,14 +108,14 @@ impl ModelTrainer {
 
         let frames = mask.sum(Kind::Float).clamp_min(1.0);
         let reward_frames = reward_mask.sum(Kind::Float).clamp_min(1.0);
-        let observation = ((m.decode_obs(&features) - &obs).square().sum_dim_intlist(
-            -1,
-            false,
-            Kind::Float,
-        ) * 0.5
-            * &mask)
-            .sum(Kind::Float)
-            / &frames;
+        let observation =
+            ((m.decode_obs(&features) - &obs)
+                .square()
+                .sum_dim_intlist(-1, false, Kind::Float)
+                * 0.5
+                * &mask)
+                .sum(Kind::Float)
+                / &frames;
         let target = rewards * self.cfg.reward_scale;
         let reward = ((m.decode_reward(&features) - target).square() * 0.5 * &reward_mask)
             .sum(Kind::Float)
@@ -227,7 +227,10 @@ pub fn import_tensors(vs: &nn::VarStore, tensors: &[NamedTensor]) -> Result<()> 
             )));
         }
         if !t.data.iter().all(|v| v.is_finite()) {
-            return Err(Error::Weights(format!("{} holds non-finite values", t.name)));
+            return Err(Error::Weights(format!(
+                "{} holds non-finite values",
+                t.name
+            )));
         }
         checked.push((var, Tensor::from_slice(&t.data).view(shape.as_slice())));
     }
@@ -299,7 +302,10 @@ mod tests {
             after.observation_loss < 0.2 * before.observation_loss,
             "{before:?} -> {after:?}"
         );
-        assert!(after.reward_loss < before.reward_loss, "{before:?} -> {after:?}");
+        assert!(
+            after.reward_loss < before.reward_loss,
+            "{before:?} -> {after:?}"
+        );
         assert_eq!(trainer.steps(), 150);
     }
 
