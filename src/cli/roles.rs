@@ -292,20 +292,25 @@ pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
     }
 }
 
-/// `name=value` pairs of a metrics message's numbers, by name.
+/// `name=value` pairs of a metrics message's numbers, by name (nested ones, such as the
+/// learner's `losses`, under their own names).
 fn summarise(v: &serde_json::Value) -> String {
     let Some(map) = v.as_object() else {
         return v.to_string();
     };
+    let number = |k: &str, v: &serde_json::Value| {
+        let n = v.as_f64()?;
+        Some(if n.fract() == 0.0 && n.abs() < 1e15 {
+            format!("{k}={n:.0}")
+        } else {
+            format!("{k}={n:.4}")
+        })
+    };
     map.iter()
         .filter(|(k, _)| !matches!(k.as_str(), "schema" | "run" | "role" | "id"))
-        .filter_map(|(k, v)| {
-            let n = v.as_f64()?;
-            Some(if n.fract() == 0.0 && n.abs() < 1e15 {
-                format!("{k}={n:.0}")
-            } else {
-                format!("{k}={n:.4}")
-            })
+        .flat_map(|(k, v)| match (k.as_str(), v.as_object()) {
+            ("losses", Some(inner)) => inner.iter().filter_map(|(k, v)| number(k, v)).collect(),
+            _ => number(k, v).into_iter().collect::<Vec<_>>(),
         })
         .collect::<Vec<_>>()
         .join(" ")

@@ -118,29 +118,6 @@ impl FlowControl {
     }
 }
 
-/// Takes the newest valid decision-time cost weights from `inbox` into `agent`; malformed
-/// ones are refused (counted in `rejected`) and the agent keeps its weights.
-pub fn take_cost_weights(
-    inbox: &bus::Inbox,
-    agent: &mut dyn Agent,
-    rejected: &mut RejectCounts,
-    who: &str,
-) {
-    while let Some((_, bytes)) = inbox.try_recv() {
-        match bus::decode_cost_weights(&bytes) {
-            Ok(weights) => {
-                if agent.set_cost_weights(weights) {
-                    tracing::info!(%who, costs = %weights.label(), "planning with new cost weights");
-                }
-            }
-            Err(reject) => {
-                rejected.count(&reject);
-                tracing::warn!(%who, "refused cost weights: {reject}");
-            }
-        }
-    }
-}
-
 /// Runs an actor on `session` with `agent` until the learner says the run is done or `stop`
 /// is set.
 pub fn run(
@@ -226,7 +203,7 @@ pub fn run(
                 }
             }
         }
-        take_cost_weights(&costs_inbox, agent, &mut rejected, &options.id);
+        armprior_common::agent::take_cost_weights(&costs_inbox, agent, &mut rejected, &options.id);
         let blocked = flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight;
         // Blocked: sleep until the learner's next acknowledgement (it publishes one every
         // bus.progress_period), rather than poll.

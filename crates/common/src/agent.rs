@@ -3,7 +3,7 @@
 //! ([`SacAgent`]); PlaNet's plans over its world model (in the `planner` crate). Roles take
 //! any agent, so the actor and evaluator loops exist once.
 
-use crate::bus::{self, Reject, WeightsMessage};
+use crate::bus::{self, Inbox, Reject, RejectCounts, WeightsMessage};
 use crate::costs::CostWeights;
 use crate::kinematics::Joints;
 use crate::policy::Policy;
@@ -51,6 +51,34 @@ pub trait Agent {
     fn cost_weights(&self) -> Option<CostWeights> {
         None
     }
+}
+
+/// Hands every decision-time cost-weights message waiting in `inbox` (the
+/// `armprior/<run>/planner/costs` subscription) to `agent`, in order; malformed ones are
+/// refused and counted in `rejected`, and change nothing. Returns whether the agent now plans
+/// with weights it took from there.
+pub fn take_cost_weights(
+    inbox: &Inbox,
+    agent: &mut dyn Agent,
+    rejected: &mut RejectCounts,
+    who: &str,
+) -> bool {
+    let mut changed = false;
+    while let Some((_, bytes)) = inbox.try_recv() {
+        match bus::decode_cost_weights(&bytes) {
+            Ok(weights) => {
+                if agent.set_cost_weights(weights) {
+                    tracing::info!(%who, costs = %weights.label(), "planning with new cost weights");
+                    changed = true;
+                }
+            }
+            Err(reject) => {
+                rejected.count(&reject);
+                tracing::warn!(%who, "refused cost weights: {reject}");
+            }
+        }
+    }
+    changed
 }
 
 /// One arm of an agent as a [`Policy`], for [`crate::policy`]-style evaluation loops.

@@ -114,21 +114,9 @@ pub fn run(
 
     while !stop.load(Ordering::Relaxed) {
         // New decision-time costs: score the current model again with them at once.
-        let mut rescore = false;
-        while let Some((_, bytes)) = costs_inbox.try_recv() {
-            match bus::decode_cost_weights(&bytes) {
-                Ok(weights) => {
-                    if agent.set_cost_weights(weights) {
-                        tracing::info!(costs = %weights.label(), "evaluator planning with new costs");
-                        rescore = current.is_some();
-                    }
-                }
-                Err(reject) => {
-                    rejected.count(&reject);
-                    tracing::warn!("evaluator refused cost weights: {reject}");
-                }
-            }
-        }
+        let rescore =
+            armprior_common::agent::take_cost_weights(&costs_inbox, agent, &mut rejected, id)
+                && current.is_some();
         let update = if rescore {
             current.expect("rescoring needs a model")
         } else {
