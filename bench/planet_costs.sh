@@ -20,8 +20,9 @@ for w in $weights; do
         settings+=("$cost=$w")
     done
 done
+# A setting whose scorecard is already there is kept, so an interrupted table resumes.
 printf '%s\n' "${settings[@]}" | xargs -P 2 -I{} sh -c \
-    "$bin eval --policy '$run' --costs '{}' --out '$out/{}' $* >'$out/{}.log' 2>&1 && echo 'done {}' >&2"
+    "[ -f '$out/{}/scorecard.json' ] || { $bin eval --policy '$run' --costs '{}' --out '$out/{}' $* >'$out/{}.log' 2>&1 && echo 'done {}' >&2; }"
 python3 - "$out" "${settings[@]}" <<'PY'
 import json, sys
 out, settings = sys.argv[1], sys.argv[2:]

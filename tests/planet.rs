@@ -166,6 +166,15 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
     );
     train.wait_success(Duration::from_secs(240));
     assert_eq!(counters(&run_dir)["updates"], 150);
+    // Resumed from its checkpoint (model, Adam moments, episodes), the run goes on to 700
+    // steps at the same ratio: (700 - 200) / 2 training steps in all.
+    let mut resumed = Proc::spawn(
+        "resume",
+        dir.path(),
+        &["train", "--resume", run, "--steps", "700"],
+    );
+    resumed.wait_success(Duration::from_secs(240));
+    assert_eq!(counters(&run_dir)["updates"], 250);
     let out = dir.path().join("eval");
     let mut eval = Proc::spawn(
         "eval",

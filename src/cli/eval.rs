@@ -130,6 +130,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     p.candidates = args.candidates.unwrap_or(p.candidates);
     p.top_k = args.top_k.unwrap_or(p.top_k);
     config.validate()?;
+    // libtorch would otherwise take every core, and two evaluations side by side then spin
+    // against each other (OpenMP busy-waits): 5x slower here.
+    tch::set_num_threads(config.train.torch_threads);
     let mut policy = make_policy(&args.policy, &config, args.seed)?;
     let (targets, skipped) = grid_targets(&config.env, &config.eval);
     if skipped > 0 {

@@ -149,6 +149,7 @@ fn default_id(prefix: &str) -> String {
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
     let (session, keys) = args.bus.open()?;
     let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
+    tch::set_num_threads(config.train.torch_threads);
     let options = ActorOptions {
         id: args.id.unwrap_or_else(|| default_id("actor")),
         first_episode: 0,
@@ -187,6 +188,7 @@ pub struct EvaluatorArgs {
 pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
     let (session, keys) = args.bus.open()?;
     let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
+    tch::set_num_threads(config.train.torch_threads);
     let out = args
         .out
         .clone()
