@@ -5,7 +5,8 @@
 #
 # The run folder (metrics.csv, checkpoints, scorecards) lands in deploy/runs/. Override the
 # run with environment variables: ARMPRIOR_RUN, ARMPRIOR_STEPS, ARMPRIOR_COSTS,
-# ARMPRIOR_CONTROL.
+# ARMPRIOR_CONTROL, ARMPRIOR_ALGO (sac or planet; actors and the evaluator follow the
+# learner's config).
 version: "3.8"
 
 x-role: &role
@@ -28,6 +29,7 @@ services:
       - --steps=${ARMPRIOR_STEPS:-100000}
       - --costs=${ARMPRIOR_COSTS:-}
       - --control=${ARMPRIOR_CONTROL:-torque}
+      - --algo=${ARMPRIOR_ALGO:-sac}
       - --out=/runs/${ARMPRIOR_RUN:-compose}
     volumes: ["./runs:/runs"]
     # Finished runs stay finished; a crashed learner restarts from its checkpoint.

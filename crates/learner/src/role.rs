@@ -2,10 +2,10 @@
 //! crate) fed from the bus.
 //!
 //! It takes transition batches from every actor (`armprior/<run>/transitions/*`), refuses and
-//! counts malformed ones, holds `sac.update_to_data_ratio` gradient updates per transition
-//! taken in (it takes in no more data while updates are due), publishes the policy every
-//! `sac.weight_publish_period` updates (and at every `train.eval_period` steps, so evaluators
-//! score the policy there), acknowledges each actor's batches for flow control, publishes live
+//! counts malformed ones, holds the algorithm's update-to-data ratio (`sac.` or
+//! `planet.update_to_data_ratio`) per transition taken in (it takes in no more data while
+//! updates are due), publishes the weights every `*.weight_publish_period` updates (and at
+//! every `train.eval_period` steps, so evaluators score them there), acknowledges each actor's batches for flow control, publishes live
 //! metrics, writes the learning curve (`metrics.csv`) and checkpoints the whole learner state
 //! every `train.checkpoint_period` steps, at the end and when stopped.
 
