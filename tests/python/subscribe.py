@@ -45,7 +45,7 @@ print(json.dumps({
     "metrics_role": metrics["role"],
     "env_steps": metrics["env_steps"],
     "updates": metrics["updates"],
-    "alpha": metrics["alpha"],
+    "alpha": metrics["losses"]["alpha"],
     "policy_version": card["policy_version"],
     "agents": [row["agent"] for row in card["scorecard"]["rows"]],
     "success_rate": card["success_rate"],
