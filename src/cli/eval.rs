@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
-use armprior_common::{Agent, Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
+use armprior_common::{Algo, ArmPolicy, Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
 use armprior_planner::PlanningAgent;
@@ -77,7 +77,10 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
         )),
         run if Path::new(run).is_dir() && config.train.algo == Algo::Planet => {
             let agent = planet_agent(Path::new(run), config)?;
-            Box::new(PlannerPolicy(agent))
+            Box::new(ArmPolicy {
+                agent: Box::new(agent),
+                arm: 0,
+            })
         }
         run if Path::new(run).is_dir() => {
             let path = Path::new(run).join("policy.json");
@@ -96,21 +99,6 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
             "unknown --policy {other:?}: expected random, scripted or a training run's folder"
         ),
     })
-}
-
-/// A PlaNet agent as a single-arm policy that owns it.
-struct PlannerPolicy(PlanningAgent);
-
-impl Policy for PlannerPolicy {
-    fn name(&self) -> String {
-        Agent::name(&self.0)
-    }
-    fn reset(&mut self, seed: u64) {
-        Agent::reset(&mut self.0, 0, seed);
-    }
-    fn act(&mut self, obs: &armprior_common::Observation) -> armprior_common::kinematics::Joints {
-        Agent::act(&mut self.0, 0, obs)
-    }
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {

@@ -82,12 +82,17 @@ pub fn take_cost_weights(
 }
 
 /// One arm of an agent as a [`Policy`], for [`crate::policy`]-style evaluation loops.
-pub struct ArmPolicy<'a, A: Agent + ?Sized> {
-    pub agent: &'a mut A,
+pub struct ArmPolicy<A> {
+    /// The agent, borrowed (`&mut dyn Agent`) or owned (`Box<PlanningAgent>`).
+    pub agent: A,
     pub arm: usize,
 }
 
-impl<A: Agent + ?Sized> Policy for ArmPolicy<'_, A> {
+impl<A> Policy for ArmPolicy<A>
+where
+    A: std::ops::DerefMut,
+    A::Target: Agent,
+{
     fn name(&self) -> String {
         self.agent.name()
     }
