@@ -1,6 +1,6 @@
 """Control steps per second of the armprior arm rebuilt in PyBullet and in MuJoCo.
 
-The arm matches armprior's defaults (crates/common/src/config.rs): links 0.40/0.35/0.25 m of
+The arm matches armprior's defaults (common/src/config.rs): links 0.40/0.35/0.25 m of
 1.0/0.7/0.3 kg, uniform rods (inertia m l^2 / 12 about the centre, m r^2 / 2 about the axis,
 r = 0.03 m), joint damping 1.5/0.75/0.25 N m s/rad, torque limits 6/3/1 N m, velocity limits
 2.5/3/4 rad/s, control period 0.04 s held over 2 physics steps of 0.02 s, the same solver

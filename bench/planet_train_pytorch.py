@@ -1,4 +1,4 @@
-"""The PlaNet model-training step of crates/planner/src/trainer.rs written in PyTorch: the
+"""The PlaNet model-training step of planner/src/trainer.rs written in PyTorch: the
 same recurrent state-space model (GRU cell 200, stochastic 30, 200-unit MLPs: 2-layer encoder
 and decoders, one-hidden-layer prior and posterior, softplus + 0.1 standard deviations), the
 same loss (half squared errors of observation and scaled reward, KL with 3 free nats per

@@ -7,7 +7,7 @@ mod support;
 
 use std::time::Duration;
 
-use armprior_common::bus::{self, BusOptions, Inbox, Keys, LearnerMetrics, TransitionBatch};
+use armprior_bus::{self as bus, BusOptions, Inbox, Keys, LearnerMetrics, TransitionBatch};
 use armprior_common::env::OBS_DIM;
 use armprior_common::policy_net::PolicyWeights;
 use armprior_common::transition::Transition;
@@ -21,6 +21,7 @@ fn good_transition() -> Transition {
         reward: 0.01,
         next_obs: [0.1; OBS_DIM],
         terminated: false,
+        truncated: false,
     }
 }
 
@@ -71,8 +72,9 @@ fn learner_rejects_and_counts_bad_transitions_and_stays_finite() {
     t.next_obs[4] = f32::NAN;
     nan.push(&t);
     let messages = [
-        // Wire version 1, then bytes that are no batch (a string length past the end).
-        vec![1, 0xde, 0xad, 0xbe, 0xef],
+        // Wire version 2 (this build's), then bytes that are no batch (a string length past
+        // the end).
+        vec![2, 0xde, 0xad, 0xbe, 0xef],
         unknown_version,
         bus::encode(&wrong_dims),
         bus::encode(&nan),

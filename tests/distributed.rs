@@ -8,7 +8,7 @@ mod support;
 use std::collections::BTreeSet;
 use std::time::Duration;
 
-use armprior_common::bus::{self, BusOptions, Inbox, Keys, TransitionBatch, WeightsMessage};
+use armprior_bus::{self as bus, BusOptions, Inbox, Keys, TransitionBatch, WeightsMessage};
 use support::{free_port, write_tiny, Proc};
 use zenoh::Wait as _;
 

@@ -6,7 +6,7 @@ mod support;
 
 use std::time::Duration;
 
-use armprior_common::bus::{self, BusOptions, Inbox, Keys, ModelMessage, TransitionBatch};
+use armprior_bus::{self as bus, BusOptions, Inbox, Keys, ModelMessage, TransitionBatch};
 use armprior_common::Algo;
 use support::{free_port, Proc};
 use zenoh::Wait as _;

@@ -5,7 +5,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use armprior_common::bus::{self, BusOptions, Inbox, Keys};
+use armprior_bus::{self as bus, BusOptions, Inbox, Keys};
 use armprior_common::{Algo, Config, PlanetConfig};
 use armprior_evaluator::ScorecardMessage;
 use armprior_planner::{ModelTrainer, PlanningAgent};
@@ -53,7 +53,7 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
     config.env.episode_steps = 25;
     config.eval.rings = 1;
     config.eval.sectors = 2;
-    config.validate().unwrap();
+    let config = config.validated().unwrap();
 
     let session = BusOptions::default().open().unwrap();
     let keys = Keys::new("costs-live").unwrap();
@@ -69,7 +69,7 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
         .callback(on_metrics)
         .wait()
         .unwrap();
-    let weights = bus::weights_publisher(&session, &keys, Algo::Planet).unwrap();
+    let weights = bus::WeightsPublisher::new(&session, &keys, Algo::Planet).unwrap();
     let model = ModelTrainer::new(&config.planet, 0).export(40, false);
     let stop = AtomicBool::new(false);
 
@@ -92,7 +92,7 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
         // when it is, and a repeat covers the time before.
         let start = Instant::now();
         let first = loop {
-            weights.put(bus::encode(&model)).wait().unwrap();
+            weights.put(bus::encode(&model)).unwrap();
             if let Some((_, bytes)) = cards.recv_timeout(Duration::from_millis(500)) {
                 break serde_json::from_slice::<ScorecardMessage>(&bytes).unwrap();
             }

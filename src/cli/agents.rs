@@ -3,9 +3,9 @@
 
 use std::sync::atomic::AtomicBool;
 
-use armprior_common::bus::{Keys, LearnerMetrics};
-use armprior_common::{Agent, Algo, Config, SacAgent};
-use armprior_learner::role::{Counters, LearnerOptions, SacLearner};
+use armprior_bus::{Agent, Keys, LearnerMetrics, SacAgent, Session};
+use armprior_common::{Algo, Config, Validated};
+use armprior_learner::{Counters, LearnerOptions, SacLearner};
 use armprior_planner::algorithm::PlanetLearner;
 use armprior_planner::PlanningAgent;
 
@@ -46,9 +46,9 @@ pub fn evaluator_agent(config: &Config) -> Box<dyn Agent> {
 
 /// Runs the learner role of the run's algorithm: SAC's, or PlaNet's model trainer.
 pub fn run_learner(
-    session: &zenoh::Session,
+    session: &Session,
     keys: &Keys,
-    config: &Config,
+    config: &Validated<Config>,
     options: &LearnerOptions,
     stop: &AtomicBool,
     on_log: impl FnMut(&LearnerMetrics, Option<f64>),

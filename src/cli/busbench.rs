@@ -1,7 +1,7 @@
 //! `armprior busbench`: transitions per second the learner takes in over Zenoh, against the
 //! same stream taken in inside one process, side by side in one run.
 //!
-//! Both sides run the learner's own intake (`armprior_learner::role::ingest`: postcard decode,
+//! Both sides run the learner's own intake (`armprior_learner::intake::ingest`: postcard decode,
 //! validation, replay push) on the same pre-encoded batches of real transitions. Over Zenoh,
 //! `--actors` publishers on one peer session send reliably with congestion control Block, over
 //! TCP loopback, to a second peer session whose subscriber hands samples to an inbox that a
@@ -11,13 +11,12 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use armprior_common::bus::{self, BusOptions, Inbox, Keys, Mode, TransitionBatch};
+use armprior_bus::{self as bus, BusOptions, Keys, Mode, TransitionBatch};
 use armprior_common::transition::Transition;
 use armprior_common::{Policy, RandomPolicy, ReachEnv};
-use armprior_learner::role::{ingest, Counters};
+use armprior_learner::intake::ingest;
+use armprior_learner::Counters;
 use armprior_learner::ReplayBuffer;
-use zenoh::qos::{CongestionControl, Reliability};
-use zenoh::Wait as _;
 
 use super::ConfigArgs;
 
@@ -58,6 +57,7 @@ fn messages(config: &armprior_common::Config, id: &str, count: usize) -> Vec<Vec
                     reward: step.reward as f32,
                     next_obs: step.obs.to_array(),
                     terminated: step.terminated,
+                    truncated: step.truncated,
                 });
                 obs = step.obs;
                 if step.terminated || step.truncated {
@@ -100,23 +100,15 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
     }
     .open()?;
     let keys = Keys::new("busbench")?;
-    let (on_sample, inbox) = Inbox::bounded(per_actor * args.actors + 16);
-    let _sub = receiver
-        .declare_subscriber(keys.all_transitions())
-        .callback(on_sample)
-        .wait()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let inbox = bus::subscribe(
+        &receiver,
+        &keys.all_transitions(),
+        per_actor * args.actors + 16,
+    )?;
     let publishers = streams
         .iter()
-        .map(|(id, _)| {
-            sender
-                .declare_publisher(keys.transitions(id))
-                .congestion_control(CongestionControl::Block)
-                .reliability(Reliability::Reliable)
-                .wait()
-                .map_err(|e| anyhow::anyhow!("{e}"))
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .map(|(id, _)| bus::publisher(&sender, &keys.transitions(id), true))
+        .collect::<Result<Vec<_>, _>>()?;
     // Let the two sessions exchange their subscriptions before timing.
     std::thread::sleep(Duration::from_millis(500));
 
@@ -131,7 +123,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
             for m in stream {
                 ingest(
                     m,
-                    &mut |t| replay.push(t),
+                    &mut |batch, n| replay.push_batch(batch, n, false),
                     &mut counters,
                     &mut acked,
                     u64::MAX,
@@ -151,7 +143,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
             for ((_, stream), publisher) in streams.iter().zip(&publishers) {
                 s.spawn(move || {
                     for m in stream {
-                        publisher.put(m.clone()).wait().expect("a reliable put");
+                        publisher.put_bytes(m.clone()).expect("a reliable put");
                     }
                 });
             }
@@ -164,7 +156,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
                 };
                 ingest(
                     &bytes,
-                    &mut |t| replay.push(t),
+                    &mut |batch, n| replay.push_batch(batch, n, false),
                     &mut counters,
                     &mut acked,
                     u64::MAX,
@@ -192,7 +184,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
         best.1,
         best.1 / best.0
     );
-    let _ = sender.close().wait();
-    let _ = receiver.close().wait();
+    bus::close(&sender);
+    bus::close(&receiver);
     Ok(())
 }

@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
-use armprior_common::{Algo, ArmPolicy, Config, Policy, RandomPolicy, ScriptedPolicy};
+use armprior_bus::ArmPolicy;
+use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
 use armprior_planner::PlanningAgent;
@@ -58,7 +59,7 @@ pub fn planet_agent(run: &Path, config: &Config) -> anyhow::Result<PlanningAgent
             armprior_planner::algorithm::MODEL_FILE
         );
     }
-    let version = armprior_learner::role::read_counters(run).map_or(0, |c| c.updates);
+    let version = armprior_learner::read_counters(run).map_or(0, |c| c.updates);
     let mut agent = PlanningAgent::new(&config.planet, &config.env, config.costs, false);
     agent.load_file(&path, version)?;
     Ok(agent)
@@ -108,16 +109,17 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if config_args.config.is_none() && !is_reference(&args.policy) && run_config.is_file() {
         config_args.config = Some(run_config);
     }
-    let mut config = config_args.resolve()?;
-    if let Some(spec) = &args.grid {
-        GridSpec::parse(spec)?.apply(&mut config.eval);
-    }
-    let p = &mut config.planet;
-    p.horizon = args.horizon.unwrap_or(p.horizon);
-    p.iterations = args.iterations.unwrap_or(p.iterations);
-    p.candidates = args.candidates.unwrap_or(p.candidates);
-    p.top_k = args.top_k.unwrap_or(p.top_k);
-    config.validate()?;
+    let grid = args.grid.as_deref().map(GridSpec::parse).transpose()?;
+    let config = config_args.resolve_with(|config| {
+        if let Some(grid) = grid {
+            grid.apply(&mut config.eval);
+        }
+        let p = &mut config.planet;
+        p.horizon = args.horizon.unwrap_or(p.horizon);
+        p.iterations = args.iterations.unwrap_or(p.iterations);
+        p.candidates = args.candidates.unwrap_or(p.candidates);
+        p.top_k = args.top_k.unwrap_or(p.top_k);
+    })?;
     // libtorch would otherwise take every core, and two evaluations side by side then spin
     // against each other (OpenMP busy-waits): 5x slower here.
     tch::set_num_threads(config.train.torch_threads);

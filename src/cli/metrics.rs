@@ -19,7 +19,7 @@ pub struct MetricsArgs {
 
 pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
     let config = match &args.config {
-        Some(path) => Config::load(path)?,
+        Some(path) => Config::load(path)?.into_inner(),
         None => Config::default(),
     };
     let text = std::fs::read_to_string(&args.file)

@@ -9,12 +9,13 @@ pub mod planbench;
 pub mod roles;
 pub mod sacbench;
 pub mod simbench;
+pub mod stop;
 pub mod train;
 
 use std::path::PathBuf;
 
 use anyhow::Context as _;
-use armprior_common::{Algo, Config, ControlMode, CostWeights};
+use armprior_common::{Algo, Config, ControlMode, CostWeights, Validated};
 
 /// Arguments every command that builds the arm shares: a config file, then overrides.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -36,9 +37,17 @@ pub struct ConfigArgs {
 
 impl ConfigArgs {
     /// The config file (or the defaults), then the command-line overrides, validated once.
-    pub fn resolve(&self) -> anyhow::Result<Config> {
+    pub fn resolve(&self) -> anyhow::Result<Validated<Config>> {
+        self.resolve_with(|_| {})
+    }
+
+    /// The same with a command's own overrides applied last, before the one validation.
+    pub fn resolve_with(
+        &self,
+        overrides: impl FnOnce(&mut Config),
+    ) -> anyhow::Result<Validated<Config>> {
         let mut config = match &self.config {
-            Some(path) => Config::load(path)?,
+            Some(path) => Config::read(path)?,
             None => Config::default(),
         };
         if let Some(control) = self.control {
@@ -50,7 +59,10 @@ impl ConfigArgs {
         if let Some(algo) = self.algo {
             config.train.algo = algo;
         }
-        config.validate().context("after command-line overrides")?;
-        Ok(config)
+        overrides(&mut config);
+        config
+            .validated()
+            .context("after command-line overrides")
+            .map_err(Into::into)
     }
 }

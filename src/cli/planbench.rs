@@ -14,7 +14,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use armprior_common::{Agent, CostWeights, ReachEnv};
+use armprior_bus::Agent;
+use armprior_common::{CostWeights, ReachEnv};
 use armprior_planner::cem::CemSettings;
 use armprior_planner::{ModelTrainer, PlanningAgent, SequenceReplay};
 use rand::{Rng, SeedableRng};
@@ -164,13 +165,15 @@ fn train_steps(config: &armprior_common::Config, steps: usize) -> anyhow::Result
         loop {
             let action = std::array::from_fn(|_| rng.random_range(-1.0..=1.0));
             let step = env.step(&action)?;
-            replay.push(&armprior_common::transition::Transition {
+            let t = armprior_common::transition::Transition {
                 obs: obs.to_array(),
                 action: action.map(|a| a as f32),
                 reward: step.info.task_reward as f32,
                 next_obs: step.obs.to_array(),
                 terminated: step.terminated,
-            });
+                truncated: step.truncated,
+            };
+            replay.push(t.as_ref());
             obs = step.obs;
             if step.terminated || step.truncated {
                 break;

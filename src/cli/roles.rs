@@ -4,13 +4,13 @@
 //! it on the bus; actors and evaluators take it from there.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::Context as _;
 use armprior_actor::ActorOptions;
-use armprior_common::bus::{self, BusOptions, Keys, Mode};
-use armprior_learner::role::LearnerOptions;
+use armprior_bus::{self as bus, BusOptions, Keys, Mode, Session};
+use armprior_learner::LearnerOptions;
 use zenoh::Wait as _;
 
 use super::ConfigArgs;
@@ -27,7 +27,7 @@ pub struct BusArgs {
 }
 
 impl BusArgs {
-    fn open(&self) -> anyhow::Result<(zenoh::Session, Keys)> {
+    fn open(&self) -> anyhow::Result<(Session, Keys)> {
         let keys = Keys::new(&self.run)?;
         let session = BusOptions::client(&self.connect)
             .open()
@@ -70,19 +70,22 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
-    let mut config = if args.resume {
-        armprior_common::Config::load(&out.join("config.toml"))?
-    } else {
-        let mut config = args.config.resolve()?;
-        if let Some(seed) = args.seed {
-            config.train.seed = seed;
+    let config = if args.resume {
+        let mut config = armprior_common::Config::read(&out.join("config.toml"))?;
+        if let Some(steps) = args.steps {
+            config.train.steps = steps;
         }
-        config
+        config.validated()?
+    } else {
+        args.config.resolve_with(|config| {
+            if let Some(seed) = args.seed {
+                config.train.seed = seed;
+            }
+            if let Some(steps) = args.steps {
+                config.train.steps = steps;
+            }
+        })?
     };
-    if let Some(steps) = args.steps {
-        config.train.steps = steps;
-    }
-    config.validate()?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("config.toml"), config.to_toml())?;
     tch::set_num_threads(config.train.torch_threads);
@@ -93,7 +96,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         resume: args.resume,
         id: "l0".into(),
     };
-    let stop = AtomicBool::new(false);
+    let stop = super::stop::on_signal()?;
     let counters =
         super::agents::run_learner(&session, &keys, &config, &options, &stop, |m, eval| {
             eprintln!(
@@ -107,7 +110,17 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
                 m.batches_rejected
             );
         })?;
-    let _ = session.close().wait();
+    bus::close(&session);
+    if stop.load(Ordering::Relaxed) {
+        eprintln!(
+            "learner stopped at {} steps, {} updates; checkpointed: continue with \
+             `armprior learner --resume --out {}`",
+            counters.env_steps,
+            counters.updates,
+            out.display()
+        );
+        return Ok(());
+    }
     eprintln!(
         "learner done: {} steps, {} updates in {:.0} s; wrote {}",
         counters.env_steps,
@@ -154,10 +167,10 @@ pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
         id: args.id.unwrap_or_else(|| default_id("actor")),
         first_episode: 0,
     };
-    let stop = AtomicBool::new(false);
+    let stop = super::stop::on_signal()?;
     let mut agent = super::agents::actor_agent(&config, &options.id);
     let report = armprior_actor::run(&session, &keys, &config, &options, agent.as_mut(), &stop)?;
-    let _ = session.close().wait();
+    bus::close(&session);
     eprintln!(
         "actor {} done: {} steps, {} episodes ({} successful), policy version {}, {} weights refused",
         options.id,
@@ -194,7 +207,7 @@ pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
     let id = args.id.unwrap_or_else(|| default_id("evaluator"));
-    let stop = AtomicBool::new(false);
+    let stop = super::stop::on_signal()?;
     let mut agent = super::agents::evaluator_agent(&config);
     let card = armprior_evaluator::worker::run(
         &session,
@@ -205,7 +218,7 @@ pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
         &id,
         &stop,
     )?;
-    let _ = session.close().wait();
+    bus::close(&session);
     if let Some(card) = card {
         print!("{}", card.scorecard.to_markdown());
     }
@@ -249,8 +262,8 @@ pub struct WatchArgs {
 /// they join and leave.
 pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
     let (session, keys) = args.bus.open()?;
-    let (_metrics, inbox) = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
-    let (_cards, cards) = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
+    let inbox = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
+    let cards = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
     // Roles joining (liveliness token declared; history: those already up) and leaving.
     let _alive = session
         .liveliness()
@@ -274,8 +287,7 @@ pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
             }
         }
         while let Some((key, bytes)) = cards.try_recv() {
-            let Ok(card) = serde_json::from_slice::<armprior_evaluator::ScorecardMessage>(&bytes)
-            else {
+            let Some(card) = bus::ScorecardMessage::from_json(&bytes) else {
                 println!("{key} (not a scorecard)");
                 continue;
             };

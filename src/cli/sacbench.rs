@@ -33,7 +33,7 @@ pub fn run(args: SacbenchArgs) -> anyhow::Result<()> {
         actions: uniform(n * ACTION_DIM, -1.0, 1.0),
         rewards: uniform(n, -0.05, 0.05),
         next_obs: uniform(n * OBS_DIM, -1.0, 1.0),
-        terminated: uniform(n, 0.0, 1.0)
+        done: uniform(n, 0.0, 1.0)
             .iter()
             .map(|&u| f32::from(u < 0.05))
             .collect(),

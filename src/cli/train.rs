@@ -15,9 +15,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{bail, Context as _};
 use armprior_actor::ActorOptions;
-use armprior_common::bus::{self, BusOptions, Keys, Mode};
-use armprior_common::Config;
-use armprior_learner::role::{read_counters, LearnerOptions};
+use armprior_bus::{self as bus, BusOptions, Keys, Mode, Session};
+use armprior_common::{Config, Validated};
+use armprior_learner::{read_counters, LearnerOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::ConfigArgs;
@@ -64,26 +64,25 @@ pub fn default_run_name(config: &Config) -> String {
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (config, out, resume) = match &args.resume {
         Some(dir) => {
-            let mut config = Config::load(&dir.join("config.toml"))
+            let mut config = Config::read(&dir.join("config.toml"))
                 .with_context(|| format!("{} is not a run folder to resume", dir.display()))?;
             if let Some(steps) = args.steps {
                 config.train.steps = steps;
             }
-            config.validate()?;
-            (config, dir.clone(), true)
+            (config.validated()?, dir.clone(), true)
         }
         None => {
-            let mut config = args.config.resolve()?;
-            if let Some(steps) = args.steps {
-                config.train.steps = steps;
-            }
-            if let Some(actors) = args.actors {
-                config.train.actors = actors;
-            }
-            if let Some(seed) = args.seed {
-                config.train.seed = seed;
-            }
-            config.validate()?;
+            let config = args.config.resolve_with(|config| {
+                if let Some(steps) = args.steps {
+                    config.train.steps = steps;
+                }
+                if let Some(actors) = args.actors {
+                    config.train.actors = actors;
+                }
+                if let Some(seed) = args.seed {
+                    config.train.seed = seed;
+                }
+            })?;
             let run = args
                 .run
                 .clone()
@@ -110,17 +109,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     }
     .open()?;
     let _config_server = bus::serve_config(&session, &keys, &config)?;
-    let result = train(&session, &keys, &config, &out, resume);
-    let _ = zenoh::Wait::wait(session.close());
+    let stop = super::stop::on_signal()?;
+    let result = train(&session, &keys, &config, &out, resume, &stop);
+    bus::close(&session);
     result
 }
 
 fn train(
-    session: &zenoh::Session,
+    session: &Session,
     keys: &Keys,
-    config: &Config,
+    config: &Validated<Config>,
     out: &Path,
     resume: bool,
+    stop_learner: &AtomicBool,
 ) -> anyhow::Result<()> {
     let t = &config.train;
     let first_episode = if resume {
@@ -130,7 +131,6 @@ fn train(
     };
     let stop_actors = AtomicBool::new(false);
     let stop_evaluator = AtomicBool::new(false);
-    let stop_learner = AtomicBool::new(false);
     let bar = ProgressBar::new(t.steps);
     bar.set_style(
         ProgressStyle::with_template(
@@ -177,7 +177,7 @@ fn train(
             keys,
             config,
             &options,
-            &stop_learner,
+            stop_learner,
             |m, eval| {
                 bar.set_position(m.env_steps);
                 bar.set_message(format!(
@@ -188,9 +188,10 @@ fn train(
                 ));
             },
         );
-        // The actors stop on the learner's last weights; a failed learner stops them here.
+        // The actors stop on the learner's last weights; a failed or stopped learner stops
+        // them (and the evaluator, which will get no last weights) here.
         stop_actors.store(true, Ordering::Relaxed);
-        if learned.is_err() {
+        if learned.is_err() || stop_learner.load(Ordering::Relaxed) {
             stop_evaluator.store(true, Ordering::Relaxed);
         }
         for actor in actors {
@@ -205,6 +206,16 @@ fn train(
     });
     bar.finish_and_clear();
     let counters = learned?;
+    if stop_learner.load(Ordering::Relaxed) {
+        eprintln!(
+            "stopped at {} steps, {} updates; checkpointed: continue with \
+             `armprior train --resume {}`",
+            counters.env_steps,
+            counters.updates,
+            out.display()
+        );
+        return Ok(());
+    }
     let card = match card {
         Ok(card) => card?,
         Err(_) => bail!("the evaluator panicked"),

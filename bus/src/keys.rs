@@ -1,0 +1,116 @@
+//! The key expressions of one run, defined once; every role builds its keys here.
+
+use armprior_common::config::Algo;
+
+use crate::{Error, Result};
+
+/// The key expressions of one run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    run: String,
+}
+
+impl Keys {
+    /// Keys for run `run`: letters, digits, `-`, `_` and `.` only, so it is one key chunk.
+    pub fn new(run: &str) -> Result<Self> {
+        chunk("run name", run)?;
+        Ok(Self {
+            run: run.to_owned(),
+        })
+    }
+
+    pub fn run(&self) -> &str {
+        &self.run
+    }
+
+    /// Everything of this run: `armprior/<run>/**`.
+    pub fn all(&self) -> String {
+        format!("armprior/{}/**", self.run)
+    }
+
+    pub fn transitions(&self, actor: &str) -> String {
+        format!("armprior/{}/transitions/{actor}", self.run)
+    }
+
+    pub fn all_transitions(&self) -> String {
+        format!("armprior/{}/transitions/*", self.run)
+    }
+
+    /// Where the learner of `algo` publishes: `weights/sac` (the policy) or `weights/planet`
+    /// (the world model).
+    pub fn weights(&self, algo: Algo) -> String {
+        format!("armprior/{}/weights/{algo}", self.run)
+    }
+
+    /// Decision-time cost weights (JSON, a `CostWeights`) for every planning actor and
+    /// evaluator of the run.
+    pub fn planner_costs(&self) -> String {
+        format!("armprior/{}/planner/costs", self.run)
+    }
+
+    pub fn progress(&self) -> String {
+        format!("armprior/{}/learner/progress", self.run)
+    }
+
+    pub fn metrics(&self, role: &str, id: &str) -> String {
+        format!("armprior/{}/metrics/{role}/{id}", self.run)
+    }
+
+    pub fn all_metrics(&self) -> String {
+        format!("armprior/{}/metrics/**", self.run)
+    }
+
+    pub fn scorecard(&self, policy_version: u64) -> String {
+        format!("armprior/{}/scorecards/{policy_version}", self.run)
+    }
+
+    pub fn all_scorecards(&self) -> String {
+        format!("armprior/{}/scorecards/*", self.run)
+    }
+
+    /// The learner's resolved config (TOML), answered by a queryable: actors and evaluators
+    /// take it from there, so every role of a run uses the same numbers.
+    pub fn config(&self) -> String {
+        format!("armprior/{}/config", self.run)
+    }
+
+    pub fn alive(&self, role: &str, id: &str) -> String {
+        format!("armprior/{}/alive/{role}/{id}", self.run)
+    }
+
+    pub fn all_alive(&self) -> String {
+        format!("armprior/{}/alive/**", self.run)
+    }
+}
+
+/// Checks that `s` can stand as one key chunk (run names, actor ids).
+pub fn chunk(what: &str, s: &str) -> Result<()> {
+    let ok = !s.is_empty()
+        && s.len() <= 64
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::Invalid(format!(
+            "{what} {s:?}: use 1 to 64 letters, digits, '-', '_' or '.'"
+        )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_refuse_names_that_are_not_one_chunk() {
+        assert!(Keys::new("exp-1.a_b").is_ok());
+        for bad in ["", "a/b", "a*", "x y", &"r".repeat(65)] {
+            assert!(Keys::new(bad).is_err(), "{bad:?}");
+        }
+        let keys = Keys::new("r1").unwrap();
+        assert_eq!(keys.transitions("a3"), "armprior/r1/transitions/a3");
+        assert_eq!(keys.scorecard(250), "armprior/r1/scorecards/250");
+        assert_eq!(keys.weights(Algo::Planet), "armprior/r1/weights/planet");
+    }
+}

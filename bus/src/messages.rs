@@ -1,0 +1,376 @@
+//! Every message on the bus, declared once: the binary ones (postcard, behind the wire
+//! version) and the JSON ones (metrics and scorecards, with `"schema"`).
+
+use std::collections::BTreeMap;
+
+use armprior_common::env::{ACTION_DIM, OBS_DIM};
+use armprior_common::policy_net::PolicyWeights;
+use armprior_common::scorecard::Scorecard;
+use armprior_common::transition::{Transition, TransitionRef};
+use serde::{Deserialize, Serialize};
+
+use crate::keys::chunk;
+use crate::wire::{Reject, RejectCounts};
+
+/// How an actor's episode went, sent with the batch its last transition is in.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    pub seed: u64,
+    pub steps: u32,
+    pub episode_return: f64,
+    pub success: bool,
+}
+
+/// Transitions from one actor, column-wise (`obs` is `[len][obs_dim]`, and so on), with the
+/// actor's sequence number so the learner counts what was lost instead of guessing.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransitionBatch {
+    pub actor: String,
+    /// 0, 1, 2, ... per actor process.
+    pub seq: u64,
+    /// Version of the policy that acted (0: random exploration before any weights).
+    pub policy_version: u64,
+    pub obs_dim: u32,
+    pub action_dim: u32,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    /// The episode ended in success.
+    pub terminated: Vec<bool>,
+    /// The episode hit its time limit.
+    pub truncated: Vec<bool>,
+    pub episodes: Vec<EpisodeSummary>,
+}
+
+impl TransitionBatch {
+    pub fn new(actor: &str, seq: u64) -> Self {
+        Self {
+            actor: actor.to_owned(),
+            seq,
+            obs_dim: OBS_DIM as u32,
+            action_dim: ACTION_DIM as u32,
+            ..Self::default()
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    pub fn push(&mut self, t: &Transition) {
+        self.obs.extend_from_slice(&t.obs);
+        self.actions.extend_from_slice(&t.action);
+        self.rewards.push(t.reward);
+        self.next_obs.extend_from_slice(&t.next_obs);
+        self.terminated.push(t.terminated);
+        self.truncated.push(t.truncated);
+    }
+
+    /// The `i`-th transition, borrowed from the columns (after [`Self::validate`]).
+    pub fn row(&self, i: usize) -> TransitionRef<'_> {
+        TransitionRef {
+            obs: &self.obs[i * OBS_DIM..(i + 1) * OBS_DIM],
+            action: &self.actions[i * ACTION_DIM..(i + 1) * ACTION_DIM],
+            reward: self.rewards[i],
+            next_obs: &self.next_obs[i * OBS_DIM..(i + 1) * OBS_DIM],
+            terminated: self.terminated[i],
+            truncated: self.truncated[i],
+        }
+    }
+
+    /// The first `n` transitions, borrowed.
+    pub fn rows(&self, n: usize) -> impl Iterator<Item = TransitionRef<'_>> {
+        (0..n.min(self.len())).map(|i| self.row(i))
+    }
+
+    /// Dimensions, column lengths, finiteness and action range, all checked before a single
+    /// transition reaches a replay buffer.
+    pub fn validate(&self) -> Result<(), Reject> {
+        if chunk("actor", &self.actor).is_err() {
+            return Err(Reject::BadValue(format!("actor id {:?}", self.actor)));
+        }
+        if self.obs_dim as usize != OBS_DIM || self.action_dim as usize != ACTION_DIM {
+            return Err(Reject::WrongDimensions(format!(
+                "obs {} and action {}, expected {OBS_DIM} and {ACTION_DIM}",
+                self.obs_dim, self.action_dim
+            )));
+        }
+        let n = self.rewards.len();
+        if self.obs.len() != n * OBS_DIM
+            || self.next_obs.len() != n * OBS_DIM
+            || self.actions.len() != n * ACTION_DIM
+            || self.terminated.len() != n
+            || self.truncated.len() != n
+        {
+            return Err(Reject::WrongDimensions(format!(
+                "columns of {}, {}, {}, {}, {} values for {n} rewards",
+                self.obs.len(),
+                self.actions.len(),
+                self.next_obs.len(),
+                self.terminated.len(),
+                self.truncated.len()
+            )));
+        }
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        if !(finite(&self.obs) && finite(&self.next_obs) && finite(&self.rewards)) {
+            return Err(Reject::BadValue("NaN or infinity in a transition".into()));
+        }
+        if !self
+            .actions
+            .iter()
+            .all(|a| a.is_finite() && (-1.0..=1.0).contains(a))
+        {
+            return Err(Reject::BadValue("action outside [-1, 1]".into()));
+        }
+        if self
+            .terminated
+            .iter()
+            .zip(&self.truncated)
+            .any(|(&term, &trunc)| term && trunc)
+        {
+            return Err(Reject::BadValue(
+                "a transition both terminated and truncated".into(),
+            ));
+        }
+        if !self.episodes.iter().all(|e| e.episode_return.is_finite()) {
+            return Err(Reject::BadValue("non-finite episode return".into()));
+        }
+        Ok(())
+    }
+}
+
+/// The learner's policy, published every `sac.weight_publish_period` updates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WeightsMessage {
+    /// Transitions the learner had taken in when it exported these weights.
+    pub env_steps: u64,
+    /// True for the run's last weights: actors stop, evaluators write the final scorecard.
+    pub last: bool,
+    pub policy: PolicyWeights,
+}
+
+/// One named tensor of a model, row-major.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NamedTensor {
+    pub name: String,
+    pub shape: Vec<u32>,
+    pub data: Vec<f32>,
+}
+
+/// The PlaNet world model, published every `planet.weight_publish_period` training steps. The
+/// receiver checks every name and shape against its own model and every value for finiteness.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelMessage {
+    /// Training steps taken when the model was exported: its version.
+    pub version: u64,
+    /// Transitions the trainer had taken in.
+    pub env_steps: u64,
+    /// True for the run's last model.
+    pub last: bool,
+    pub tensors: Vec<NamedTensor>,
+}
+
+/// The learner's acknowledgements, published every `bus.progress_period`: for each actor,
+/// one past the last sequence number it took in. Actors wait when too far ahead (flow
+/// control).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    pub env_steps: u64,
+    pub updates: u64,
+    /// (actor id, one past the last sequence number taken in from it).
+    pub acked: Vec<(String, u64)>,
+    /// The run reached its step budget.
+    pub done: bool,
+}
+
+/// Live metrics of the learner, JSON on `armprior/<run>/metrics/learner/<id>`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LearnerMetrics {
+    pub schema: u32,
+    pub run: String,
+    pub role: String,
+    pub id: String,
+    pub seconds: f64,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub updates_per_second: f64,
+    /// Transitions taken in per second over the last curve row.
+    pub transitions_per_second: f64,
+    /// Transition messages refused, in all.
+    pub batches_rejected: u64,
+    /// The same, by kind.
+    pub rejected: RejectCounts,
+    /// Batches lost in transit, from gaps in the actors' sequence numbers.
+    pub batches_lost: u64,
+    /// Samples that found the inbox full.
+    pub inbox_dropped: u64,
+    pub buffer_size: u64,
+    /// `sac` or `planet`.
+    pub algo: String,
+    /// The algorithm's training statistics over the last curve row, by name (SAC:
+    /// `losses/critic`, `losses/actor`, `losses/alpha`, `alpha`, `entropy`; PlaNet:
+    /// `losses/observation`, `losses/reward`, `losses/kl`, `kl`).
+    pub losses: BTreeMap<String, f64>,
+    pub episodes: u64,
+    pub episode_return: f64,
+    pub success_rate: f64,
+    pub actors: u64,
+}
+
+/// Live metrics of one actor, JSON on `armprior/<run>/metrics/actor/<id>`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ActorMetrics {
+    pub schema: u32,
+    pub run: String,
+    pub role: String,
+    pub id: String,
+    pub seconds: f64,
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub success_rate: f64,
+    pub policy_version: u64,
+    pub weights_rejected: u64,
+    pub rejected: RejectCounts,
+    /// Seconds spent waiting for the learner (flow control).
+    pub waiting_seconds: f64,
+}
+
+/// Live metrics of one evaluator, JSON on `armprior/<run>/metrics/evaluator/<id>`, sent after
+/// every scorecard.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvaluatorMetrics {
+    pub schema: u32,
+    pub run: String,
+    pub role: String,
+    pub id: String,
+    /// Scorecards written so far.
+    pub scored: u64,
+    pub policy_version: u64,
+    pub env_steps: u64,
+    pub success_rate: f64,
+    /// The decision-time costs of the last scorecard (`none` for SAC).
+    pub planner_costs: String,
+    /// Weights and cost-weight messages refused, by kind.
+    pub rejected: RejectCounts,
+}
+
+/// What an evaluator publishes for one policy version on
+/// `armprior/<run>/scorecards/<policy_version>`: JSON, readable by any Zenoh client.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScorecardMessage {
+    pub schema: u32,
+    pub run: String,
+    pub policy_version: u64,
+    pub env_steps: u64,
+    /// The run's final policy.
+    pub last: bool,
+    /// The decision-time cost weights a planner scored with (`none` for SAC, whose costs
+    /// are in its training reward).
+    #[serde(default)]
+    pub planner_costs: String,
+    pub success_rate: f64,
+    /// The policy's row beside the human (and, for the last version, random) rows.
+    pub scorecard: Scorecard,
+}
+
+impl ScorecardMessage {
+    /// A scorecard message off the bus; `None` unless it parses and its success rate is a
+    /// rate.
+    pub fn from_json(bytes: &[u8]) -> Option<Self> {
+        let card: Self = serde_json::from_slice(bytes).ok()?;
+        (card.success_rate.is_finite() && (0.0..=1.0).contains(&card.success_rate)).then_some(card)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{decode, encode};
+
+    fn transition(x: f32, terminated: bool, truncated: bool) -> Transition {
+        Transition {
+            obs: [x; OBS_DIM],
+            action: [0.5, -0.5, 0.0],
+            reward: 0.01,
+            next_obs: [x + 1.0; OBS_DIM],
+            terminated,
+            truncated,
+        }
+    }
+
+    #[test]
+    fn batch_round_trips_through_the_wire_format_with_both_ends() {
+        let mut batch = TransitionBatch::new("a0", 7);
+        batch.push(&transition(0.5, true, false));
+        batch.push(&transition(1.5, false, true));
+        batch.episodes.push(EpisodeSummary {
+            seed: 3,
+            steps: 2,
+            episode_return: 0.4,
+            success: true,
+        });
+        let back: TransitionBatch = decode(&encode(&batch)).unwrap();
+        assert_eq!(back, batch);
+        back.validate().unwrap();
+        assert_eq!(back.row(0), transition(0.5, true, false).as_ref());
+        // The time limit survives the wire: the learner, not the actor, decides what it means.
+        assert_eq!(back.row(1), transition(1.5, false, true).as_ref());
+        assert_eq!(back.rows(5).count(), 2);
+    }
+
+    #[test]
+    fn validate_refuses_wrong_dimensions_and_nan() {
+        let mut batch = TransitionBatch::new("a0", 0);
+        batch.push(&transition(0.5, false, false));
+        let mut short = batch.clone();
+        short.obs.pop();
+        assert!(matches!(short.validate(), Err(Reject::WrongDimensions(_))));
+        let mut no_truncated = batch.clone();
+        no_truncated.truncated.clear();
+        assert!(matches!(
+            no_truncated.validate(),
+            Err(Reject::WrongDimensions(_))
+        ));
+        let mut dims = batch.clone();
+        dims.obs_dim = 20;
+        assert!(matches!(dims.validate(), Err(Reject::WrongDimensions(_))));
+        let mut nan = batch.clone();
+        nan.rewards[0] = f32::NAN;
+        assert!(matches!(nan.validate(), Err(Reject::BadValue(_))));
+        let mut both = batch.clone();
+        both.terminated[0] = true;
+        both.truncated[0] = true;
+        assert!(matches!(both.validate(), Err(Reject::BadValue(_))));
+        let mut wide = batch;
+        wide.actions[0] = 2.0;
+        assert!(matches!(wide.validate(), Err(Reject::BadValue(_))));
+    }
+
+    #[test]
+    fn scorecard_messages_parse_only_with_a_rate() {
+        let card = ScorecardMessage {
+            schema: 1,
+            run: "r".into(),
+            policy_version: 3,
+            env_steps: 100,
+            last: false,
+            planner_costs: "none".into(),
+            success_rate: 0.75,
+            scorecard: Scorecard::with_human([]),
+        };
+        let json = serde_json::to_vec(&card).unwrap();
+        assert_eq!(ScorecardMessage::from_json(&json), Some(card.clone()));
+        let mut bad = card;
+        bad.success_rate = 1.5;
+        assert_eq!(
+            ScorecardMessage::from_json(&serde_json::to_vec(&bad).unwrap()),
+            None
+        );
+        assert_eq!(ScorecardMessage::from_json(b"{}"), None);
+    }
+}

@@ -1,0 +1,139 @@
+//! The wire codec: binary messages are the wire version ([`WIRE_VERSION`], a postcard varint)
+//! then the message in postcard; a receiver checks the version before it reads the rest, so a
+//! message from another release is refused by name rather than misread. JSON messages carry
+//! `"schema"` ([`JSON_SCHEMA`]) instead, so any Zenoh client reads them without armprior's
+//! types. Everything refused is a [`Reject`], counted by kind in [`RejectCounts`].
+
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+/// Version of the binary messages; bump it whenever one of them changes shape.
+///
+/// 2: transitions carry `truncated` beside `terminated` (version 1 folded the time limit into
+/// `terminated` on the actor, with a SAC setting).
+pub const WIRE_VERSION: u16 = 2;
+/// `"schema"` of the JSON messages (metrics and scorecards).
+pub const JSON_SCHEMA: u32 = 1;
+
+/// Why a message from the bus was refused; every role counts each kind.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Reject {
+    #[error("not a postcard message of this shape: {0}")]
+    Garbage(String),
+    #[error("wire version {0}, this build reads version {WIRE_VERSION}")]
+    UnknownVersion(u16),
+    #[error("wrong dimensions: {0}")]
+    WrongDimensions(String),
+    #[error("non-finite or out-of-range value: {0}")]
+    BadValue(String),
+}
+
+impl Reject {
+    /// Name of the counter in the metrics.
+    pub fn counter(&self) -> &'static str {
+        match self {
+            Self::Garbage(_) => "garbage",
+            Self::UnknownVersion(_) => "unknown_version",
+            Self::WrongDimensions(_) => "wrong_dimensions",
+            Self::BadValue(_) => "bad_value",
+        }
+    }
+}
+
+/// Counts of refused messages by kind, as the metrics report them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RejectCounts {
+    pub garbage: u64,
+    pub unknown_version: u64,
+    pub wrong_dimensions: u64,
+    pub bad_value: u64,
+}
+
+impl RejectCounts {
+    pub fn count(&mut self, reject: &Reject) {
+        match reject {
+            Reject::Garbage(_) => self.garbage += 1,
+            Reject::UnknownVersion(_) => self.unknown_version += 1,
+            Reject::WrongDimensions(_) => self.wrong_dimensions += 1,
+            Reject::BadValue(_) => self.bad_value += 1,
+        }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.garbage + self.unknown_version + self.wrong_dimensions + self.bad_value
+    }
+}
+
+/// The wire version, then the message, in postcard.
+pub fn encode<T: Serialize>(message: &T) -> Vec<u8> {
+    postcard::to_allocvec(&(WIRE_VERSION, message)).expect("postcard writes into a Vec")
+}
+
+/// The inverse of [`encode`]; refuses other versions and trailing bytes.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, Reject> {
+    let (version, rest) =
+        postcard::take_from_bytes::<u16>(bytes).map_err(|e| Reject::Garbage(e.to_string()))?;
+    if version != WIRE_VERSION {
+        return Err(Reject::UnknownVersion(version));
+    }
+    let (message, rest) =
+        postcard::take_from_bytes::<T>(rest).map_err(|e| Reject::Garbage(e.to_string()))?;
+    if !rest.is_empty() {
+        return Err(Reject::Garbage(format!("{} trailing bytes", rest.len())));
+    }
+    Ok(message)
+}
+
+/// Serialises `value` as JSON for the metrics and scorecard keys.
+pub fn to_json<T: Serialize>(value: &T) -> Vec<u8> {
+    serde_json::to_vec(value).expect("metrics serialise")
+}
+
+/// Decision-time cost weights from the JSON on `armprior/<run>/planner/costs`, such as
+/// `{"energy": 0.1, "smoothness": 0.5}` (unnamed costs are 0): refused unless every weight is
+/// a known cost, finite and non-negative.
+pub fn decode_cost_weights(bytes: &[u8]) -> Result<armprior_common::CostWeights, Reject> {
+    let weights: armprior_common::CostWeights = serde_json::from_slice(bytes)
+        .map_err(|e| Reject::BadValue(format!("cost weights JSON: {e}")))?;
+    weights
+        .validate()
+        .map_err(|e| Reject::BadValue(e.to_string()))?;
+    Ok(weights)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::TransitionBatch;
+
+    #[test]
+    fn decode_names_unknown_versions_and_garbage() {
+        let batch = TransitionBatch::new("a0", 0);
+        let mut bytes = encode(&batch);
+        // The first byte is the wire version as a postcard varint: 2.
+        assert_eq!(bytes[0], 2);
+        bytes[0] = 1;
+        assert_eq!(
+            decode::<TransitionBatch>(&bytes),
+            Err(Reject::UnknownVersion(1))
+        );
+        assert!(matches!(
+            decode::<TransitionBatch>(&[2, 0xff, 0xff, 0xff]),
+            Err(Reject::Garbage(_))
+        ));
+        let mut long = encode(&batch);
+        long.push(0);
+        assert!(matches!(
+            decode::<TransitionBatch>(&long),
+            Err(Reject::Garbage(m)) if m.contains("1 trailing")
+        ));
+    }
+
+    #[test]
+    fn cost_weights_refuse_unknown_names_and_negative_values() {
+        let w = decode_cost_weights(br#"{"energy": 0.1}"#).unwrap();
+        assert_eq!(w.label(), armprior_common::CostWeights::parse("energy=0.1").unwrap().label());
+        assert!(decode_cost_weights(br#"{"speed": 0.1}"#).is_err());
+        assert!(decode_cost_weights(br#"{"energy": -1}"#).is_err());
+        assert!(decode_cost_weights(b"not json").is_err());
+    }
+}

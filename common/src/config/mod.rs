@@ -1,0 +1,632 @@
+//! The one typed configuration: every number the arm, the costs, the metrics and the reference
+//! policies use, with its unit and default. Loaded from TOML, overridden from the command line,
+//! then checked once by [`Config::validated`], whose [`Validated`] is what the roles take.
+
+use std::f64::consts::PI;
+
+use serde::{Deserialize, Serialize};
+
+use crate::costs::CostWeights;
+use crate::{Error, Result, N_JOINTS};
+
+mod validate;
+
+pub use validate::Validated;
+
+/// The whole configuration. A TOML file may give any subset of sections and fields; the rest
+/// keep their defaults. Unknown fields are errors, so a typo never passes silently.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The arm and the reaching task.
+    pub env: EnvConfig,
+    /// Weights of the human-prior costs in the reward (all 0 by default: the baseline).
+    pub costs: CostWeights,
+    /// Parameters of the movement metrics.
+    pub metrics: MetricsConfig,
+    /// Gains of the scripted reference controller.
+    pub scripted: ScriptedConfig,
+    /// The grid of test targets the evaluator scores on.
+    pub eval: EvalConfig,
+    /// Soft Actor-Critic hyperparameters.
+    pub sac: SacConfig,
+    /// PlaNet: the world model, its training and the CEM planner.
+    pub planet: PlanetConfig,
+    /// The training run: budget, actors, evaluation and checkpoint periods.
+    pub train: TrainConfig,
+    /// How the roles use the Zenoh bus: batching, flow control, reporting.
+    pub bus: BusConfig,
+}
+
+/// How actions drive the joints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ControlMode {
+    /// `a_i * torque_limits[i]` N m at joint i.
+    #[default]
+    Torque,
+    /// `a_i * velocity_limits[i]` rad/s target for joint i's velocity motor.
+    Velocity,
+}
+
+impl std::str::FromStr for ControlMode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "torque" => Ok(Self::Torque),
+            "velocity" => Ok(Self::Velocity),
+            other => Err(Error::Config(format!(
+                "control mode {other:?}: expected \"torque\" or \"velocity\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for ControlMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Torque => "torque",
+            Self::Velocity => "velocity",
+        })
+    }
+}
+
+/// The planar 3-DoF arm and the reaching task.
+///
+/// Defaults and why: the links (0.40, 0.35, 0.25 m; 1.0, 0.7, 0.3 kg) give a 1 m reach with
+/// upper-arm, forearm and hand proportions. Joint damping (1.5, 0.75, 0.25 N m s/rad) with
+/// torque limits (6, 3, 1) N m caps every joint at 4 rad/s under full torque and gives time
+/// constants of 0.03-0.35 s: the arm coasts to a stop instead of swinging forever, which the
+/// SPEC's probe found decisive for learnability (zero damping: at most 40% success for SAC).
+/// Control at 25 Hz (0.04 s, two 0.02 s physics substeps of one solver iteration) keeps episodes short for RL while
+/// leaving the 10 Hz SPARC band below the 12.5 Hz Nyquist frequency. T = 75 steps (3 s) is
+/// time for the longest unhurried reach across the workspace (about 1.1 m) and no more.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Torque or velocity control. Default `torque`.
+    pub control: ControlMode,
+    /// Link lengths, base to hand (m). Default `[0.40, 0.35, 0.25]`.
+    pub link_lengths: [f64; N_JOINTS],
+    /// Link masses (kg), each a uniform rod. Default `[1.0, 0.7, 0.3]`.
+    pub link_masses: [f64; N_JOINTS],
+    /// Radius of each link's capsule collider, used for self-collision (m). Default `0.03`.
+    pub link_radius: f64,
+    /// Viscous joint damping (N m s/rad). Default `[1.5, 0.75, 0.25]`.
+    pub joint_damping: [f64; N_JOINTS],
+    /// Joint angle limits, `[lower, upper]` per joint (rad). Default
+    /// `[[-pi, pi], [-2.6, 2.6], [-2.6, 2.6]]`.
+    pub joint_limits: [[f64; 2]; N_JOINTS],
+    /// Torque at action 1 in torque mode, and the velocity motors' torque cap (N m).
+    /// Default `[6.0, 3.0, 1.0]`.
+    pub torque_limits: [f64; N_JOINTS],
+    /// Joint velocity at action 1 in velocity mode (rad/s). Default `[2.5, 3.0, 4.0]`.
+    pub velocity_limits: [f64; N_JOINTS],
+    /// Damping gain of the velocity motors (1/s); must be far above `substeps / control_period`.
+    /// Default `1e5`.
+    pub velocity_motor_gain: f64,
+    /// Home pose at reset (rad). Default `[0.35, 1.7, 0.6]`: the hand at about (0.0, 0.57) m,
+    /// in front of the base, elbow bent.
+    pub home_pose: [f64; N_JOINTS],
+    /// Standard deviation of Gaussian noise added to the home pose at reset (rad). Default `0`.
+    pub home_noise: f64,
+    /// Control period: one action is held this long (s). Default `0.04`.
+    pub control_period: f64,
+    /// Physics steps per control period. Default `2`.
+    pub substeps: u32,
+    /// Constraint solver iterations per physics step. Default `1`: rapier 0.36 rebuilds the
+    /// multibody mass matrix on every iteration, so each one costs a whole step's dynamics;
+    /// measured here, 4 iterations ran 2.4x slower for a scripted scorecard whose means moved
+    /// by under 4% (the mean distance to the direct path, 6.7 mm against 7.4 mm, by 10%).
+    pub solver_iterations: u32,
+    /// Episode length T in control steps. Default `75` (3 s).
+    pub episode_steps: u32,
+    /// Success tolerance d_target on the hand-target distance (m). Default `0.05`.
+    pub target_tolerance: f64,
+    /// Scale d_velocity of the smoothness and continuity costs (m/s, and rad/s per joint).
+    /// Default `0.2`: a change of velocity of 0.2 m/s in one 0.04 s step (5 m/s^2) costs 1.
+    pub velocity_tolerance: f64,
+    /// Inner and outer radius of the target annulus as fractions of the full reach.
+    /// Default `[0.25, 0.9]`.
+    pub target_radius_fraction: [f64; 2],
+    /// Angular range of the targets, counter-clockwise from +x (degrees). Default `[0, 180]`:
+    /// the half-annulus in front of the base. Behind the base the straight line from the home
+    /// position to a target crosses the unreachable hole round the base, and directness loses
+    /// its meaning.
+    pub target_angle_deg: [f64; 2],
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            control: ControlMode::Torque,
+            link_lengths: [0.40, 0.35, 0.25],
+            link_masses: [1.0, 0.7, 0.3],
+            link_radius: 0.03,
+            joint_damping: [1.5, 0.75, 0.25],
+            joint_limits: [[-PI, PI], [-2.6, 2.6], [-2.6, 2.6]],
+            torque_limits: [6.0, 3.0, 1.0],
+            velocity_limits: [2.5, 3.0, 4.0],
+            velocity_motor_gain: 1e5,
+            home_pose: [0.35, 1.7, 0.6],
+            home_noise: 0.0,
+            control_period: 0.04,
+            substeps: 2,
+            solver_iterations: 1,
+            episode_steps: 75,
+            target_tolerance: 0.05,
+            velocity_tolerance: 0.2,
+            target_radius_fraction: [0.25, 0.9],
+            target_angle_deg: [0.0, 180.0],
+        }
+    }
+}
+
+impl EnvConfig {
+    /// Full reach: the sum of the link lengths (m).
+    pub fn reach(&self) -> f64 {
+        self.link_lengths.iter().sum()
+    }
+
+    /// Inner and outer radius of the target annulus (m).
+    pub fn target_radii(&self) -> [f64; 2] {
+        let reach = self.reach();
+        [
+            self.target_radius_fraction[0] * reach,
+            self.target_radius_fraction[1] * reach,
+        ]
+    }
+
+    /// Episode length T (s).
+    pub fn episode_duration(&self) -> f64 {
+        f64::from(self.episode_steps) * self.control_period
+    }
+}
+
+/// Parameters of the movement metrics (SPEC.md, "The metrics").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsConfig {
+    /// Movement onset and offset: the first and last sample whose speed reaches this fraction
+    /// of the peak speed; velocity peaks are counted between them. Default `0.05`.
+    pub movement_threshold: f64,
+    /// SPARC cut-off frequency f_c (Hz). Default `10`.
+    pub sparc_cutoff_hz: f64,
+    /// SPARC amplitude threshold on the normalised spectrum. Default `0.05`.
+    pub sparc_amplitude_threshold: f64,
+    /// SPARC zero-padding level: nfft = 2^(ceil(log2 N) + level). Default `4`.
+    pub sparc_padding_level: u32,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            movement_threshold: 0.05,
+            sparc_cutoff_hz: 10.0,
+            sparc_amplitude_threshold: 0.05,
+            sparc_padding_level: 4,
+        }
+    }
+}
+
+/// The scripted reference controller: a minimum-jerk straight line in task space, tracked by
+/// resolved-rate inverse kinematics (velocity mode) or computed torque (torque mode).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScriptedConfig {
+    /// Mean speed along the line; the movement lasts distance / mean_speed (m/s). Default `0.5`.
+    pub mean_speed: f64,
+    /// Shortest movement duration (s). Default `0.6`.
+    pub min_duration: f64,
+    /// Task-space position gain of the velocity-mode tracker (1/s). Default `8`.
+    pub velocity_position_gain: f64,
+    /// Task-space stiffness of the torque-mode tracker (1/s^2). Default `64` (8 rad/s, critically
+    /// damped with the default damping gain).
+    pub torque_stiffness: f64,
+    /// Task-space damping of the torque-mode tracker (1/s). Default `16`.
+    pub torque_damping: f64,
+    /// Null-space pull toward the home pose (1/s in velocity mode, 1/s^2 in torque mode).
+    /// Default `2`.
+    pub null_space_gain: f64,
+    /// Damping factor of the damped least-squares pseudo-inverse (m). Default `0.05`.
+    pub pseudo_inverse_damping: f64,
+}
+
+impl Default for ScriptedConfig {
+    fn default() -> Self {
+        Self {
+            mean_speed: 0.5,
+            min_duration: 0.6,
+            velocity_position_gain: 8.0,
+            torque_stiffness: 64.0,
+            torque_damping: 16.0,
+            null_space_gain: 2.0,
+            pseudo_inverse_damping: 0.05,
+        }
+    }
+}
+
+/// The default grid of test targets: `rings` radii at the centres of equal-width bands of the
+/// target annulus, times `sectors` angles at the centres of equal sectors of the target angle
+/// range. Default 4 x 8 = 32 targets; a grid target within d_target of the home position is
+/// skipped.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalConfig {
+    /// Number of radii. Default `4`.
+    pub rings: u32,
+    /// Number of angles. Default `8`.
+    pub sectors: u32,
+    /// Explicit targets `[[x, y], ...]` (m); when non-empty they replace the polar grid.
+    pub targets: Vec<[f64; 2]>,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            rings: 4,
+            sectors: 8,
+            targets: Vec::new(),
+        }
+    }
+}
+
+/// Soft Actor-Critic (Haarnoja et al. 2018, with automatic entropy tuning), as SPEC.md fixes
+/// it: actor and twin critics are 2-layer MLPs with ReLU, a tanh-squashed Gaussian policy,
+/// Polyak-averaged target critics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Hidden units of each of the two layers of every network. Default `128`.
+    pub hidden: usize,
+    /// Minibatch size. Default `256`.
+    pub batch_size: usize,
+    /// Adam learning rate of the actor. Default `3e-4`.
+    pub actor_lr: f64,
+    /// Adam learning rate of the critics. Default `3e-4`.
+    pub critic_lr: f64,
+    /// Adam learning rate of log(alpha). Default `3e-4`.
+    pub alpha_lr: f64,
+    /// Initial entropy temperature alpha. Default `0.1`: an episode's task reward sums to 1
+    /// over tens of steps, so alpha = 1 would swamp it with entropy bonus for a long time.
+    pub initial_alpha: f64,
+    /// Target entropy; `None` means -|A| = -3. Default `None`.
+    pub target_entropy: Option<f64>,
+    /// Discount factor. Default `0.98`: a 50-step horizon for 75-step episodes. With 0.99 the
+    /// torque baseline's grid success swung between 47% and 91% from one 10k-step
+    /// evaluation to the next past 70k steps; with 0.98 it held 94-97% (README).
+    pub gamma: f64,
+    /// Factor on the reward inside the learner's Bellman target (Haarnoja et al., 2018).
+    /// The task reward sums to 1 over an episode; the scale sets how it weighs against the
+    /// entropy bonus while alpha adapts. Default `1.0`.
+    pub reward_scale: f64,
+    /// Polyak averaging rate of the target critics. Default `0.005`.
+    pub tau: f64,
+    /// Replay capacity in transitions. Default `300000`.
+    pub replay_capacity: usize,
+    /// Transitions collected with uniform random actions before learning starts.
+    /// Default `5000`.
+    pub learning_starts: u64,
+    /// Gradient updates per received transition. Default `1.0`.
+    pub update_to_data_ratio: f64,
+    /// The actors' policy weights are refreshed every this many updates. Default `50`.
+    pub weight_publish_period: u64,
+    /// Bounds of the policy's log standard deviation. Default `[-5, 2]`.
+    pub log_std_bounds: [f64; 2],
+    /// Bootstrap from the last state of an episode cut at T steps. Default `false`, a
+    /// deliberate departure from SPEC.md ("only termination stops bootstrapping"): the
+    /// observation holds t/T, so the time limit is part of the state and the value after it
+    /// is exactly zero (Pardo et al., 2018, "Time Limits in Reinforcement Learning"). When
+    /// bootstrapped, the state at t/T = 1, which is never trained on as a state, feeds the
+    /// critic its own extrapolation: Q rose to 2-3 against a largest possible return of 1 and
+    /// the baseline reached 16-31% grid success in 100k steps, against 56-94% with `false`
+    /// (README, "Training results").
+    pub bootstrap_truncated: bool,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            hidden: 128,
+            batch_size: 256,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            initial_alpha: 0.1,
+            target_entropy: None,
+            gamma: 0.98,
+            reward_scale: 1.0,
+            tau: 0.005,
+            replay_capacity: 300_000,
+            learning_starts: 5_000,
+            update_to_data_ratio: 1.0,
+            weight_publish_period: 50,
+            log_std_bounds: [-5.0, 2.0],
+            bootstrap_truncated: false,
+        }
+    }
+}
+
+/// PlaNet (Hafner et al., 2019) on state observations, as SPEC.md sizes it: a recurrent
+/// state-space model (deterministic GRU state, stochastic Gaussian state, 2-layer MLPs) trained
+/// on the task reward only, and CEM planning over it with the costs added at decision time.
+/// Defaults are the paper's unless said otherwise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanetConfig {
+    /// Size of the deterministic (GRU) state. Default `200`.
+    pub deterministic: usize,
+    /// Size of the stochastic state. Default `30`.
+    pub stochastic: usize,
+    /// Hidden units of every 2-layer MLP (encoder, prior, posterior, decoders). Default `200`.
+    pub hidden: usize,
+    /// Lower bound of the stochastic state's standard deviation. Default `0.1`.
+    pub min_std: f64,
+    /// Free nats: the KL term of a step counts only above this. Default `3.0`.
+    pub free_nats: f64,
+    /// Weight of the KL term. Default `1.0`.
+    pub kl_scale: f64,
+    /// The reward decoder learns `reward_scale * r_task` and the planner divides it back out.
+    /// Default `10.0` (not in the paper): a step's task reward is about 0.03 (an episode's
+    /// sums to 1), so unscaled its squared error would be ~1e-4 beside the observation's ~1
+    /// and the model would learn it last.
+    pub reward_scale: f64,
+    /// Sequences per training batch. Default `50`.
+    pub batch_size: usize,
+    /// Steps per training sequence; shorter episodes are padded and masked. Default `50`.
+    pub chunk_length: usize,
+    /// Adam learning rate. Default `1e-3`.
+    pub lr: f64,
+    /// Adam epsilon. Default `1e-4`.
+    pub adam_eps: f64,
+    /// Gradients are rescaled to at most this global norm. Default `1000`.
+    pub grad_clip: f64,
+    /// Transitions collected with uniform random actions before training starts (the paper
+    /// seeds with 5 random episodes). Default `2000` (27 episodes of at most 75 steps).
+    pub learning_starts: u64,
+    /// Model training steps per received transition. Default `0.1` (the paper: 100 steps per
+    /// 1000 environment steps).
+    pub update_to_data_ratio: f64,
+    /// Transitions the sequence replay keeps (oldest episodes go first). Default `500000`.
+    pub replay_capacity: usize,
+    /// Model weights are published every this many training steps. Default `50`.
+    pub weight_publish_period: u64,
+    /// CEM: imagined steps per candidate. Default `12`.
+    pub horizon: usize,
+    /// CEM: refinement iterations per action. Default `10`.
+    pub iterations: usize,
+    /// CEM: candidate action sequences per iteration. Default `1000`.
+    pub candidates: usize,
+    /// CEM: best candidates the next iteration's Gaussian is refitted to. Default `100`.
+    pub top_k: usize,
+    /// Standard deviation of the Gaussian noise added to the planned action while collecting
+    /// data (not while evaluating). Default `0.3`.
+    pub exploration_noise: f64,
+}
+
+impl Default for PlanetConfig {
+    fn default() -> Self {
+        Self {
+            deterministic: 200,
+            stochastic: 30,
+            hidden: 200,
+            min_std: 0.1,
+            free_nats: 3.0,
+            kl_scale: 1.0,
+            reward_scale: 10.0,
+            batch_size: 50,
+            chunk_length: 50,
+            lr: 1e-3,
+            adam_eps: 1e-4,
+            grad_clip: 1000.0,
+            learning_starts: 2_000,
+            update_to_data_ratio: 0.1,
+            replay_capacity: 500_000,
+            weight_publish_period: 50,
+            horizon: 12,
+            iterations: 10,
+            candidates: 1000,
+            top_k: 100,
+            exploration_noise: 0.3,
+        }
+    }
+}
+
+/// The learning algorithm of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// Soft Actor-Critic: the costs enter the reward during training.
+    #[default]
+    Sac,
+    /// PlaNet: a world model trained on the task reward, CEM planning with the costs added at
+    /// decision time.
+    Planet,
+}
+
+impl Algo {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sac => "sac",
+            Self::Planet => "planet",
+        }
+    }
+}
+
+impl std::str::FromStr for Algo {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "sac" => Ok(Self::Sac),
+            "planet" => Ok(Self::Planet),
+            other => Err(Error::Config(format!(
+                "algorithm {other:?}: expected \"sac\" or \"planet\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Algo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// `sac` or `planet`. Default `sac`.
+    pub algo: Algo,
+    /// Environment steps to collect, over all actors. Default `150000` (about 12 minutes
+    /// here on one libtorch thread).
+    pub steps: u64,
+    /// Arms simulated in parallel (each its own environment). Default `4`.
+    pub actors: usize,
+    /// Seed of the run: networks, replay sampling, the actors' episodes. Default `0`.
+    pub seed: u64,
+    /// Evaluate the deterministic policy on the grid every this many environment steps.
+    /// Default `10000`.
+    pub eval_period: u64,
+    /// Write a learning-curve row to metrics.csv every this many environment steps.
+    /// Default `1000`.
+    pub log_period: u64,
+    /// Intra-op threads of libtorch. Default `1`: on two shared cores one thread was fastest.
+    pub torch_threads: i32,
+    /// Arms each actor process simulates side by side. Default `1`.
+    pub arms_per_actor: usize,
+    /// The learner checkpoints (networks, optimisers, counters, replay) every this many
+    /// environment steps, and at the end. Default `20000`.
+    pub checkpoint_period: u64,
+}
+
+/// How roles use the bus. Defaults keep the learner's update-to-data ratio exact with a
+/// policy lag of a few hundred updates, at a message rate Zenoh does not notice.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusConfig {
+    /// Transitions per message an actor sends (it also sends at every episode end).
+    /// Default `32`.
+    pub batch_transitions: usize,
+    /// Transitions an actor may have sent that the learner has not acknowledged; beyond it
+    /// the actor waits (flow control). Default `256`.
+    pub max_in_flight: u64,
+    /// Messages a receiver holds between its Zenoh callback and its loop; beyond it, new
+    /// samples are dropped and counted. Default `4096`.
+    pub inbox_capacity: usize,
+    /// Seconds between the learner's acknowledgements. Default `0.02`.
+    pub progress_period: f64,
+    /// Seconds between two live-metrics messages of a role. Default `1.0`.
+    pub metrics_period: f64,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        Self {
+            batch_transitions: 32,
+            max_in_flight: 256,
+            inbox_capacity: 4096,
+            progress_period: 0.02,
+            metrics_period: 1.0,
+        }
+    }
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            algo: Algo::Sac,
+            steps: 150_000,
+            actors: 4,
+            seed: 0,
+            eval_period: 10_000,
+            log_period: 1_000,
+            torch_threads: 1,
+            arms_per_actor: 1,
+            checkpoint_period: 20_000,
+        }
+    }
+}
+
+impl Config {
+    /// Parse a TOML document and validate it.
+    pub fn from_toml(text: &str) -> Result<Validated<Self>> {
+        let config: Self = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        config.validated()
+    }
+
+    /// Read, parse and validate a TOML file.
+    pub fn load(path: &std::path::Path) -> Result<Validated<Self>> {
+        Self::read(path)?
+            .validated()
+            .map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// Read and parse a TOML file, not yet validated: for callers that override fields
+    /// first and then validate once.
+    pub fn read(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        toml::from_str(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// The fully resolved configuration as TOML, for the run folder.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a Config always serialises to TOML")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate() {
+        Config::default().validated().unwrap();
+    }
+
+    #[test]
+    fn partial_toml_keeps_other_defaults() {
+        let c = Config::from_toml("[env]\ncontrol = \"velocity\"\nepisode_steps = 50\n").unwrap();
+        assert_eq!(c.env.control, ControlMode::Velocity);
+        assert_eq!(c.env.episode_steps, 50);
+        assert_eq!(c.env.link_lengths, EnvConfig::default().link_lengths);
+    }
+
+    #[test]
+    fn unknown_field_is_named_in_the_error() {
+        let err = Config::from_toml("[env]\nlink_lenghts = [1.0, 1.0, 1.0]\n").unwrap_err();
+        assert!(err.to_string().contains("link_lenghts"), "{err}");
+    }
+
+    #[test]
+    fn negative_mass_is_rejected_with_its_field() {
+        let err = Config::from_toml("[env]\nlink_masses = [1.0, -0.7, 0.3]\n").unwrap_err();
+        assert!(err.to_string().contains("env.link_masses[1]"), "{err}");
+    }
+
+    #[test]
+    fn home_pose_outside_limits_is_rejected() {
+        let err = Config::from_toml("[env]\nhome_pose = [0.0, 3.0, 0.0]\n").unwrap_err();
+        assert!(err.to_string().contains("env.home_pose[1]"), "{err}");
+    }
+
+    #[test]
+    fn sac_and_train_sections_are_checked() {
+        let err = Config::from_toml("[sac]\ngamma = 1.0\n").unwrap_err();
+        assert!(err.to_string().contains("sac.gamma = 1"), "{err}");
+        let err =
+            Config::from_toml("[sac]\nbatch_size = 512\nreplay_capacity = 100\n").unwrap_err();
+        assert!(err.to_string().contains("below sac.batch_size"), "{err}");
+        let err = Config::from_toml("[train]\nactors = 0\n").unwrap_err();
+        assert!(err.to_string().contains("train.actors = 0"), "{err}");
+    }
+
+    #[test]
+    fn resolved_config_round_trips_through_toml() {
+        let c = Config::default();
+        assert_eq!(Config::from_toml(&c.to_toml()).unwrap().into_inner(), c);
+    }
+}

@@ -1,0 +1,340 @@
+//! Validation, once: a `validate` per config section whose errors name the field and the
+//! accepted range, the cross-section checks, and [`Validated`], the type that says it was done.
+
+use super::{
+    BusConfig, Config, EnvConfig, EvalConfig, MetricsConfig, PlanetConfig, SacConfig,
+    ScriptedConfig, TrainConfig,
+};
+use crate::{Error, Result};
+
+/// A value that passed its validation. Roles and commands take a `Validated<Config>`, so a
+/// config is checked once where it is loaded or resolved, never again downstream. It derefs
+/// to the value; change one with [`Validated::into_inner`] and validate the result again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Validated<T>(T);
+
+impl<T> Validated<T> {
+    pub fn into_inner(self) -> T {
+        self.0
+    }
+}
+
+impl<T> std::ops::Deref for Validated<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
+impl Config {
+    /// Checks every section, then what spans sections; the first problem is the error.
+    pub fn validated(self) -> Result<Validated<Self>> {
+        self.env.validate()?;
+        self.costs.validate()?;
+        self.metrics.validate()?;
+        self.scripted.validate()?;
+        self.eval.validate()?;
+        self.sac.validate()?;
+        self.planet.validate()?;
+        self.train.validate()?;
+        self.bus.validate()?;
+        Ok(Validated(self))
+    }
+}
+
+impl EnvConfig {
+    pub fn validate(&self) -> Result<()> {
+        positive_all("env.link_lengths", &self.link_lengths)?;
+        positive_all("env.link_masses", &self.link_masses)?;
+        positive("env.link_radius", self.link_radius)?;
+        non_negative_all("env.joint_damping", &self.joint_damping)?;
+        positive_all("env.torque_limits", &self.torque_limits)?;
+        positive_all("env.velocity_limits", &self.velocity_limits)?;
+        positive("env.velocity_motor_gain", self.velocity_motor_gain)?;
+        positive("env.control_period", self.control_period)?;
+        non_negative("env.home_noise", self.home_noise)?;
+        positive("env.target_tolerance", self.target_tolerance)?;
+        positive("env.velocity_tolerance", self.velocity_tolerance)?;
+        at_least_one("env.substeps", self.substeps)?;
+        at_least_one("env.solver_iterations", self.solver_iterations)?;
+        at_least_one("env.episode_steps", self.episode_steps)?;
+        for (i, (limits, home)) in self.joint_limits.iter().zip(self.home_pose).enumerate() {
+            finite(&format!("env.joint_limits[{i}]"), limits)?;
+            if limits[0] >= limits[1] {
+                return Err(Error::Config(format!(
+                    "env.joint_limits[{i}] = {limits:?}: lower must be below upper"
+                )));
+            }
+            if !(limits[0]..=limits[1]).contains(&home) {
+                return Err(Error::Config(format!(
+                    "env.home_pose[{i}] = {home} lies outside env.joint_limits[{i}] = {limits:?}"
+                )));
+            }
+        }
+        let [r_in, r_out] = self.target_radius_fraction;
+        if !(r_in > 0.0 && r_in < r_out && r_out <= 1.0) {
+            return Err(Error::Config(format!(
+                "env.target_radius_fraction = {:?}: need 0 < inner < outer <= 1",
+                self.target_radius_fraction
+            )));
+        }
+        let [a0, a1] = self.target_angle_deg;
+        if !(a0.is_finite() && a1.is_finite() && a0 < a1 && a1 - a0 <= 360.0) {
+            return Err(Error::Config(format!(
+                "env.target_angle_deg = {:?}: need finite start < end, at most 360 apart",
+                self.target_angle_deg
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl MetricsConfig {
+    pub fn validate(&self) -> Result<()> {
+        fraction("metrics.movement_threshold", self.movement_threshold)?;
+        fraction(
+            "metrics.sparc_amplitude_threshold",
+            self.sparc_amplitude_threshold,
+        )?;
+        positive("metrics.sparc_cutoff_hz", self.sparc_cutoff_hz)?;
+        if self.sparc_padding_level > 8 {
+            return Err(Error::Config(format!(
+                "metrics.sparc_padding_level = {}: need at most 8",
+                self.sparc_padding_level
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl ScriptedConfig {
+    pub fn validate(&self) -> Result<()> {
+        positive("scripted.mean_speed", self.mean_speed)?;
+        positive("scripted.min_duration", self.min_duration)?;
+        positive("scripted.velocity_position_gain", self.velocity_position_gain)?;
+        positive("scripted.torque_stiffness", self.torque_stiffness)?;
+        positive("scripted.torque_damping", self.torque_damping)?;
+        non_negative("scripted.null_space_gain", self.null_space_gain)?;
+        positive("scripted.pseudo_inverse_damping", self.pseudo_inverse_damping)
+    }
+}
+
+impl EvalConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.targets.is_empty() {
+            at_least_one("eval.rings", self.rings)?;
+            at_least_one("eval.sectors", self.sectors)?;
+        }
+        for (i, t) in self.targets.iter().enumerate() {
+            finite(&format!("eval.targets[{i}]"), t)?;
+        }
+        Ok(())
+    }
+}
+
+impl SacConfig {
+    pub fn validate(&self) -> Result<()> {
+        at_least_one("sac.hidden", self.hidden as u64)?;
+        at_least_one("sac.batch_size", self.batch_size as u64)?;
+        positive("sac.actor_lr", self.actor_lr)?;
+        positive("sac.critic_lr", self.critic_lr)?;
+        positive("sac.alpha_lr", self.alpha_lr)?;
+        positive("sac.initial_alpha", self.initial_alpha)?;
+        positive("sac.reward_scale", self.reward_scale)?;
+        positive("sac.update_to_data_ratio", self.update_to_data_ratio)?;
+        if let Some(h) = self.target_entropy {
+            finite("sac.target_entropy", &[h])?;
+        }
+        if !(self.gamma > 0.0 && self.gamma < 1.0) {
+            return Err(Error::Config(format!(
+                "sac.gamma = {}: need 0 < gamma < 1",
+                self.gamma
+            )));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(Error::Config(format!(
+                "sac.tau = {}: need 0 < tau <= 1",
+                self.tau
+            )));
+        }
+        if self.replay_capacity < self.batch_size {
+            return Err(Error::Config(format!(
+                "sac.replay_capacity = {} is below sac.batch_size = {}",
+                self.replay_capacity, self.batch_size
+            )));
+        }
+        at_least_one("sac.weight_publish_period", self.weight_publish_period)?;
+        let [lo, hi] = self.log_std_bounds;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(Error::Config(format!(
+                "sac.log_std_bounds = {:?}: need finite lower < upper",
+                self.log_std_bounds
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl PlanetConfig {
+    pub fn validate(&self) -> Result<()> {
+        at_least_one("planet.deterministic", self.deterministic as u64)?;
+        at_least_one("planet.stochastic", self.stochastic as u64)?;
+        at_least_one("planet.hidden", self.hidden as u64)?;
+        positive("planet.min_std", self.min_std)?;
+        non_negative("planet.free_nats", self.free_nats)?;
+        non_negative("planet.kl_scale", self.kl_scale)?;
+        positive("planet.reward_scale", self.reward_scale)?;
+        at_least_one("planet.batch_size", self.batch_size as u64)?;
+        at_least_one("planet.chunk_length", self.chunk_length as u64)?;
+        positive("planet.lr", self.lr)?;
+        positive("planet.adam_eps", self.adam_eps)?;
+        positive("planet.grad_clip", self.grad_clip)?;
+        positive("planet.update_to_data_ratio", self.update_to_data_ratio)?;
+        at_least_one("planet.replay_capacity", self.replay_capacity as u64)?;
+        at_least_one("planet.weight_publish_period", self.weight_publish_period)?;
+        at_least_one("planet.horizon", self.horizon as u64)?;
+        at_least_one("planet.iterations", self.iterations as u64)?;
+        at_least_one("planet.top_k", self.top_k as u64)?;
+        if self.candidates < self.top_k {
+            return Err(Error::Config(format!(
+                "planet.candidates = {} is below planet.top_k = {}",
+                self.candidates, self.top_k
+            )));
+        }
+        non_negative("planet.exploration_noise", self.exploration_noise)
+    }
+}
+
+impl TrainConfig {
+    pub fn validate(&self) -> Result<()> {
+        at_least_one("train.steps", self.steps)?;
+        at_least_one("train.actors", self.actors as u64)?;
+        at_least_one("train.eval_period", self.eval_period)?;
+        at_least_one("train.log_period", self.log_period)?;
+        at_least_one("train.arms_per_actor", self.arms_per_actor as u64)?;
+        at_least_one("train.checkpoint_period", self.checkpoint_period)?;
+        if self.torch_threads < 1 {
+            return Err(Error::Config(format!(
+                "train.torch_threads = {}: need at least 1",
+                self.torch_threads
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl BusConfig {
+    pub fn validate(&self) -> Result<()> {
+        at_least_one("bus.batch_transitions", self.batch_transitions as u64)?;
+        at_least_one("bus.max_in_flight", self.max_in_flight)?;
+        at_least_one("bus.inbox_capacity", self.inbox_capacity as u64)?;
+        positive("bus.progress_period", self.progress_period)?;
+        positive("bus.metrics_period", self.metrics_period)?;
+        if self.max_in_flight < self.batch_transitions as u64 {
+            return Err(Error::Config(format!(
+                "bus.max_in_flight = {} is below bus.batch_transitions = {}: an actor could never send",
+                self.max_in_flight, self.batch_transitions
+            )));
+        }
+        Ok(())
+    }
+}
+
+fn positive(name: &str, x: f64) -> Result<()> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Config(format!(
+            "{name} = {x}: need a finite value > 0"
+        )))
+    }
+}
+
+fn non_negative(name: &str, x: f64) -> Result<()> {
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Config(format!(
+            "{name} = {x}: need a finite value >= 0"
+        )))
+    }
+}
+
+fn fraction(name: &str, x: f64) -> Result<()> {
+    if x > 0.0 && x < 1.0 {
+        Ok(())
+    } else {
+        Err(Error::Config(format!(
+            "{name} = {x}: need a fraction in (0, 1)"
+        )))
+    }
+}
+
+fn positive_all(name: &str, xs: &[f64]) -> Result<()> {
+    xs.iter()
+        .enumerate()
+        .try_for_each(|(i, &x)| positive(&format!("{name}[{i}]"), x))
+}
+
+fn non_negative_all(name: &str, xs: &[f64]) -> Result<()> {
+    xs.iter()
+        .enumerate()
+        .try_for_each(|(i, &x)| non_negative(&format!("{name}[{i}]"), x))
+}
+
+fn finite(name: &str, xs: &[f64]) -> Result<()> {
+    if xs.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::Config(format!(
+            "{name} = {xs:?}: need finite values"
+        )))
+    }
+}
+
+fn at_least_one(name: &str, n: impl Into<u64>) -> Result<()> {
+    let n: u64 = n.into();
+    if n >= 1 {
+        Ok(())
+    } else {
+        Err(Error::Config(format!("{name} = 0: need at least 1")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_section_names_its_own_field() {
+        let bus = BusConfig {
+            max_in_flight: 8,
+            batch_transitions: 32,
+            ..BusConfig::default()
+        };
+        let err = bus.validate().unwrap_err().to_string();
+        assert!(err.contains("bus.max_in_flight = 8"), "{err}");
+        let metrics = MetricsConfig {
+            movement_threshold: 1.5,
+            ..MetricsConfig::default()
+        };
+        let err = metrics.validate().unwrap_err().to_string();
+        assert!(err.contains("metrics.movement_threshold = 1.5"), "{err}");
+        let planet = PlanetConfig {
+            candidates: 5,
+            top_k: 10,
+            ..PlanetConfig::default()
+        };
+        let err = planet.validate().unwrap_err().to_string();
+        assert!(err.contains("planet.candidates = 5"), "{err}");
+    }
+
+    #[test]
+    fn a_validated_config_changes_only_through_validation_again() {
+        let config = Config::default().validated().unwrap();
+        let mut changed = config.into_inner();
+        changed.train.steps = 0;
+        let err = changed.validated().unwrap_err().to_string();
+        assert!(err.contains("train.steps = 0"), "{err}");
+    }
+}

@@ -1,0 +1,34 @@
+//! The pure core of armprior: the reaching arm on rapier3d, the five human-prior costs, the
+//! task reward, the movement metrics, the reference policies, the policy forward pass, the
+//! scorecard tables and the typed config. Nothing here does I/O beyond reading a config file
+//! on request, reads a clock, or draws randomness it was not seeded with; the bus is the
+//! `armprior-bus` crate.
+
+// Index loops read like the matrix maths they implement (as in rapier itself).
+#![allow(clippy::needless_range_loop)]
+
+pub mod arm;
+pub mod config;
+pub mod costs;
+pub mod env;
+pub mod error;
+pub mod kinematics;
+pub mod loss;
+pub mod metrics;
+pub mod policy;
+pub mod policy_net;
+pub mod scorecard;
+pub mod sparc;
+pub mod trajectory;
+pub mod transition;
+
+pub use config::{Algo, Config, ControlMode, PlanetConfig, Validated};
+pub use costs::{CostTerms, CostWeights, COST_NAMES};
+pub use env::{Observation, ReachEnv, Step, ACTION_DIM, OBS_DIM};
+pub use error::{Error, Result};
+pub use metrics::{compute_metrics, Metrics, METRIC_NAMES};
+pub use policy::{Policy, RandomPolicy, ScriptedPolicy};
+pub use trajectory::Trajectory;
+
+/// Degrees of freedom of the arm.
+pub const N_JOINTS: usize = 3;

@@ -1,0 +1,52 @@
+//! What the learner role trains: any [`Algorithm`] (SAC's networks and uniform replay, in
+//! [`crate::sac`]; PlaNet's world model and sequence replay, in the `planner` crate), and the
+//! [`Schedule`] that tells the role when it updates and publishes.
+
+use std::path::Path;
+
+use armprior_bus::TransitionBatch;
+use armprior_common::config::Algo;
+use armprior_common::Config;
+use rand_chacha::ChaCha8Rng;
+
+use crate::checkpoint::Counters;
+use crate::Result;
+
+/// When an algorithm updates and publishes, from its config section.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Schedule {
+    /// Transitions before the first update.
+    pub learning_starts: u64,
+    /// Updates per transition taken in past `learning_starts`.
+    pub update_to_data_ratio: f64,
+    /// Weights go out every this many updates.
+    pub weight_publish_period: u64,
+}
+
+/// A learning algorithm as the learner role drives it: a replay, an update, weights to
+/// publish and a checkpoint.
+pub trait Algorithm: Sized {
+    /// A fresh learner from the run's config.
+    fn create(config: &Config) -> Result<Self>;
+    /// The learner saved in checkpoint folder `dir`, whose counters are `counters`.
+    fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self>;
+    fn algo(&self) -> Algo;
+    fn schedule(&self) -> Schedule;
+    /// Stores the first `n` transitions of a validated batch; the algorithm decides what
+    /// `terminated` and `truncated` mean for its targets.
+    fn push_batch(&mut self, batch: &TransitionBatch, n: usize);
+    /// Transitions stored.
+    fn buffer_len(&self) -> usize;
+    /// One update; its statistics in [`Self::stat_names`] order.
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64>;
+    /// Updates taken so far.
+    fn updates(&self) -> u64;
+    /// Names of the update statistics (learning-curve columns).
+    fn stat_names(&self) -> &'static [&'static str];
+    /// The weights message actors and evaluators take, encoded.
+    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>>;
+    /// Writes the learner's whole state (networks, optimisers, replay) into `dir`.
+    fn save(&self, dir: &Path) -> Result<()>;
+    /// Writes what `armprior eval --policy RUN_DIR` reads into the run folder `out`.
+    fn export(&self, out: &Path) -> Result<()>;
+}

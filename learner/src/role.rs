@@ -1,0 +1,299 @@
+//! The learner role: any [`Algorithm`] fed from the bus.
+//!
+//! It takes transition batches from every actor (`armprior/<run>/transitions/*`) through
+//! [`intake::ingest`], holds the algorithm's update-to-data ratio ([`Scheduler`]: it takes in
+//! no more data while updates are owed), publishes the weights every
+//! `*.weight_publish_period` updates and at every `train.eval_period` steps (so evaluators
+//! score them there), acknowledges each actor's batches for flow control, publishes live
+//! metrics, writes the learning curve ([`CurveWriter`]) and checkpoints the whole learner
+//! every `train.checkpoint_period` steps, at the end, and when `stop` is set (SIGINT or
+//! SIGTERM in the CLI).
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use armprior_bus::{
+    self as bus, Keys, LearnerMetrics, Progress, ScorecardMessage, Session, WeightsPublisher,
+    JSON_SCHEMA,
+};
+use armprior_common::{Config, Validated};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::algorithm::Algorithm;
+use crate::checkpoint::{self, io, Counters};
+use crate::curve::CurveWriter;
+use crate::intake::{self, Ingested};
+use crate::schedule::Scheduler;
+use crate::Result;
+
+#[derive(Debug, Clone)]
+pub struct LearnerOptions {
+    /// The run folder: `metrics.csv`, `policy.json`, `checkpoint/`.
+    pub out: PathBuf,
+    /// Continue from `out/checkpoint` instead of starting afresh.
+    pub resume: bool,
+    /// Id on the bus.
+    pub id: String,
+}
+
+/// Counters between two rows of the learning curve.
+#[derive(Default)]
+struct Window {
+    episodes: u64,
+    successes: u64,
+    returns: f64,
+    /// The last update's statistics.
+    stats: Vec<f64>,
+    start_steps: u64,
+    start_updates: u64,
+    started: Option<Instant>,
+}
+
+impl Window {
+    fn starting(counters: &Counters, updates: u64) -> Self {
+        Self {
+            start_steps: counters.env_steps,
+            start_updates: updates,
+            started: Some(Instant::now()),
+            ..Self::default()
+        }
+    }
+
+    fn add(&mut self, batch: &Ingested) {
+        self.episodes += batch.episodes;
+        self.successes += batch.successes;
+        self.returns += batch.returns;
+    }
+}
+
+/// The algorithm, its counters and the clock of the run across resumes.
+struct Learner<A> {
+    algorithm: A,
+    counters: Counters,
+    seconds_before: f64,
+    started: Instant,
+}
+
+impl<A: Algorithm> Learner<A> {
+    fn seconds(&self) -> f64 {
+        self.seconds_before + self.started.elapsed().as_secs_f64()
+    }
+
+    fn counters(&self) -> Counters {
+        Counters {
+            updates: self.algorithm.updates(),
+            seconds: self.seconds(),
+            ..self.counters
+        }
+    }
+
+    fn save(&self, options: &LearnerOptions) -> Result<()> {
+        let _span = tracing::info_span!("checkpoint", steps = self.counters.env_steps).entered();
+        checkpoint::save(&self.algorithm, &self.counters(), &options.out)
+    }
+
+    fn metrics(&self, keys: &Keys, id: &str, window: &Window, extra: (u64, usize)) -> LearnerMetrics {
+        let dt = window
+            .started
+            .map_or(0.0, |t| t.elapsed().as_secs_f64())
+            .max(1e-9);
+        let episodes = window.episodes.max(1) as f64;
+        let (inbox_dropped, actors) = extra;
+        LearnerMetrics {
+            schema: JSON_SCHEMA,
+            run: keys.run().to_owned(),
+            role: "learner".into(),
+            id: id.to_owned(),
+            seconds: self.seconds(),
+            env_steps: self.counters.env_steps,
+            updates: self.algorithm.updates(),
+            updates_per_second: (self.algorithm.updates() - window.start_updates) as f64 / dt,
+            transitions_per_second: (self.counters.env_steps - window.start_steps) as f64 / dt,
+            batches_rejected: self.counters.rejected.total(),
+            rejected: self.counters.rejected,
+            batches_lost: self.counters.batches_lost,
+            inbox_dropped,
+            buffer_size: self.algorithm.buffer_len() as u64,
+            algo: self.algorithm.algo().name().to_owned(),
+            losses: self
+                .algorithm
+                .stat_names()
+                .iter()
+                .zip(&window.stats)
+                .map(|(name, v)| ((*name).to_owned(), *v))
+                .collect(),
+            episodes: window.episodes,
+            episode_return: window.returns / episodes,
+            success_rate: window.successes as f64 / episodes,
+            actors: actors as u64,
+        }
+    }
+}
+
+/// Runs the learner until `train.steps` transitions are in (or `stop` is set: it then
+/// checkpoints and returns), calling `on_log` with every curve row. Returns the final
+/// counters.
+pub fn run<A: Algorithm>(
+    session: &Session,
+    keys: &Keys,
+    config: &Validated<Config>,
+    options: &LearnerOptions,
+    stop: &AtomicBool,
+    mut on_log: impl FnMut(&LearnerMetrics, Option<f64>),
+) -> Result<Counters> {
+    let t = &config.train;
+    let b = &config.bus;
+    std::fs::create_dir_all(&options.out).map_err(io(&options.out))?;
+    let (algorithm, counters) = if options.resume {
+        checkpoint::load::<A>(config, &options.out)?
+    } else {
+        (A::create(config)?, Counters::default())
+    };
+    let mut learner = Learner {
+        algorithm,
+        counters,
+        seconds_before: counters.seconds,
+        started: Instant::now(),
+    };
+    let algo = learner.algorithm.algo();
+    let mut curve = CurveWriter::open(
+        &options.out,
+        learner.algorithm.stat_names(),
+        options.resume,
+        counters.env_steps,
+    )?;
+    let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ counters.env_steps.rotate_left(17));
+    let mut scheduler = Scheduler::new(learner.algorithm.schedule(), t);
+
+    let inbox = bus::subscribe(session, &keys.all_transitions(), b.inbox_capacity)?;
+    let cards = bus::subscribe(session, &keys.all_scorecards(), 64)?;
+    let weights = WeightsPublisher::new(session, keys, algo)?;
+    let progress = bus::publisher(session, &keys.progress(), false)?;
+    let metrics_key = keys.metrics("learner", &options.id);
+    let _alive = bus::alive(session, keys, "learner", &options.id)?;
+    let publish_weights = |learner: &Learner<A>, last: bool| -> Result<()> {
+        let message = learner
+            .algorithm
+            .weights_message(learner.counters.env_steps, last)?;
+        Ok(weights.put(message)?)
+    };
+    let acknowledge = |acked: &BTreeMap<String, u64>, learner: &Learner<A>, done: bool| {
+        progress.put(&Progress {
+            env_steps: learner.counters.env_steps,
+            updates: learner.algorithm.updates(),
+            acked: acked.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+            done,
+        })
+    };
+
+    let mut acked: BTreeMap<String, u64> = BTreeMap::new();
+    let mut window = Window::starting(&learner.counters, learner.algorithm.updates());
+    let mut last_progress = Instant::now();
+    let mut last_metrics = Instant::now();
+    let mut last_eval: Option<f64> = None;
+    let mut latest = learner.metrics(keys, &options.id, &window, (0, 0));
+    let progress_period = Duration::from_secs_f64(b.progress_period);
+    let metrics_period = Duration::from_secs_f64(b.metrics_period);
+    let mut span = tracing::info_span!("updates", from_step = counters.env_steps).entered();
+
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            // The updates the data in hand owes (at most a batch's worth) go into this
+            // checkpoint: a resumed run owes nothing for steps it took in before the stop.
+            while scheduler.update_owed() {
+                learner.algorithm.update(&mut rng);
+                scheduler.updated(learner.algorithm.updates());
+            }
+            tracing::info!(
+                steps = learner.counters.env_steps,
+                "learner stopped: checkpointing"
+            );
+            break;
+        }
+        if scheduler.finished(learner.counters.env_steps) {
+            break;
+        }
+        if scheduler.update_owed() {
+            window.stats = learner.algorithm.update(&mut rng);
+            if scheduler.updated(learner.algorithm.updates()) {
+                publish_weights(&learner, false)?;
+            }
+        } else if let Some((key, bytes)) = inbox.recv_timeout(progress_period) {
+            let before = learner.counters.env_steps;
+            let algorithm = &mut learner.algorithm;
+            let intake = intake::ingest(
+                &bytes,
+                &mut |batch, n| algorithm.push_batch(batch, n),
+                &mut learner.counters,
+                &mut acked,
+                t.steps,
+            );
+            match intake {
+                Ok(batch) => window.add(&batch),
+                Err(reject) => {
+                    learner.counters.rejected.count(&reject);
+                    tracing::warn!(%key, "refused a transitions message: {reject}");
+                }
+            }
+            scheduler.took_in(before, learner.counters.env_steps);
+        }
+        let due = scheduler.take_due();
+        if due.eval && learner.algorithm.updates() > 0 {
+            publish_weights(&learner, false)?;
+        }
+        if due.row {
+            while let Some((_, card)) = cards.try_recv() {
+                if let Some(card) = ScorecardMessage::from_json(&card) {
+                    last_eval = Some(card.success_rate);
+                }
+            }
+            latest = learner.metrics(
+                keys,
+                &options.id,
+                &window,
+                (inbox.dropped(), acked.len()),
+            );
+            curve.write(&latest, last_eval)?;
+            on_log(&latest, last_eval);
+            window = Window::starting(&learner.counters, learner.algorithm.updates());
+            drop(span);
+            span = tracing::info_span!("updates", from_step = learner.counters.env_steps)
+                .entered();
+        }
+        if due.checkpoint {
+            learner.save(options)?;
+        }
+        if last_progress.elapsed() >= progress_period {
+            last_progress = Instant::now();
+            acknowledge(&acked, &learner, false)?;
+        }
+        if last_metrics.elapsed() >= metrics_period {
+            last_metrics = Instant::now();
+            refresh(&mut latest, &learner);
+            bus::put_json(session, &metrics_key, &latest);
+        }
+    }
+    drop(span);
+
+    learner.save(options)?;
+    if learner.counters.env_steps >= t.steps {
+        publish_weights(&learner, true)?;
+        acknowledge(&BTreeMap::new(), &learner, true)?;
+    }
+    refresh(&mut latest, &learner);
+    bus::put_json(session, &metrics_key, &latest);
+    Ok(learner.counters())
+}
+
+/// The live counters in the last curve row's metrics, between rows.
+fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>) {
+    latest.seconds = learner.seconds();
+    latest.batches_rejected = learner.counters.rejected.total();
+    latest.rejected = learner.counters.rejected;
+    latest.batches_lost = learner.counters.batches_lost;
+    latest.updates = learner.algorithm.updates();
+    latest.env_steps = learner.counters.env_steps;
+}

@@ -1,0 +1,123 @@
+//! Soft Actor-Critic: the networks and one flat update ([`update`]), its uniform replay
+//! ([`replay`]), and [`SacLearner`], SAC's place in the learner role.
+
+pub mod replay;
+pub mod update;
+
+use std::path::Path;
+
+use armprior_bus::{self as bus, TransitionBatch, WeightsMessage};
+use armprior_common::config::{Algo, SacConfig};
+use armprior_common::Config;
+use rand_chacha::ChaCha8Rng;
+
+pub use replay::{Batch, ReplayBuffer};
+pub use update::{Sac, UpdateStats};
+
+use crate::algorithm::{Algorithm, Schedule};
+use crate::checkpoint::{write_atomically, Counters};
+use crate::{Error, Result};
+
+/// SAC's update statistics, in order.
+pub const SAC_STATS: [&str; 5] = [
+    "losses/critic",
+    "losses/actor",
+    "losses/alpha",
+    "alpha",
+    "entropy",
+];
+
+/// SAC as the learner role trains it: the networks and the uniform replay.
+pub struct SacLearner {
+    sac: Sac,
+    replay: ReplayBuffer,
+    batch: Batch,
+    cfg: SacConfig,
+}
+
+impl Algorithm for SacLearner {
+    fn create(config: &Config) -> Result<Self> {
+        Ok(Self {
+            sac: Sac::new(&config.sac, config.train.seed)?,
+            replay: ReplayBuffer::new(config.sac.replay_capacity),
+            batch: Batch::default(),
+            cfg: config.sac.clone(),
+        })
+    }
+
+    fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
+        let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates)?;
+        sac.load(dir, counters.updates)?;
+        let replay = ReplayBuffer::load(&dir.join("replay.bin"), config.sac.replay_capacity)
+            .map_err(|e| Error::Checkpoint(e.to_string()))?;
+        Ok(Self {
+            sac,
+            replay,
+            batch: Batch::default(),
+            cfg: config.sac.clone(),
+        })
+    }
+
+    fn algo(&self) -> Algo {
+        Algo::Sac
+    }
+
+    fn schedule(&self) -> Schedule {
+        Schedule {
+            learning_starts: self.cfg.learning_starts,
+            update_to_data_ratio: self.cfg.update_to_data_ratio,
+            weight_publish_period: self.cfg.weight_publish_period,
+        }
+    }
+
+    fn push_batch(&mut self, batch: &TransitionBatch, n: usize) {
+        self.replay
+            .push_batch(batch, n, self.cfg.bootstrap_truncated);
+    }
+
+    fn buffer_len(&self) -> usize {
+        self.replay.len()
+    }
+
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        self.replay
+            .sample_into(self.cfg.batch_size, rng, &mut self.batch);
+        let s = self.sac.update(&self.batch);
+        vec![
+            s.critic_loss,
+            s.actor_loss,
+            s.alpha_loss,
+            s.alpha,
+            s.entropy,
+        ]
+    }
+
+    fn updates(&self) -> u64 {
+        self.sac.updates()
+    }
+
+    fn stat_names(&self) -> &'static [&'static str] {
+        &SAC_STATS
+    }
+
+    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>> {
+        Ok(bus::encode(&WeightsMessage {
+            env_steps,
+            last,
+            policy: self.sac.policy_weights()?,
+        }))
+    }
+
+    fn save(&self, dir: &Path) -> Result<()> {
+        self.sac.save(dir)?;
+        self.replay
+            .save(&dir.join("replay.bin"))
+            .map_err(|e| Error::Checkpoint(format!("{}: {e}", dir.display())))
+    }
+
+    fn export(&self, out: &Path) -> Result<()> {
+        let weights = self.sac.policy_weights()?;
+        let policy = serde_json::to_string(&weights).expect("weights serialise");
+        write_atomically(&out.join("policy.json"), policy.as_bytes())
+    }
+}

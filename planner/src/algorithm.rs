@@ -1,0 +1,122 @@
+//! PlaNet's model trainer as the learner role trains it ([`armprior_learner::role`]): the
+//! same intake, update-to-data ratio, weight publishing, curve and checkpoints as SAC, with
+//! the sequence replay and the world model in place of the uniform replay and the networks.
+
+use std::path::Path;
+
+use armprior_bus::{self as bus, TransitionBatch};
+use armprior_common::config::Algo;
+use armprior_common::{Config, PlanetConfig};
+use armprior_learner::{Algorithm, Counters, Error, Result, Schedule};
+use rand_chacha::ChaCha8Rng;
+
+use crate::replay::SequenceReplay;
+use crate::trainer::ModelTrainer;
+
+/// The model trainer's statistics, in order (see [`crate::TrainStats::named`]).
+pub const PLANET_STATS: [&str; 5] = [
+    "losses/observation",
+    "losses/reward",
+    "losses/kl",
+    "kl",
+    "grad_norm",
+];
+
+/// The run folder's copy of the trained model, which `armprior eval --policy RUN_DIR` plans
+/// with (safetensors: readable from Python too).
+pub const MODEL_FILE: &str = "model.safetensors";
+
+pub struct PlanetLearner {
+    cfg: PlanetConfig,
+    trainer: ModelTrainer,
+    replay: SequenceReplay,
+}
+
+/// The learner role's error for a planner error: a learner error it wrapped comes back out,
+/// any other travels whole (message and source) as the algorithm's.
+fn planner_error(e: crate::Error) -> Error {
+    match e {
+        crate::Error::Learner(e) => e,
+        other => Error::Algorithm(Box::new(other)),
+    }
+}
+
+impl Algorithm for PlanetLearner {
+    fn create(config: &Config) -> Result<Self> {
+        Ok(Self {
+            cfg: config.planet.clone(),
+            trainer: ModelTrainer::new(&config.planet, config.train.seed),
+            replay: SequenceReplay::new(config.planet.replay_capacity),
+        })
+    }
+
+    fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
+        let mut trainer = ModelTrainer::new(&config.planet, config.train.seed ^ counters.updates);
+        trainer.load(dir, counters.updates).map_err(planner_error)?;
+        let path = dir.join("sequences.bin");
+        let replay = SequenceReplay::load(&path, config.planet.replay_capacity)
+            .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
+        Ok(Self {
+            cfg: config.planet.clone(),
+            trainer,
+            replay,
+        })
+    }
+
+    fn algo(&self) -> Algo {
+        Algo::Planet
+    }
+
+    fn schedule(&self) -> Schedule {
+        Schedule {
+            learning_starts: self.cfg.learning_starts,
+            update_to_data_ratio: self.cfg.update_to_data_ratio,
+            weight_publish_period: self.cfg.weight_publish_period,
+        }
+    }
+
+    /// The model learns dynamics and reward over whole episodes: both ends only close an
+    /// episode in the sequence replay (the next transition starts a new one at t/T = 0).
+    fn push_batch(&mut self, batch: &TransitionBatch, n: usize) {
+        for t in batch.rows(n) {
+            self.replay.push(t);
+        }
+    }
+
+    fn buffer_len(&self) -> usize {
+        self.replay.len()
+    }
+
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        let stats = self.trainer.train_step(&self.replay, rng);
+        stats.named().into_iter().map(|(_, v)| v).collect()
+    }
+
+    fn updates(&self) -> u64 {
+        self.trainer.steps()
+    }
+
+    fn stat_names(&self) -> &'static [&'static str] {
+        &PLANET_STATS
+    }
+
+    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>> {
+        Ok(bus::encode(&self.trainer.export(env_steps, last)))
+    }
+
+    fn save(&self, dir: &Path) -> Result<()> {
+        self.trainer.save(dir).map_err(planner_error)?;
+        let path = dir.join("sequences.bin");
+        self.replay
+            .save(&path)
+            .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))
+    }
+
+    fn export(&self, out: &Path) -> Result<()> {
+        // Through a temporary file and a rename, so a reader never sees half a model.
+        let tmp = out.join("model.tmp.safetensors");
+        self.trainer.save_model(&tmp).map_err(planner_error)?;
+        std::fs::rename(&tmp, out.join(MODEL_FILE))
+            .map_err(|e| Error::Checkpoint(format!("{}: {e}", out.display())))
+    }
+}

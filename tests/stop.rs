@@ -1,0 +1,82 @@
+//! A stop that saves: SIGTERM (what `docker compose stop` and `kill` send) makes `armprior
+//! train` take the updates it owes, checkpoint and exit 0; `--resume` then trains no step
+//! again and the learning curve continues.
+
+mod support;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+#[test]
+fn sigterm_checkpoints_and_resume_trains_no_step_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    // No periodic checkpoint before the signal: the only one can come from the stop.
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        support::TINY.replace("checkpoint_period = 400", "checkpoint_period = 1000000"),
+    )
+    .unwrap();
+    let config = config.to_str().unwrap();
+    let run = dir.path().join("run");
+    let run_arg = run.to_str().unwrap();
+    let mut first = support::Proc::spawn(
+        "first",
+        dir.path(),
+        &[
+            "train", "--config", config, "--steps", "1000000", "--out", run_arg,
+        ],
+    );
+    let curve = run.join("metrics.csv");
+    support::eventually(Duration::from_secs(120), "1000 steps on the curve", || {
+        let text = std::fs::read_to_string(&curve).ok()?;
+        let last = text.lines().last()?.split(',').next()?.parse::<u64>().ok()?;
+        (last >= 1000).then_some(())
+    });
+    let counters = run.join("checkpoint/counters.json");
+    assert!(!counters.exists(), "a checkpoint before the signal");
+
+    let signalled = Instant::now();
+    let kill = Command::new("kill")
+        .args(["-TERM", &first.child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    first.wait_success(Duration::from_secs(30));
+    let stopped_in = signalled.elapsed();
+    assert!(first.log().contains("stopped at"), "{}", first.log());
+    let saved: Value = serde_json::from_str(&std::fs::read_to_string(&counters).unwrap()).unwrap();
+    let at = saved["env_steps"].as_u64().unwrap();
+    assert!(at >= 1000, "{saved}");
+    // Every update the data owed is in the checkpoint: UTD 1 after 400 learning-start steps.
+    assert_eq!(saved["updates"].as_u64(), Some(at - 400), "{saved}");
+    assert!(stopped_in < Duration::from_secs(20), "{stopped_in:?}");
+
+    let target = (at + 600).to_string();
+    let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(["train", "--resume", run_arg, "--steps", &target])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let end: Value = serde_json::from_str(&std::fs::read_to_string(&counters).unwrap()).unwrap();
+    assert_eq!(end["env_steps"].as_u64(), Some(at + 600));
+    // Exactly one update per step past learning_starts over both parts: no step trained
+    // twice, none skipped.
+    assert_eq!(end["updates"].as_u64(), Some(at + 600 - 400));
+    let text = std::fs::read_to_string(&curve).unwrap();
+    let steps: Vec<u64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    // The rows of the first part (one per 200 steps up to the signal), then the resumed ones.
+    assert!(steps.iter().filter(|&&s| s <= at).count() >= 4, "{steps:?}");
+    assert_eq!(steps.last(), Some(&(at + 600)), "{steps:?}");
+}
