@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what armprior's build and tests need on a fresh machine. Safe to run again.
-# The Rust toolchain's crates and libtorch (for the SAC learner).
+# The Rust toolchain's crates, libtorch (for the learners) and the Python test client's venv.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -54,6 +54,15 @@ PY
     find .deps/unpack/nvidia -name '*.so*' -exec mv {} "$libtorch/lib/" \;
     rm -rf .deps/unpack "$wheels"
     echo "torch-$TORCH_VERSION" >"$stamp"
+fi
+
+# The Python client test's venv: eclipse-zenoh, the release that speaks zenoh 1.10's protocol.
+ECLIPSE_ZENOH=eclipse-zenoh==1.10.2
+venv=.deps/venv
+if [[ "$(cat "$venv/armprior-installed" 2>/dev/null)" != "$ECLIPSE_ZENOH" ]]; then
+    python3 -m venv --clear "$venv"
+    "$venv/bin/python" -m pip install --quiet "$ECLIPSE_ZENOH"
+    echo "$ECLIPSE_ZENOH" >"$venv/armprior-installed"
 fi
 
 # Download every crate the workspace pins in Cargo.lock, so the build itself is offline.

@@ -1,5 +1,5 @@
-//! A client nobody here wrote: the Python `eclipse-zenoh` package, installed with pip into a
-//! venv this test makes, subscribes to `armprior/<run>/**` of a running
+//! A client nobody here wrote: the Python `eclipse-zenoh` package, in the venv
+//! `scripts/setup.sh` makes (`.deps/venv`), subscribes to `armprior/<run>/**` of a running
 //! `armprior train --listen ...` and parses its live metrics and a scorecard as JSON.
 
 mod support;
@@ -10,31 +10,15 @@ use std::time::Duration;
 
 use support::{free_port, write_tiny, Proc};
 
-/// The eclipse-zenoh release that speaks the protocol of the Rust zenoh 1.10 library.
-const ECLIPSE_ZENOH: &str = "eclipse-zenoh==1.10.2";
-
+/// The venv `scripts/setup.sh` makes with the `eclipse-zenoh` release that speaks the
+/// protocol of the Rust zenoh 1.10 library.
 fn venv_python() -> PathBuf {
-    let venv = Path::new(env!("CARGO_TARGET_TMPDIR")).join("py-zenoh");
-    let python = venv.join("bin/python");
-    let ready = venv.join("installed");
-    if std::fs::read_to_string(&ready).ok().as_deref() != Some(ECLIPSE_ZENOH) {
-        let made = Command::new("python3")
-            .args(["-m", "venv", "--clear"])
-            .arg(&venv)
-            .status()
-            .expect("python3 runs");
-        assert!(made.success(), "python3 -m venv failed");
-        let pip = Command::new(&python)
-            .args(["-m", "pip", "install", "--quiet", ECLIPSE_ZENOH])
-            .output()
-            .unwrap();
-        assert!(
-            pip.status.success(),
-            "pip install {ECLIPSE_ZENOH}: {}",
-            String::from_utf8_lossy(&pip.stderr)
-        );
-        std::fs::write(&ready, ECLIPSE_ZENOH).unwrap();
-    }
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".deps/venv/bin/python");
+    assert!(
+        python.is_file(),
+        "{} is missing: run ./scripts/setup.sh, which makes the test venv",
+        python.display()
+    );
     python
 }
 

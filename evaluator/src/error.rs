@@ -14,6 +14,8 @@ pub enum Error {
     },
     #[error(transparent)]
     Bus(#[from] armprior_bus::Error),
+    #[error("plotting: {0}")]
+    Plot(String),
     #[error("scorecard JSON: {0}")]
     Json(#[from] serde_json::Error),
 }

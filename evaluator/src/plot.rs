@@ -1,242 +1,304 @@
-//! SVG plots of an evaluation: the end-effector paths over the arm's workspace, like the
-//! paper's Fig. 1b (the target annulus, the arm at its home pose, each grid target, filled
-//! when reached, and the path the hand took toward it), and the hand's speed profiles, one
-//! panel per agent, where a bell shape or a jagged trace shows what the smoothness metrics
-//! count.
+//! SVG plots, drawn with plotters' SVG backend (text stays `<text>`, so no font files are
+//! needed): the end-effector paths over the arm's workspace, like the paper's Fig. 1b (the
+//! target region, the arm at its home pose, each grid target, filled when reached, and the
+//! path the hand took toward it); the hand's speed profiles, one panel per agent, where a bell
+//! shape or a jagged trace shows what the smoothness metrics count; and a training run's
+//! learning curve, success rates and return on axes of their own.
 
 use armprior_common::config::EnvConfig;
 use armprior_common::kinematics::joint_positions;
+use plotters::prelude::*;
 
-use crate::evaluate::Evaluation;
+use crate::evaluate::{Episode, Evaluation};
+use crate::{Error, Result};
 
-const SIZE: f64 = 640.0;
-const MARGIN: f64 = 40.0;
-/// One colour per evaluation, in order.
-const COLOURS: [&str; 4] = ["#1f77b4", "#9a9a9a", "#d62728", "#2ca02c"];
+/// One colour per evaluation (or series), in order.
+const COLOURS: [RGBColor; 4] = [
+    RGBColor(0x1f, 0x77, 0xb4),
+    RGBColor(0x9a, 0x9a, 0x9a),
+    RGBColor(0xd6, 0x27, 0x28),
+    RGBColor(0x2c, 0xa0, 0x2c),
+];
+const TARGET: RGBColor = RGBColor(0x2c, 0xa0, 0x2c);
+const WIDTH: u32 = 640;
 
-/// Paths of every evaluation over the workspace, one colour each, the first on top.
-pub fn trajectories_svg(env: &EnvConfig, evaluations: &[&Evaluation], title: &str) -> String {
-    let reach = env.reach();
-    // The view: the full reach left, right and above; below the base, room for wild paths.
-    let (x_min, x_max, y_min, y_max) = (-1.05 * reach, 1.05 * reach, -0.6 * reach, 1.05 * reach);
-    let scale = (SIZE - 2.0 * MARGIN) / (x_max - x_min);
-    let height = (y_max - y_min) * scale + 2.0 * MARGIN;
-    let px = |x: f64| MARGIN + (x - x_min) * scale;
-    let py = |y: f64| MARGIN + (y_max - y) * scale;
-
-    let mut svg = String::new();
-    let w = |svg: &mut String, s: String| svg.push_str(&s);
-    w(
-        &mut svg,
-        format!(
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{SIZE}\" height=\"{height:.0}\" \
-             viewBox=\"0 0 {SIZE} {height:.0}\" font-family=\"sans-serif\" font-size=\"13\">\n\
-             <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-        ),
-    );
-    w(
-        &mut svg,
-        format!(
-            "<text x=\"{MARGIN}\" y=\"24\" font-size=\"15\">{}</text>\n",
-            escape(title)
-        ),
-    );
-
-    // The target region: the annular sector, shaded.
-    let [r_in, r_out] = env.target_radii();
-    let [a0, a1] = env.target_angle_deg.map(f64::to_radians);
-    let point = |r: f64, a: f64| (px(r * a.cos()), py(r * a.sin()));
-    let (o0, o1, i1, i0) = (
-        point(r_out, a0),
-        point(r_out, a1),
-        point(r_in, a1),
-        point(r_in, a0),
-    );
-    let large = if a1 - a0 > std::f64::consts::PI { 1 } else { 0 };
-    let (ro, ri) = (r_out * scale, r_in * scale);
-    w(
-        &mut svg,
-        format!(
-            "<path d=\"M {:.1} {:.1} A {ro:.1} {ro:.1} 0 {large} 0 {:.1} {:.1} L {:.1} {:.1} \
-             A {ri:.1} {ri:.1} 0 {large} 1 {:.1} {:.1} Z\" fill=\"#f2f2f2\" stroke=\"#cccccc\"/>\n",
-            o0.0, o0.1, o1.0, o1.1, i1.0, i1.1, i0.0, i0.1
-        ),
-    );
-    // Full reach, dashed.
-    w(
-        &mut svg,
-        format!(
-            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"none\" stroke=\"#bbbbbb\" \
-             stroke-dasharray=\"4 4\"/>\n",
-            px(0.0),
-            py(0.0),
-            reach * scale
-        ),
-    );
-    // The arm at home.
-    let joints = joint_positions(&env.link_lengths, &env.home_pose);
-    let arm: Vec<String> = joints
-        .iter()
-        .map(|p| format!("{:.1},{:.1}", px(p[0]), py(p[1])))
-        .collect();
-    w(
-        &mut svg,
-        format!(
-            "<polyline points=\"{}\" fill=\"none\" stroke=\"#444444\" stroke-width=\"6\" \
-             stroke-linecap=\"round\" stroke-linejoin=\"round\" opacity=\"0.35\"/>\n",
-            arm.join(" ")
-        ),
-    );
-
-    // Paths, the first evaluation drawn last so it lies on top.
-    for (k, evaluation) in evaluations.iter().enumerate().rev() {
-        let colour = COLOURS[k % COLOURS.len()];
-        for episode in &evaluation.episodes {
-            let points: Vec<String> = episode
-                .trajectory
-                .position
-                .iter()
-                .map(|p| format!("{:.1},{:.1}", px(p[0]), py(p[1])))
-                .collect();
-            w(
-                &mut svg,
-                format!(
-                    "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" \
-                     stroke-width=\"1.5\" opacity=\"0.85\"/>\n",
-                    points.join(" ")
-                ),
-            );
-        }
-    }
-    // Targets: a circle of radius d_target, filled where the first evaluation reached it.
-    if let Some(first) = evaluations.first() {
-        for episode in &first.episodes {
-            let fill = if episode.success { "#2ca02c" } else { "none" };
-            w(
-                &mut svg,
-                format!(
-                    "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"{fill}\" \
-                     fill-opacity=\"0.4\" stroke=\"#2ca02c\"/>\n",
-                    px(episode.target[0]),
-                    py(episode.target[1]),
-                    env.target_tolerance * scale
-                ),
-            );
-        }
-    }
-    // The start position.
-    let hand = joints[joints.len() - 1];
-    w(
-        &mut svg,
-        format!(
-            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"4\" fill=\"black\"/>\n",
-            px(hand[0]),
-            py(hand[1])
-        ),
-    );
-    // Legend.
-    for (k, evaluation) in evaluations.iter().enumerate() {
-        let y = height - MARGIN / 2.0 - 18.0 * (evaluations.len() - 1 - k) as f64;
-        let reached = evaluation.episodes.iter().filter(|e| e.success).count();
-        w(
-            &mut svg,
-            format!(
-            "<line x1=\"{MARGIN}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"{}\" \
-             stroke-width=\"3\"/><text x=\"{:.1}\" y=\"{:.1}\">{}: {reached}/{} targets reached</text>\n",
-            MARGIN + 24.0,
-            COLOURS[k % COLOURS.len()],
-            MARGIN + 30.0,
-            y + 4.0,
-            escape(&evaluation.agent),
-            evaluation.episodes.len()
-            ),
-        );
-    }
-    svg.push_str("</svg>\n");
-    svg
+fn plot_error(e: impl std::fmt::Display) -> Error {
+    Error::Plot(e.to_string())
 }
 
-/// Speed |v(t)| of every episode, one panel per evaluation, on shared axes.
-pub fn speed_profiles_svg(evaluations: &[&Evaluation], title: &str) -> String {
-    const PANEL_W: f64 = 300.0;
-    const PANEL_H: f64 = 200.0;
-    let speed = |e: &crate::evaluate::Episode| -> Vec<(f64, f64)> {
-        let v = e.trajectory.velocity.as_deref().unwrap_or(&[]);
-        e.trajectory
-            .time
-            .iter()
-            .zip(v)
-            .map(|(&t, v)| (t, v[0].hypot(v[1])))
-            .collect()
-    };
+fn colour(k: usize) -> RGBColor {
+    COLOURS[k % COLOURS.len()]
+}
+
+/// Paths of every evaluation over the workspace (x, y in metres, equal scales), one colour
+/// each, the first on top, with a legend of targets reached.
+pub fn trajectories_svg(env: &EnvConfig, evaluations: &[&Evaluation], title: &str) -> Result<String> {
+    let reach = env.reach();
+    // The view: the full reach left, right and above; below the base, room for wild paths.
+    let (x_range, y_range) = (-1.05 * reach..1.05 * reach, -0.6 * reach..1.05 * reach);
+    let (left, bottom, top) = (60u32, 50u32, 40u32);
+    let plot_width = WIDTH - left - 20;
+    let plot_height = (plot_width as f64 * (y_range.end - y_range.start)
+        / (x_range.end - x_range.start))
+        .round() as u32;
+    let height = plot_height + bottom + top + 10;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 16))
+            .margin_right(20)
+            .margin_top(10)
+            .x_label_area_size(bottom)
+            .y_label_area_size(left)
+            .build_cartesian_2d(x_range, y_range)
+            .map_err(plot_error)?;
+        chart
+            .configure_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(plot_error)?;
+
+        // The target region: the annular sector, shaded; the full reach as a thin circle.
+        let [r_in, r_out] = env.target_radii();
+        let [a0, a1] = env.target_angle_deg.map(f64::to_radians);
+        let arc = |r: f64, from: f64, to: f64| {
+            (0..=64).map(move |i| {
+                let a = from + (to - from) * i as f64 / 64.0;
+                (r * a.cos(), r * a.sin())
+            })
+        };
+        let region: Vec<(f64, f64)> = arc(r_out, a0, a1).chain(arc(r_in, a1, a0)).collect();
+        let grey = RGBColor(0xf0, 0xf0, 0xf0);
+        chart
+            .draw_series(std::iter::once(Polygon::new(region, grey.filled())))
+            .map_err(plot_error)?;
+        let full = std::f64::consts::TAU;
+        chart
+            .draw_series(LineSeries::new(arc(reach, 0.0, full), RGBColor(0xbb, 0xbb, 0xbb)))
+            .map_err(plot_error)?;
+        // The arm at home, and the hand's start.
+        let joints = joint_positions(&env.link_lengths, &env.home_pose);
+        let arm: Vec<(f64, f64)> = joints.iter().map(|p| (p[0], p[1])).collect();
+        let arm_style = RGBColor(0x44, 0x44, 0x44).mix(0.35).stroke_width(6);
+        chart
+            .draw_series(LineSeries::new(arm, arm_style))
+            .map_err(plot_error)?;
+
+        // Paths, the first evaluation drawn last so it lies on top; one legend entry each.
+        for (k, evaluation) in evaluations.iter().enumerate().rev() {
+            let style = colour(k).mix(0.85).stroke_width(2);
+            let reached = evaluation.episodes.iter().filter(|e| e.success).count();
+            let label = format!(
+                "{}: {reached}/{} targets reached",
+                evaluation.agent,
+                evaluation.episodes.len()
+            );
+            for (i, episode) in evaluation.episodes.iter().enumerate() {
+                let path = episode.trajectory.position.iter().map(|p| (p[0], p[1]));
+                let series = chart
+                    .draw_series(LineSeries::new(path, style))
+                    .map_err(plot_error)?;
+                if i == 0 {
+                    series
+                        .label(label.clone())
+                        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+                }
+            }
+        }
+        // Targets: a circle of radius d_target, filled where the first evaluation reached it.
+        if let Some(first) = evaluations.first() {
+            let radius = (env.target_tolerance / (2.1 * reach) * plot_width as f64).max(2.0);
+            chart
+                .draw_series(first.episodes.iter().map(|e| {
+                    let style = if e.success {
+                        TARGET.mix(0.4).filled()
+                    } else {
+                        TARGET.stroke_width(1)
+                    };
+                    Circle::new((e.target[0], e.target[1]), radius as i32, style)
+                }))
+                .map_err(plot_error)?;
+        }
+        let hand = joints[joints.len() - 1];
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (hand[0], hand[1]),
+                4,
+                BLACK.filled(),
+            )))
+            .map_err(plot_error)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .background_style(WHITE.mix(0.9))
+            .border_style(RGBColor(0xcc, 0xcc, 0xcc))
+            .draw()
+            .map_err(plot_error)?;
+        root.present().map_err(plot_error)?;
+    }
+    Ok(svg)
+}
+
+/// The hand's speed |v(t)| (m/s, from the velocity column) against time (s).
+fn speed(e: &Episode) -> Vec<(f64, f64)> {
+    let v = e.trajectory.velocity.as_deref().unwrap_or(&[]);
+    e.trajectory
+        .time
+        .iter()
+        .zip(v)
+        .map(|(&t, v)| (t, v[0].hypot(v[1])))
+        .collect()
+}
+
+/// Speed profiles of every episode, one panel per evaluation, on shared axes.
+pub fn speed_profiles_svg(evaluations: &[&Evaluation], title: &str) -> Result<String> {
     let all = evaluations
         .iter()
         .flat_map(|ev| ev.episodes.iter().flat_map(speed));
     let (t_max, v_max) = all.fold((0.0f64, 0.0f64), |(t, v), (a, b)| (t.max(a), v.max(b)));
-    let (t_max, v_max) = (t_max.max(1e-9), v_max.max(1e-9) * 1.05);
-    let width = MARGIN + evaluations.len() as f64 * (PANEL_W + MARGIN);
-    let height = PANEL_H + 3.0 * MARGIN;
-    let mut svg = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width:.0}\" height=\"{height:.0}\" \
-         viewBox=\"0 0 {width:.0} {height:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n\
-         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
-         <text x=\"{MARGIN}\" y=\"22\" font-size=\"15\">{}</text>\n",
-        escape(title)
-    );
-    for (k, evaluation) in evaluations.iter().enumerate() {
-        let (x0, y0) = (MARGIN + k as f64 * (PANEL_W + MARGIN), 1.5 * MARGIN);
-        let px = |t: f64| x0 + t / t_max * PANEL_W;
-        let py = |v: f64| y0 + PANEL_H - v / v_max * PANEL_H;
-        svg.push_str(&format!(
-            "<rect x=\"{x0:.1}\" y=\"{y0:.1}\" width=\"{PANEL_W}\" height=\"{PANEL_H}\" \
-             fill=\"none\" stroke=\"#999999\"/>\n\
-             <text x=\"{x0:.1}\" y=\"{:.1}\">{}</text>\n\
-             <text x=\"{x0:.1}\" y=\"{:.1}\">0</text>\
-             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{t_max:.2} s</text>\n\
-             <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"start\">{v_max:.2} m/s</text>\n",
-            y0 - 6.0,
-            escape(&evaluation.agent),
-            y0 + PANEL_H + 14.0,
-            x0 + PANEL_W,
-            y0 + PANEL_H + 14.0,
-            x0 + 4.0,
-            y0 + 14.0,
-        ));
-        let colour = COLOURS[k % COLOURS.len()];
-        for episode in &evaluation.episodes {
-            let points: Vec<String> = speed(episode)
-                .iter()
-                .map(|&(t, v)| format!("{:.1},{:.1}", px(t), py(v)))
-                .collect();
-            svg.push_str(&format!(
-                "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1\" \
-                 opacity=\"0.6\"/>\n",
-                points.join(" ")
-            ));
+    let (t_max, v_max) = (t_max.max(1e-3), v_max.max(1e-3) * 1.05);
+    let panels = evaluations.len().max(1) as u32;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (40 + 320 * panels, 300)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let root = root
+            .titled(title, ("sans-serif", 16))
+            .map_err(plot_error)?;
+        for (k, (area, evaluation)) in root
+            .split_evenly((1, panels as usize))
+            .iter()
+            .zip(evaluations)
+            .enumerate()
+        {
+            let mut chart = ChartBuilder::on(area)
+                .caption(&evaluation.agent, ("sans-serif", 13))
+                .margin(8)
+                .x_label_area_size(36)
+                .y_label_area_size(48)
+                .build_cartesian_2d(0.0..t_max, 0.0..v_max)
+                .map_err(plot_error)?;
+            chart
+                .configure_mesh()
+                .x_desc("t (s)")
+                .y_desc("|v| (m/s)")
+                .x_labels(5)
+                .y_labels(5)
+                .light_line_style(WHITE.mix(0.0))
+                .draw()
+                .map_err(plot_error)?;
+            let style = colour(k).mix(0.6).stroke_width(1);
+            for episode in &evaluation.episodes {
+                chart
+                    .draw_series(LineSeries::new(speed(episode), style))
+                    .map_err(plot_error)?;
+            }
         }
+        root.present().map_err(plot_error)?;
     }
-    svg.push_str("</svg>\n");
-    svg
+    Ok(svg)
 }
 
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+/// A training run's learning curve: (env steps, value) series, each possibly empty. Success
+/// rates (training episodes and grid evaluations, 0 to 1) on the upper axes, the mean episode
+/// return on the lower.
+pub struct Curve<'a> {
+    pub train_success: &'a [(f64, f64)],
+    pub eval_success: &'a [(f64, f64)],
+    pub episode_return: &'a [(f64, f64)],
+}
+
+pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
+    let all = [curve.train_success, curve.eval_success, curve.episode_return];
+    let x_max = all.iter().flat_map(|s| s.iter()).map(|p| p.0).fold(1.0, f64::max);
+    let (r_min, r_max) = curve
+        .episode_return
+        .iter()
+        .fold((0.0f64, 1.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 520)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let root = root
+            .titled(title, ("sans-serif", 16))
+            .map_err(plot_error)?;
+        let panels = root.split_evenly((2, 1));
+        let rates: [(&str, &[(f64, f64)], RGBColor); 2] = [
+            ("training episodes", curve.train_success, colour(0)),
+            ("grid evaluation", curve.eval_success, colour(2)),
+        ];
+        let mut chart = ChartBuilder::on(&panels[0])
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0.0..x_max, 0.0..1.0)
+            .map_err(plot_error)?;
+        chart
+            .configure_mesh()
+            .x_desc("environment steps")
+            .y_desc("success rate")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .draw()
+            .map_err(plot_error)?;
+        for (label, points, c) in rates {
+            if points.is_empty() {
+                continue;
+            }
+            let style = c.stroke_width(2);
+            chart
+                .draw_series(LineSeries::new(points.iter().copied(), style))
+                .map_err(plot_error)?
+                .label(label)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.9))
+            .border_style(RGBColor(0xcc, 0xcc, 0xcc))
+            .draw()
+            .map_err(plot_error)?;
+
+        let mut chart = ChartBuilder::on(&panels[1])
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(0.0..x_max, r_min..r_max)
+            .map_err(plot_error)?;
+        chart
+            .configure_mesh()
+            .x_desc("environment steps")
+            .y_desc("mean episode return")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .draw()
+            .map_err(plot_error)?;
+        if !curve.episode_return.is_empty() {
+            chart
+                .draw_series(LineSeries::new(
+                    curve.episode_return.iter().copied(),
+                    colour(3).stroke_width(2),
+                ))
+                .map_err(plot_error)?;
+        }
+        root.present().map_err(plot_error)?;
+    }
+    Ok(svg)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::evaluate::Episode;
     use armprior_common::{compute_metrics, Trajectory};
 
-    #[test]
-    fn svg_draws_one_path_per_episode_and_a_legend() {
-        let env = EnvConfig::default();
+    fn evaluation() -> Evaluation {
         let trajectory = Trajectory {
             time: vec![0.0, 0.1, 0.2],
             position: vec![[0.0, 0.57], [0.1, 0.5], [0.2, 0.4]],
+            velocity: Some(vec![[0.0, 0.0], [1.0, -0.7], [0.5, -0.5]]),
             ..Trajectory::default()
         };
         let metrics = compute_metrics(&trajectory, [0.2, 0.4], &Default::default()).unwrap();
@@ -248,17 +310,44 @@ mod tests {
             trajectory,
             metrics,
         };
-        let evaluation = Evaluation {
+        Evaluation {
             agent: "scripted <torque>".into(),
             episodes: vec![episode.clone(), episode],
-        };
-        let svg = trajectories_svg(&env, &[&evaluation], "test");
+        }
+    }
+
+    #[test]
+    fn paths_plot_has_labelled_axes_and_a_legend() {
+        let evaluation = evaluation();
+        let svg = trajectories_svg(&EnvConfig::default(), &[&evaluation], "test").unwrap();
         assert!(svg.starts_with("<svg"));
-        // Two episode paths plus the arm itself.
-        assert_eq!(svg.matches("<polyline").count(), 3);
-        assert!(svg.contains("scripted &lt;torque&gt;: 2/2 targets reached"));
-        // No velocity column: the speed panel is drawn with empty traces, not a panic.
-        let speeds = speed_profiles_svg(&[&evaluation], "speeds");
-        assert_eq!(speeds.matches("<polyline").count(), 2);
+        assert!(svg.contains("x (m)") && svg.contains("y (m)"), "{svg}");
+        // The legend names the agent (escaped) with its count of targets reached.
+        assert!(svg.contains("scripted &lt;torque&gt;: 2/2 targets reached"), "{svg}");
+        // Both targets reached: two filled circles of the target colour.
+        assert_eq!(svg.matches("fill=\"#2CA02C\"").count(), 2, "{svg}");
+    }
+
+    #[test]
+    fn speed_panels_have_axes_in_seconds_and_metres_per_second() {
+        let evaluation = evaluation();
+        let svg = speed_profiles_svg(&[&evaluation], "speeds").unwrap();
+        assert!(svg.contains("t (s)") && svg.contains("|v| (m/s)"), "{svg}");
+        // No velocity column: empty traces, not a panic.
+        let mut bare = evaluation;
+        bare.episodes[0].trajectory.velocity = None;
+        speed_profiles_svg(&[&bare], "speeds").unwrap();
+    }
+
+    #[test]
+    fn learning_curve_puts_rates_and_return_on_separate_axes() {
+        let curve = Curve {
+            train_success: &[(1000.0, 0.1), (2000.0, 0.5)],
+            eval_success: &[(2000.0, 0.4)],
+            episode_return: &[],
+        };
+        let svg = learning_curve_svg(&curve, "t").unwrap();
+        assert!(svg.contains("success rate") && svg.contains("mean episode return"));
+        assert!(svg.contains("training episodes") && svg.contains("grid evaluation"));
     }
 }

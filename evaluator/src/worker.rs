@@ -116,6 +116,7 @@ pub fn run(
             next_due = (update.env_steps / period + 1) * period;
             update
         };
+        let _span = tracing::info_span!("evaluation", version = update.version).entered();
         let card = match score(config, agent, update, keys.run(), update.last) {
             Ok(card) => card,
             Err(e) => {

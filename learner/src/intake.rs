@@ -81,19 +81,19 @@ mod tests {
     fn intake_cuts_at_the_budget_and_counts_gaps_as_lost() {
         let mut counters = Counters::default();
         let mut acked = BTreeMap::new();
-        let mut stored = 0;
-        let mut store = |_: &TransitionBatch, n: usize| stored += n;
+        let mut stored = Vec::new();
+        let mut store = |_: &TransitionBatch, n: usize| stored.push(n);
         // 32 + 32 transitions against a budget of 50: the second batch is cut to 18.
         ingest(&batch("a0", 0, 32), &mut store, &mut counters, &mut acked, 50).unwrap();
         // seq 3 after seq 0: batches 1 and 2 were lost.
         let second = ingest(&batch("a0", 3, 32), &mut store, &mut counters, &mut acked, 50);
         assert_eq!(second.unwrap().taken, 18);
-        assert_eq!(stored, 50);
         assert_eq!(counters.env_steps, 50);
         assert_eq!(counters.batches_lost, 2);
         assert_eq!((counters.episodes, counters.successes), (2, 2));
         assert_eq!(acked["a0"], 4);
         let garbage = ingest(&[2, 9, 9], &mut store, &mut counters, &mut acked, 50);
         assert!(matches!(garbage, Err(Reject::Garbage(_))));
+        assert_eq!(stored, vec![32, 18]);
     }
 }

@@ -43,14 +43,16 @@ fn fixed_batch() -> Batch {
     for _ in 0..256 {
         let obs: [f32; OBS_DIM] = random_obs(&mut rng, 1).try_into().unwrap();
         let action = [rng.random_range(-1.0..1.0f32); ACTION_DIM];
-        buffer.push(&Transition {
+        let t = Transition {
             obs,
             action,
             // A reward the critics can learn: the first observation component.
             reward: obs[0] * 0.1,
             next_obs: obs,
             terminated: true,
-        });
+            truncated: false,
+        };
+        buffer.push(t.as_ref(), t.terminated);
     }
     let mut batch = Batch::default();
     buffer.sample_into(256, &mut rng, &mut batch);

@@ -31,7 +31,7 @@ pub struct Episode {
 }
 
 impl Episode {
-    fn starting_at(obs: &[f32; OBS_DIM]) -> Self {
+    fn starting_at(obs: &[f32]) -> Self {
         Self {
             obs: obs.to_vec(),
             ..Self::default()

@@ -208,11 +208,11 @@ fn write_run(
     );
     write(
         out.join("trajectories.svg"),
-        trajectories_svg(&config.env, &refs, &title),
+        trajectories_svg(&config.env, &refs, &title)?,
     )?;
     write(
         out.join("speed_profiles.svg"),
-        speed_profiles_svg(&refs, "hand speed |v(t)| toward each grid target"),
+        speed_profiles_svg(&refs, "hand speed |v(t)| toward each grid target")?,
     )?;
     Ok(())
 }

@@ -2,7 +2,6 @@
 
 pub mod agents;
 pub mod busbench;
-pub mod curve;
 pub mod eval;
 pub mod metrics;
 pub mod planbench;

@@ -220,17 +220,9 @@ fn train(
         Ok(card) => card?,
         Err(_) => bail!("the evaluator panicked"),
     };
-    let curve = std::fs::read_to_string(out.join("metrics.csv"))?;
     std::fs::write(
         out.join("learning_curve.svg"),
-        super::curve::learning_curve_svg(
-            &curve,
-            &format!(
-                "{}, costs {}",
-                config.train.algo.name().to_uppercase(),
-                config.costs.label()
-            ),
-        ),
+        learning_curve(&out.join("metrics.csv"), config)?,
     )?;
     match card {
         Some(card) => print!("{}", card.scorecard.to_markdown()),
@@ -244,4 +236,23 @@ fn train(
         out.display()
     );
     Ok(())
+}
+
+/// `learning_curve.svg` from the run's `metrics.csv`.
+fn learning_curve(csv: &Path, config: &Config) -> anyhow::Result<String> {
+    use armprior_learner::curve::read_column;
+    let train_success = read_column(csv, "train/success_rate")?;
+    let eval_success = read_column(csv, "eval/success_rate")?;
+    let episode_return = read_column(csv, "train/episode_return")?;
+    let title = format!(
+        "{}, costs {}",
+        config.train.algo.name().to_uppercase(),
+        config.costs.label()
+    );
+    let curve = armprior_evaluator::plot::Curve {
+        train_success: &train_success,
+        eval_success: &eval_success,
+        episode_return: &episode_return,
+    };
+    Ok(armprior_evaluator::plot::learning_curve_svg(&curve, &title)?)
 }
