@@ -22,7 +22,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Train SAC (costs in the reward) or PlaNet (costs at decision time) in one process.
-    Train(cli::train::TrainArgs),
+    Train(TrainArgs),
     /// The learner role: trains on the transitions actors stream over the bus.
     Learner(cli::roles::LearnerArgs),
     /// The PlaNet model-trainer role (the learner role of an `--algo planet` run).
@@ -42,12 +42,66 @@ enum Command {
     /// Measure the simulator's control steps per second.
     Simbench(cli::simbench::SimbenchArgs),
     /// Measure SAC gradient updates per second.
-    Sacbench(cli::sacbench::SacbenchArgs),
+    Sacbench(SacbenchArgs),
     /// Measure PlaNet: ms per planned action, planning time against horizon, FLOP/s against
     /// the matmul peak, model training steps per second.
-    Planbench(cli::planbench::PlanbenchArgs),
+    Planbench(PlanbenchArgs),
     /// Measure the learner's intake of transitions over Zenoh against in-process.
-    Busbench(cli::busbench::BusbenchArgs),
+    Busbench(BusbenchArgs),
+}
+
+// The commands that need libtorch; a build without it (`--no-default-features`) keeps their
+// names and says what is missing.
+#[cfg(feature = "torch")]
+use cli::{
+    busbench::BusbenchArgs, planbench::PlanbenchArgs, sacbench::SacbenchArgs, train::TrainArgs,
+};
+#[cfg(not(feature = "torch"))]
+use cli::Unavailable as TrainArgs;
+#[cfg(not(feature = "torch"))]
+use cli::{
+    Unavailable as SacbenchArgs, Unavailable as PlanbenchArgs, Unavailable as BusbenchArgs,
+};
+
+#[cfg(feature = "torch")]
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Train(args) => cli::train::run(args),
+        Command::Learner(args) => cli::roles::learner(args),
+        Command::Planner(args) => cli::roles::planner(args),
+        Command::Sacbench(args) => cli::sacbench::run(args),
+        Command::Busbench(args) => cli::busbench::run(args),
+        Command::Planbench(args) => cli::planbench::run(args),
+        other => run_pure(other),
+    }
+}
+
+#[cfg(not(feature = "torch"))]
+fn run(command: Command) -> anyhow::Result<()> {
+    let what = match &command {
+        Command::Train(_) => "`armprior train`",
+        Command::Learner(_) => "`armprior learner`",
+        Command::Planner(_) => "`armprior planner`",
+        Command::Sacbench(_) => "`armprior sacbench`",
+        Command::Busbench(_) => "`armprior busbench`",
+        Command::Planbench(_) => "`armprior planbench`",
+        _ => return run_pure(command),
+    };
+    Err(cli::needs_torch(what))
+}
+
+/// The commands every build runs.
+fn run_pure(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Actor(args) => cli::roles::actor(args),
+        Command::Evaluator(args) => cli::roles::evaluator(args),
+        Command::Router(args) => cli::roles::router(args),
+        Command::Watch(args) => cli::roles::watch(args),
+        Command::Eval(args) => cli::eval::run(args),
+        Command::Metrics(args) => cli::metrics::run(args),
+        Command::Simbench(args) => cli::simbench::run(args),
+        _ => unreachable!("dispatched by run"),
+    }
 }
 
 fn main() -> std::process::ExitCode {
@@ -58,21 +112,7 @@ fn main() -> std::process::ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
-    let result = match Cli::parse().command {
-        Command::Train(args) => cli::train::run(args),
-        Command::Learner(args) => cli::roles::learner(args),
-        Command::Planner(args) => cli::roles::planner(args),
-        Command::Actor(args) => cli::roles::actor(args),
-        Command::Evaluator(args) => cli::roles::evaluator(args),
-        Command::Router(args) => cli::roles::router(args),
-        Command::Watch(args) => cli::roles::watch(args),
-        Command::Eval(args) => cli::eval::run(args),
-        Command::Metrics(args) => cli::metrics::run(args),
-        Command::Simbench(args) => cli::simbench::run(args),
-        Command::Sacbench(args) => cli::sacbench::run(args),
-        Command::Busbench(args) => cli::busbench::run(args),
-        Command::Planbench(args) => cli::planbench::run(args),
-    };
+    let result = run(Cli::parse().command);
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

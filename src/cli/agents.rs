@@ -1,50 +1,61 @@
 //! Which agent and which learner a run's roles use, from its `train.algo`: the one place the
 //! CLI chooses between SAC and PlaNet.
 
-use std::sync::atomic::AtomicBool;
-
-use armprior_bus::{Agent, Keys, LearnerMetrics, SacAgent, Session};
-use armprior_common::{Algo, Config, Validated};
-use armprior_learner::{Counters, LearnerOptions, SacLearner};
-use armprior_planner::algorithm::PlanetLearner;
-use armprior_planner::PlanningAgent;
+use armprior_bus::{Agent, SacAgent};
+use armprior_common::{Algo, Config};
+#[cfg(feature = "torch")]
+use {
+    armprior_bus::{Keys, LearnerMetrics, Session},
+    armprior_common::Validated,
+    armprior_learner::{Counters, LearnerOptions, SacLearner},
+    armprior_planner::algorithm::PlanetLearner,
+    armprior_planner::PlanningAgent,
+    std::sync::atomic::AtomicBool,
+};
 
 /// An exploring agent for actor `id`: SAC's stochastic policy, or the planner with
 /// `planet.exploration_noise`, planning with the config's cost weights.
-pub fn actor_agent(config: &Config, id: &str) -> Box<dyn Agent> {
-    match config.train.algo {
+pub fn actor_agent(config: &Config, id: &str) -> anyhow::Result<Box<dyn Agent>> {
+    Ok(match config.train.algo {
         Algo::Sac => Box::new(SacAgent::new(
             "sac",
             true,
             armprior_actor::episode_seed(config.train.seed, id, u64::MAX - 1),
         )),
-        Algo::Planet => Box::new(PlanningAgent::new(
-            &config.planet,
-            &config.env,
-            config.costs,
-            true,
-        )),
-    }
+        Algo::Planet => planning_agent(config, true)?,
+    })
 }
 
 /// The agent an evaluator scores: SAC's deterministic policy, or the planner without noise.
-pub fn evaluator_agent(config: &Config) -> Box<dyn Agent> {
-    match config.train.algo {
+pub fn evaluator_agent(config: &Config) -> anyhow::Result<Box<dyn Agent>> {
+    Ok(match config.train.algo {
         Algo::Sac => Box::new(SacAgent::new(
             armprior_evaluator::worker::sac_agent_name(config),
             false,
             0,
         )),
-        Algo::Planet => Box::new(PlanningAgent::new(
-            &config.planet,
-            &config.env,
-            config.costs,
-            false,
-        )),
+        Algo::Planet => planning_agent(config, false)?,
+    })
+}
+
+/// PlaNet's planner over libtorch, exploring or not.
+fn planning_agent(config: &Config, explore: bool) -> anyhow::Result<Box<dyn Agent>> {
+    #[cfg(feature = "torch")]
+    return Ok(Box::new(PlanningAgent::new(
+        &config.planet,
+        &config.env,
+        config.costs,
+        explore,
+    )));
+    #[cfg(not(feature = "torch"))]
+    {
+        let _ = (config, explore);
+        Err(super::needs_torch("planning for a PlaNet run"))
     }
 }
 
 /// Runs the learner role of the run's algorithm: SAC's, or PlaNet's model trainer.
+#[cfg(feature = "torch")]
 pub fn run_learner(
     session: &Session,
     keys: &Keys,

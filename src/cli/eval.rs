@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
+#[cfg(feature = "torch")]
 use armprior_bus::ArmPolicy;
 use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
-use armprior_planner::PlanningAgent;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::ConfigArgs;
@@ -50,7 +50,9 @@ pub struct EvalArgs {
 
 /// The trained PlaNet model of run folder `run`, planning without exploration noise with the
 /// config's cost weights as decision-time costs.
-pub fn planet_agent(run: &Path, config: &Config) -> anyhow::Result<PlanningAgent> {
+#[cfg(feature = "torch")]
+pub fn planet_agent(run: &Path, config: &Config) -> anyhow::Result<armprior_planner::PlanningAgent> {
+    use armprior_planner::PlanningAgent;
     let path = run.join(armprior_planner::algorithm::MODEL_FILE);
     if !path.is_file() {
         bail!(
@@ -76,12 +78,17 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
             config.env.clone(),
             config.scripted.clone(),
         )),
+        #[cfg(feature = "torch")]
         run if Path::new(run).is_dir() && config.train.algo == Algo::Planet => {
             let agent = planet_agent(Path::new(run), config)?;
             Box::new(ArmPolicy {
                 agent: Box::new(agent),
                 arm: 0,
             })
+        }
+        #[cfg(not(feature = "torch"))]
+        run if Path::new(run).is_dir() && config.train.algo == Algo::Planet => {
+            return Err(super::needs_torch(&format!("evaluating the PlaNet run {run}")));
         }
         run if Path::new(run).is_dir() => {
             let path = Path::new(run).join("policy.json");
@@ -122,7 +129,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     })?;
     // libtorch would otherwise take every core, and two evaluations side by side then spin
     // against each other (OpenMP busy-waits): 5x slower here.
-    tch::set_num_threads(config.train.torch_threads);
+    super::set_torch_threads(config.train.torch_threads);
     let mut policy = make_policy(&args.policy, &config, args.seed)?;
     let (targets, skipped) = grid_targets(&config.env, &config.eval);
     if skipped > 0 {

@@ -1,14 +1,18 @@
 //! The subcommands, one module each, and the config arguments they share.
 
 pub mod agents;
+#[cfg(feature = "torch")]
 pub mod busbench;
 pub mod eval;
 pub mod metrics;
+#[cfg(feature = "torch")]
 pub mod planbench;
 pub mod roles;
+#[cfg(feature = "torch")]
 pub mod sacbench;
 pub mod simbench;
 pub mod stop;
+#[cfg(feature = "torch")]
 pub mod train;
 
 use std::path::PathBuf;
@@ -64,4 +68,31 @@ impl ConfigArgs {
             .context("after command-line overrides")
             .map_err(Into::into)
     }
+}
+
+/// libtorch's intra-op threads for this process (a build without libtorch has none to set).
+pub fn set_torch_threads(threads: i32) {
+    #[cfg(feature = "torch")]
+    tch::set_num_threads(threads);
+    #[cfg(not(feature = "torch"))]
+    let _ = threads;
+}
+
+/// The error of a command that needs libtorch in a build without it.
+#[cfg(not(feature = "torch"))]
+pub fn needs_torch(what: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{what} needs libtorch, and this armprior was built without it \
+         (--no-default-features): run ./scripts/setup.sh, then build with the default features \
+         (cargo install --path .)"
+    )
+}
+
+/// The arguments of a command this build cannot run (it needs libtorch): taken as they come,
+/// so the command reports what is missing instead of a parse error.
+#[cfg(not(feature = "torch"))]
+#[derive(clap::Args, Debug)]
+pub struct Unavailable {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    pub args: Vec<String>,
 }

@@ -10,7 +10,6 @@ use std::time::Duration;
 use anyhow::Context as _;
 use armprior_actor::ActorOptions;
 use armprior_bus::{self as bus, BusOptions, Keys, Mode, Session};
-use armprior_learner::LearnerOptions;
 use zenoh::Wait as _;
 
 use super::ConfigArgs;
@@ -36,6 +35,7 @@ impl BusArgs {
     }
 }
 
+/// The learner role's arguments (`learner` and `planner`; they need libtorch).
 #[derive(clap::Args, Debug)]
 pub struct LearnerArgs {
     #[command(flatten)]
@@ -57,6 +57,7 @@ pub struct LearnerArgs {
 }
 
 /// `armprior planner`: the learner role with `train.algo = planet`.
+#[cfg(feature = "torch")]
 pub fn planner(mut args: LearnerArgs) -> anyhow::Result<()> {
     if args.resume {
         return learner(args);
@@ -65,7 +66,9 @@ pub fn planner(mut args: LearnerArgs) -> anyhow::Result<()> {
     learner(args)
 }
 
+#[cfg(feature = "torch")]
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
+    use armprior_learner::LearnerOptions;
     let out = args
         .out
         .clone()
@@ -88,7 +91,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("config.toml"), config.to_toml())?;
-    tch::set_num_threads(config.train.torch_threads);
+    super::set_torch_threads(config.train.torch_threads);
     let (session, keys) = args.bus.open()?;
     let _server = bus::serve_config(&session, &keys, &config)?;
     let options = LearnerOptions {
@@ -162,13 +165,13 @@ fn default_id(prefix: &str) -> String {
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
     let (session, keys) = args.bus.open()?;
     let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
-    tch::set_num_threads(config.train.torch_threads);
+    super::set_torch_threads(config.train.torch_threads);
     let options = ActorOptions {
         id: args.id.unwrap_or_else(|| default_id("actor")),
         first_episode: 0,
     };
     let stop = super::stop::on_signal()?;
-    let mut agent = super::agents::actor_agent(&config, &options.id);
+    let mut agent = super::agents::actor_agent(&config, &options.id)?;
     let report = armprior_actor::run(&session, &keys, &config, &options, agent.as_mut(), &stop)?;
     bus::close(&session);
     eprintln!(
@@ -201,14 +204,14 @@ pub struct EvaluatorArgs {
 pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
     let (session, keys) = args.bus.open()?;
     let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
-    tch::set_num_threads(config.train.torch_threads);
+    super::set_torch_threads(config.train.torch_threads);
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
     let id = args.id.unwrap_or_else(|| default_id("evaluator"));
     let stop = super::stop::on_signal()?;
-    let mut agent = super::agents::evaluator_agent(&config);
+    let mut agent = super::agents::evaluator_agent(&config)?;
     let card = armprior_evaluator::worker::run(
         &session,
         &keys,

@@ -101,7 +101,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let keys = Keys::new(&run)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("config.toml"), config.to_toml())?;
-    tch::set_num_threads(config.train.torch_threads);
+    super::set_torch_threads(config.train.torch_threads);
     let session = BusOptions {
         mode: Mode::Peer,
         listen: args.listen.clone(),
@@ -143,7 +143,7 @@ fn train(
 
     let (learned, card) = std::thread::scope(|s| {
         let evaluator = s.spawn(|| {
-            let mut agent = super::agents::evaluator_agent(config);
+            let mut agent = super::agents::evaluator_agent(config)?;
             armprior_evaluator::worker::run(
                 session,
                 keys,
@@ -162,7 +162,7 @@ fn train(
                 };
                 let stop = &stop_actors;
                 s.spawn(move || {
-                    let mut agent = super::agents::actor_agent(config, &options.id);
+                    let mut agent = super::agents::actor_agent(config, &options.id)?;
                     armprior_actor::run(session, keys, config, &options, agent.as_mut(), stop)
                 })
             })
