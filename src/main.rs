@@ -52,16 +52,14 @@ enum Command {
 
 // The commands that need libtorch; a build without it (`--no-default-features`) keeps their
 // names and says what is missing.
+#[cfg(not(feature = "torch"))]
+use cli::Unavailable as TrainArgs;
 #[cfg(feature = "torch")]
 use cli::{
     busbench::BusbenchArgs, planbench::PlanbenchArgs, sacbench::SacbenchArgs, train::TrainArgs,
 };
 #[cfg(not(feature = "torch"))]
-use cli::Unavailable as TrainArgs;
-#[cfg(not(feature = "torch"))]
-use cli::{
-    Unavailable as SacbenchArgs, Unavailable as PlanbenchArgs, Unavailable as BusbenchArgs,
-};
+use cli::{Unavailable as SacbenchArgs, Unavailable as PlanbenchArgs, Unavailable as BusbenchArgs};
 
 #[cfg(feature = "torch")]
 fn run(command: Command) -> anyhow::Result<()> {

@@ -32,7 +32,13 @@ fn sigterm_checkpoints_and_resume_trains_no_step_twice() {
     let curve = run.join("metrics.csv");
     support::eventually(Duration::from_secs(120), "1000 steps on the curve", || {
         let text = std::fs::read_to_string(&curve).ok()?;
-        let last = text.lines().last()?.split(',').next()?.parse::<u64>().ok()?;
+        let last = text
+            .lines()
+            .last()?
+            .split(',')
+            .next()?
+            .parse::<u64>()
+            .ok()?;
         (last >= 1000).then_some(())
     });
     let counters = run.join("checkpoint/counters.json");

@@ -116,7 +116,10 @@ pub fn subscribe_weights(
         )
         .callback(callback)
         .wait()
-        .map_err(zenoh_error(format!("subscribing to {}", keys.weights(algo))))?;
+        .map_err(zenoh_error(format!(
+            "subscribing to {}",
+            keys.weights(algo)
+        )))?;
     Ok(Subscription {
         _subscriber: subscriber,
         inbox,

@@ -43,8 +43,8 @@ pub use messages::{
 };
 pub use publish::{alive, publisher, put_json, put_json_reliable, Publisher, WeightsPublisher};
 pub use session::{close, fetch_config, serve_config, BusOptions, Mode};
-/// The session every role is handed (Zenoh's), so roles need not name zenoh themselves.
-pub use zenoh::Session;
 pub use wire::{
     decode, decode_cost_weights, encode, to_json, Reject, RejectCounts, JSON_SCHEMA, WIRE_VERSION,
 };
+/// The session every role is handed (Zenoh's), so roles need not name zenoh themselves.
+pub use zenoh::Session;

@@ -103,7 +103,9 @@ pub fn serve_config(
             }
         })
         .wait()
-        .map_err(zenoh_error(format!("declaring the config queryable on {key}")))
+        .map_err(zenoh_error(format!(
+            "declaring the config queryable on {key}"
+        )))
 }
 
 /// The run's config from its learner, asking until one answers or `wait` has passed.

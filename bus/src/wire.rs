@@ -131,7 +131,12 @@ mod tests {
     #[test]
     fn cost_weights_refuse_unknown_names_and_negative_values() {
         let w = decode_cost_weights(br#"{"energy": 0.1}"#).unwrap();
-        assert_eq!(w.label(), armprior_common::CostWeights::parse("energy=0.1").unwrap().label());
+        assert_eq!(
+            w.label(),
+            armprior_common::CostWeights::parse("energy=0.1")
+                .unwrap()
+                .label()
+        );
         assert!(decode_cost_weights(br#"{"speed": 0.1}"#).is_err());
         assert!(decode_cost_weights(br#"{"energy": -1}"#).is_err());
         assert!(decode_cost_weights(b"not json").is_err());

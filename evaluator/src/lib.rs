@@ -9,10 +9,10 @@ pub mod grid;
 pub mod plot;
 pub mod worker;
 
+pub use armprior_bus::ScorecardMessage;
+/// The scorecard tables live in the pure core, so the bus's scorecard message can carry them.
+pub use armprior_common::scorecard::{self, MetricTable, Row, Scorecard, Stat};
 pub use error::{Error, Result};
 pub use evaluate::{evaluate, Episode, Evaluation};
 pub use grid::{grid_targets, GridSpec};
-/// The scorecard tables live in the pure core, so the bus's scorecard message can carry them.
-pub use armprior_common::scorecard::{self, MetricTable, Row, Scorecard, Stat};
-pub use armprior_bus::ScorecardMessage;
 pub use worker::sac_agent_name;

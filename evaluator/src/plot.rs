@@ -32,7 +32,11 @@ fn colour(k: usize) -> RGBColor {
 
 /// Paths of every evaluation over the workspace (x, y in metres, equal scales), one colour
 /// each, the first on top, with a legend of targets reached.
-pub fn trajectories_svg(env: &EnvConfig, evaluations: &[&Evaluation], title: &str) -> Result<String> {
+pub fn trajectories_svg(
+    env: &EnvConfig,
+    evaluations: &[&Evaluation],
+    title: &str,
+) -> Result<String> {
     let reach = env.reach();
     // The view: the full reach left, right and above; below the base, room for wild paths.
     let (x_range, y_range) = (-1.05 * reach..1.05 * reach, -0.6 * reach..1.05 * reach);
@@ -78,7 +82,10 @@ pub fn trajectories_svg(env: &EnvConfig, evaluations: &[&Evaluation], title: &st
             .map_err(plot_error)?;
         let full = std::f64::consts::TAU;
         chart
-            .draw_series(LineSeries::new(arc(reach, 0.0, full), RGBColor(0xbb, 0xbb, 0xbb)))
+            .draw_series(LineSeries::new(
+                arc(reach, 0.0, full),
+                RGBColor(0xbb, 0xbb, 0xbb),
+            ))
             .map_err(plot_error)?;
         // The arm at home, and the hand's start.
         let joints = joint_positions(&env.link_lengths, &env.home_pose);
@@ -166,9 +173,7 @@ pub fn speed_profiles_svg(evaluations: &[&Evaluation], title: &str) -> Result<St
     {
         let root = SVGBackend::with_string(&mut svg, (40 + 320 * panels, 300)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_error)?;
-        let root = root
-            .titled(title, ("sans-serif", 16))
-            .map_err(plot_error)?;
+        let root = root.titled(title, ("sans-serif", 16)).map_err(plot_error)?;
         for (k, (area, evaluation)) in root
             .split_evenly((1, panels as usize))
             .iter()
@@ -213,8 +218,16 @@ pub struct Curve<'a> {
 }
 
 pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
-    let all = [curve.train_success, curve.eval_success, curve.episode_return];
-    let x_max = all.iter().flat_map(|s| s.iter()).map(|p| p.0).fold(1.0, f64::max);
+    let all = [
+        curve.train_success,
+        curve.eval_success,
+        curve.episode_return,
+    ];
+    let x_max = all
+        .iter()
+        .flat_map(|s| s.iter())
+        .map(|p| p.0)
+        .fold(1.0, f64::max);
     let (r_min, r_max) = curve
         .episode_return
         .iter()
@@ -223,9 +236,7 @@ pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH, 520)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_error)?;
-        let root = root
-            .titled(title, ("sans-serif", 16))
-            .map_err(plot_error)?;
+        let root = root.titled(title, ("sans-serif", 16)).map_err(plot_error)?;
         let panels = root.split_evenly((2, 1));
         let rates: [(&str, &[(f64, f64)], RGBColor); 2] = [
             ("training episodes", curve.train_success, colour(0)),
@@ -323,7 +334,10 @@ mod tests {
         assert!(svg.starts_with("<svg"));
         assert!(svg.contains("x (m)") && svg.contains("y (m)"), "{svg}");
         // The legend names the agent (escaped) with its count of targets reached.
-        assert!(svg.contains("scripted &lt;torque&gt;: 2/2 targets reached"), "{svg}");
+        assert!(
+            svg.contains("scripted &lt;torque&gt;: 2/2 targets reached"),
+            "{svg}"
+        );
         // Both targets reached: two filled circles of the target colour.
         assert_eq!(svg.matches("fill=\"#2CA02C\"").count(), 2, "{svg}");
     }

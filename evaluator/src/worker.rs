@@ -18,8 +18,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use armprior_bus::{
-    self as bus, Agent, ArmPolicy, EvaluatorMetrics, Keys, RejectCounts, ScorecardMessage,
-    Session, WeightsUpdate, JSON_SCHEMA,
+    self as bus, Agent, ArmPolicy, EvaluatorMetrics, Keys, RejectCounts, ScorecardMessage, Session,
+    WeightsUpdate, JSON_SCHEMA,
 };
 use armprior_common::{Config, RandomPolicy, Validated};
 
@@ -92,8 +92,7 @@ pub fn run(
 
     while !stop.load(Ordering::Relaxed) {
         // New decision-time costs: score the current model again with them at once.
-        let rescore =
-            bus::take_cost_weights(&costs, agent, &mut rejected, id) && current.is_some();
+        let rescore = bus::take_cost_weights(&costs, agent, &mut rejected, id) && current.is_some();
         let update = if rescore {
             current.expect("rescoring needs a model")
         } else {

@@ -84,9 +84,22 @@ mod tests {
         let mut stored = Vec::new();
         let mut store = |_: &TransitionBatch, n: usize| stored.push(n);
         // 32 + 32 transitions against a budget of 50: the second batch is cut to 18.
-        ingest(&batch("a0", 0, 32), &mut store, &mut counters, &mut acked, 50).unwrap();
+        ingest(
+            &batch("a0", 0, 32),
+            &mut store,
+            &mut counters,
+            &mut acked,
+            50,
+        )
+        .unwrap();
         // seq 3 after seq 0: batches 1 and 2 were lost.
-        let second = ingest(&batch("a0", 3, 32), &mut store, &mut counters, &mut acked, 50);
+        let second = ingest(
+            &batch("a0", 3, 32),
+            &mut store,
+            &mut counters,
+            &mut acked,
+            50,
+        );
         assert_eq!(second.unwrap().taken, 18);
         assert_eq!(counters.env_steps, 50);
         assert_eq!(counters.batches_lost, 2);

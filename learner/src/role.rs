@@ -95,7 +95,13 @@ impl<A: Algorithm> Learner<A> {
         checkpoint::save(&self.algorithm, &self.counters(), &options.out)
     }
 
-    fn metrics(&self, keys: &Keys, id: &str, window: &Window, extra: (u64, usize)) -> LearnerMetrics {
+    fn metrics(
+        &self,
+        keys: &Keys,
+        id: &str,
+        window: &Window,
+        extra: (u64, usize),
+    ) -> LearnerMetrics {
         let dt = window
             .started
             .map_or(0.0, |t| t.elapsed().as_secs_f64())
@@ -250,18 +256,12 @@ pub fn run<A: Algorithm>(
                     last_eval = Some(card.success_rate);
                 }
             }
-            latest = learner.metrics(
-                keys,
-                &options.id,
-                &window,
-                (inbox.dropped(), acked.len()),
-            );
+            latest = learner.metrics(keys, &options.id, &window, (inbox.dropped(), acked.len()));
             curve.write(&latest, last_eval)?;
             on_log(&latest, last_eval);
             window = Window::starting(&learner.counters, learner.algorithm.updates());
             drop(span);
-            span = tracing::info_span!("updates", from_step = learner.counters.env_steps)
-                .entered();
+            span = tracing::info_span!("updates", from_step = learner.counters.env_steps).entered();
         }
         if due.checkpoint {
             learner.save(options)?;

@@ -6,9 +6,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
-use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
 #[cfg(feature = "torch")]
 use armprior_bus::ArmPolicy;
+use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
 use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
@@ -51,7 +51,10 @@ pub struct EvalArgs {
 /// The trained PlaNet model of run folder `run`, planning without exploration noise with the
 /// config's cost weights as decision-time costs.
 #[cfg(feature = "torch")]
-pub fn planet_agent(run: &Path, config: &Config) -> anyhow::Result<armprior_planner::PlanningAgent> {
+pub fn planet_agent(
+    run: &Path,
+    config: &Config,
+) -> anyhow::Result<armprior_planner::PlanningAgent> {
     use armprior_planner::PlanningAgent;
     let path = run.join(armprior_planner::algorithm::MODEL_FILE);
     if !path.is_file() {
@@ -88,7 +91,9 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
         }
         #[cfg(not(feature = "torch"))]
         run if Path::new(run).is_dir() && config.train.algo == Algo::Planet => {
-            return Err(super::needs_torch(&format!("evaluating the PlaNet run {run}")));
+            return Err(super::needs_torch(&format!(
+                "evaluating the PlaNet run {run}"
+            )));
         }
         run if Path::new(run).is_dir() => {
             let path = Path::new(run).join("policy.json");

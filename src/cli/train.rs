@@ -142,9 +142,9 @@ fn train(
     bar.set_position(first_episode.min(t.steps));
 
     let (learned, card) = std::thread::scope(|s| {
-        let evaluator = s.spawn(|| {
+        let evaluator = s.spawn(|| -> anyhow::Result<_> {
             let mut agent = super::agents::evaluator_agent(config)?;
-            armprior_evaluator::worker::run(
+            Ok(armprior_evaluator::worker::run(
                 session,
                 keys,
                 config,
@@ -152,7 +152,7 @@ fn train(
                 Some(out),
                 "e0",
                 &stop_evaluator,
-            )
+            )?)
         });
         let actors: Vec<_> = (0..t.actors)
             .map(|k| {
@@ -161,9 +161,16 @@ fn train(
                     first_episode,
                 };
                 let stop = &stop_actors;
-                s.spawn(move || {
+                s.spawn(move || -> anyhow::Result<_> {
                     let mut agent = super::agents::actor_agent(config, &options.id)?;
-                    armprior_actor::run(session, keys, config, &options, agent.as_mut(), stop)
+                    Ok(armprior_actor::run(
+                        session,
+                        keys,
+                        config,
+                        &options,
+                        agent.as_mut(),
+                        stop,
+                    )?)
                 })
             })
             .collect();
@@ -172,13 +179,8 @@ fn train(
             resume,
             id: "l0".into(),
         };
-        let learned = super::agents::run_learner(
-            session,
-            keys,
-            config,
-            &options,
-            stop_learner,
-            |m, eval| {
+        let learned =
+            super::agents::run_learner(session, keys, config, &options, stop_learner, |m, eval| {
                 bar.set_position(m.env_steps);
                 bar.set_message(format!(
                     "{:.0} upd/s, train success {:.0}%{}",
@@ -186,8 +188,7 @@ fn train(
                     100.0 * m.success_rate,
                     eval.map_or(String::new(), |e| format!(", eval {:.0}%", 100.0 * e))
                 ));
-            },
-        );
+            });
         // The actors stop on the learner's last weights; a failed or stopped learner stops
         // them (and the evaluator, which will get no last weights) here.
         stop_actors.store(true, Ordering::Relaxed);
@@ -254,5 +255,7 @@ fn learning_curve(csv: &Path, config: &Config) -> anyhow::Result<String> {
         eval_success: &eval_success,
         episode_return: &episode_return,
     };
-    Ok(armprior_evaluator::plot::learning_curve_svg(&curve, &title)?)
+    Ok(armprior_evaluator::plot::learning_curve_svg(
+        &curve, &title,
+    )?)
 }

@@ -111,11 +111,17 @@ impl ScriptedConfig {
     pub fn validate(&self) -> Result<()> {
         positive("scripted.mean_speed", self.mean_speed)?;
         positive("scripted.min_duration", self.min_duration)?;
-        positive("scripted.velocity_position_gain", self.velocity_position_gain)?;
+        positive(
+            "scripted.velocity_position_gain",
+            self.velocity_position_gain,
+        )?;
         positive("scripted.torque_stiffness", self.torque_stiffness)?;
         positive("scripted.torque_damping", self.torque_damping)?;
         non_negative("scripted.null_space_gain", self.null_space_gain)?;
-        positive("scripted.pseudo_inverse_damping", self.pseudo_inverse_damping)
+        positive(
+            "scripted.pseudo_inverse_damping",
+            self.pseudo_inverse_damping,
+        )
     }
 }
 
