@@ -31,7 +31,12 @@ services:
       - --control=${ARMPRIOR_CONTROL:-torque}
       - --algo=${ARMPRIOR_ALGO:-sac}
       - --out=/runs/${ARMPRIOR_RUN:-compose}
+      # `docker-compose stop` sends SIGTERM: the learner checkpoints and exits 0, and
+      # `docker-compose start` (or `up`) continues the run from that checkpoint.
+      - --auto-resume
     volumes: ["./runs:/runs"]
+    # Time for the final checkpoint (replay included) before Docker sends SIGKILL.
+    stop_grace_period: 60s
     # Finished runs stay finished; a crashed learner restarts from its checkpoint.
     restart: "no"
 

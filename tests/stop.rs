@@ -61,26 +61,13 @@ fn sigterm_checkpoints_and_resume_trains_no_step_twice() {
     assert!(stopped_in < Duration::from_secs(20), "{stopped_in:?}");
 
     let target = (at + 600).to_string();
-    let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
-        .args(["train", "--resume", run_arg, "--steps", &target])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::armprior_ok(&["train", "--resume", run_arg, "--steps", &target]);
     let end: Value = serde_json::from_str(&std::fs::read_to_string(&counters).unwrap()).unwrap();
     assert_eq!(end["env_steps"].as_u64(), Some(at + 600));
     // Exactly one update per step past learning_starts over both parts: no step trained
     // twice, none skipped.
     assert_eq!(end["updates"].as_u64(), Some(at + 600 - 400));
-    let text = std::fs::read_to_string(&curve).unwrap();
-    let steps: Vec<u64> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').next().unwrap().parse().unwrap())
-        .collect();
+    let steps = support::curve_steps(&run);
     assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
     // The rows of the first part (one per 200 steps up to the signal), then the resumed ones.
     assert!(steps.iter().filter(|&&s| s <= at).count() >= 4, "{steps:?}");

@@ -128,23 +128,13 @@ fn killed_run_resumes_from_its_checkpoint_and_continues_the_curve() {
     let at = saved["env_steps"].as_u64().unwrap();
 
     let target = (at + 600).to_string();
-    let out = armprior(&["train", "--resume", run_arg, "--steps", &target]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::armprior_ok(&["train", "--resume", run_arg, "--steps", &target]);
     let end: Value = serde_json::from_str(&std::fs::read_to_string(&counters).unwrap()).unwrap();
     assert_eq!(end["env_steps"].as_u64(), Some(at + 600));
     // UTD 1 after 400 learning-start steps, over both parts of the run.
     assert_eq!(end["updates"].as_u64(), Some(at + 600 - 400));
     // One learning curve: rows every 200 steps, strictly increasing, ending at the target.
-    let curve = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
-    let steps: Vec<u64> = curve
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').next().unwrap().parse().unwrap())
-        .collect();
+    let steps = support::curve_steps(&run);
     assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
     assert_eq!(steps.last(), Some(&(at + 600)));
     assert!(steps.len() as u64 >= (at + 600) / 200, "{steps:?}");

@@ -125,3 +125,23 @@ pub fn subscribe_weights(
         inbox,
     })
 }
+
+/// Calls `on_change(key, up)` as roles of the run come up (`up`: their liveliness token was
+/// declared; those already up are reported at once) and go away, while the returned
+/// subscriber lives.
+pub fn watch_alive(
+    session: &zenoh::Session,
+    keys: &Keys,
+    on_change: impl Fn(&str, bool) + Send + Sync + 'static,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .liveliness()
+        .declare_subscriber(keys.all_alive())
+        .history(true)
+        .callback(move |sample| {
+            let up = sample.kind() == zenoh::sample::SampleKind::Put;
+            on_change(sample.key_expr().as_str(), up);
+        })
+        .wait()
+        .map_err(zenoh_error("subscribing to liveliness"))
+}

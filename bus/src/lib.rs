@@ -35,7 +35,7 @@ pub mod wire;
 
 pub use agent::{take_cost_weights, Agent, ArmPolicy, Refused, SacAgent, WeightsUpdate};
 pub use error::{Error, Result};
-pub use inbox::{subscribe, subscribe_weights, Envelope, Inbox, Subscription};
+pub use inbox::{subscribe, subscribe_weights, watch_alive, Envelope, Inbox, Subscription};
 pub use keys::{chunk, Keys};
 pub use messages::{
     ActorMetrics, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage, NamedTensor,

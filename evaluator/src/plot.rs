@@ -208,13 +208,16 @@ pub fn speed_profiles_svg(evaluations: &[&Evaluation], title: &str) -> Result<St
     Ok(svg)
 }
 
+/// (x, y) points of one line.
+type Series = [(f64, f64)];
+
 /// A training run's learning curve: (env steps, value) series, each possibly empty. Success
 /// rates (training episodes and grid evaluations, 0 to 1) on the upper axes, the mean episode
 /// return on the lower.
 pub struct Curve<'a> {
-    pub train_success: &'a [(f64, f64)],
-    pub eval_success: &'a [(f64, f64)],
-    pub episode_return: &'a [(f64, f64)],
+    pub train_success: &'a Series,
+    pub eval_success: &'a Series,
+    pub episode_return: &'a Series,
 }
 
 pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
@@ -238,7 +241,7 @@ pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
         root.fill(&WHITE).map_err(plot_error)?;
         let root = root.titled(title, ("sans-serif", 16)).map_err(plot_error)?;
         let panels = root.split_evenly((2, 1));
-        let rates: [(&str, &[(f64, f64)], RGBColor); 2] = [
+        let rates: [(&str, &Series, RGBColor); 2] = [
             ("training episodes", curve.train_success, colour(0)),
             ("grid evaluation", curve.eval_success, colour(2)),
         ];

@@ -192,7 +192,9 @@ impl PlanningAgent {
         action
     }
 
-    /// CEM from belief (h, z) [1, ..]; `elapsed` control steps taken so far.
+    /// CEM from belief (h, z) [1, ..]; `elapsed` control steps taken so far: every
+    /// candidate rolled out through the model at once, scored by predicted reward minus the
+    /// decision-time costs.
     fn cem_from(
         &mut self,
         h: &Tensor,
@@ -202,53 +204,39 @@ impl PlanningAgent {
         elapsed: f64,
     ) -> Joints {
         let CemSettings {
-            horizon,
+            horizon: hz,
+            candidates: n,
             iterations,
-            candidates,
-            top_k,
+            ..
         } = self.cem;
-        let (hz, n, a) = (horizon, candidates, ACTION_DIM);
+        let a = ACTION_DIM;
         let costs_active = self.weights.as_array().iter().any(|&w| w != 0.0);
-        let mut mean = vec![0.0f32; hz * a];
-        let mut std = vec![1.0f32; hz * a];
-        let mut actions = vec![0.0f32; hz * n * a];
-        let mut scores = vec![0.0f64; n];
-        let mut order: Vec<usize> = (0..n).collect();
         let h0 = h.repeat([n as i64, 1]);
         let z0 = z.repeat([n as i64, 1]);
-        for _ in 0..iterations {
-            for k in 0..hz {
-                for c in 0..n {
-                    for j in 0..a {
-                        let at = (k * n + c) * a + j;
-                        let x = mean[k * a + j]
-                            + std[k * a + j] * standard_normal(&mut self.rng) as f32;
-                        actions[at] = x.clamp(-1.0, 1.0);
-                    }
-                }
-            }
-            let sequence = Tensor::from_slice(&actions).view([hz as i64, n as i64, a as i64]);
+        let (model, env, weights, reward_scale) =
+            (&self.model, &self.env, &self.weights, self.reward_scale);
+        let score = |actions: &[f32], scores: &mut [f64]| {
+            let sequence = Tensor::from_slice(actions).view([hz as i64, n as i64, a as i64]);
             let mut h = h0.shallow_clone();
             let mut z = z0.shallow_clone();
             let mut features = Vec::with_capacity(hz);
             for k in 0..hz {
-                h = self.model.deterministic(&h, &z, &sequence.get(k as i64));
-                z = self.model.prior(&h).mean;
+                h = model.deterministic(&h, &z, &sequence.get(k as i64));
+                z = model.prior(&h).mean;
                 features.push(Tensor::cat(&[&h, &z], -1));
             }
             let features = Tensor::stack(&features, 0);
-            let returns =
-                self.model
-                    .decode_reward(&features)
-                    .sum_dim_intlist(0, false, Kind::Float);
+            let returns = model
+                .decode_reward(&features)
+                .sum_dim_intlist(0, false, Kind::Float);
             let returns = Vec::<f32>::try_from(&returns).expect("float returns");
             for (s, r) in scores.iter_mut().zip(&returns) {
-                *s = f64::from(*r) / self.reward_scale;
+                *s = f64::from(*r) / reward_scale;
             }
             if costs_active {
-                let decoded = self.model.decode_obs(&features).contiguous();
+                let decoded = model.decode_obs(&features).contiguous();
                 let decoded = Vec::<f32>::try_from(&decoded.flatten(0, -1)).expect("floats");
-                for c in 0..n {
+                for (c, score) in scores.iter_mut().enumerate() {
                     let mut penalty = 0.0;
                     for k in 0..hz {
                         let next = &decoded[(k * n + c) * OBS_DIM..(k * n + c + 1) * OBS_DIM];
@@ -260,7 +248,7 @@ impl PlanningAgent {
                         let at = (k * n + c) * a;
                         let action = std::array::from_fn(|j| f64::from(actions[at + j]));
                         let inputs = cost_inputs_from_vectors(
-                            &self.env,
+                            env,
                             elapsed + (k + 1) as f64,
                             action,
                             prev,
@@ -268,30 +256,67 @@ impl PlanningAgent {
                             obs.x_ini,
                             obs.target,
                         );
-                        penalty += CostTerms::compute(&inputs).weighted_sum(&self.weights);
+                        penalty += CostTerms::compute(&inputs).weighted_sum(weights);
                     }
-                    scores[c] -= penalty;
+                    *score -= penalty;
                 }
             }
-            // The best top_k, then the refit of mean and standard deviation per (step, joint).
-            order.sort_unstable_by(|&x, &y| scores[y].total_cmp(&scores[x]));
-            let elite = &order[..top_k];
-            for k in 0..hz {
-                for j in 0..a {
-                    let values = elite.iter().map(|&c| actions[(k * n + c) * a + j]);
-                    let m = values.clone().sum::<f32>() / top_k as f32;
-                    let var = values.map(|v| (v - m) * (v - m)).sum::<f32>() / top_k as f32;
-                    mean[k * a + j] = m;
-                    std[k * a + j] = var.sqrt();
-                }
-            }
-        }
+        };
+        let mean = cross_entropy(self.cem, &mut self.rng, score);
         self.last_stats = PlanStats {
             imagined_steps: (hz * n * iterations) as u64,
             decoded: costs_active,
         };
         std::array::from_fn(|j| f64::from(mean[j]).clamp(-1.0, 1.0))
     }
+}
+
+/// The cross-entropy method over action sequences of `settings.horizon` steps: a Gaussian
+/// per (step, joint) starts at N(0, 1); each iteration draws `candidates` sequences (clipped
+/// to [-1, 1]), time-major (`[horizon][candidates][ACTION_DIM]`), `score` fills one score per
+/// candidate (higher is better), and the Gaussian is refitted to the best `top_k`. Returns the
+/// final mean, `[horizon][ACTION_DIM]`.
+pub fn cross_entropy(
+    settings: CemSettings,
+    rng: &mut ChaCha8Rng,
+    mut score: impl FnMut(&[f32], &mut [f64]),
+) -> Vec<f32> {
+    let CemSettings {
+        horizon: hz,
+        iterations,
+        candidates: n,
+        top_k,
+    } = settings;
+    let a = ACTION_DIM;
+    let mut mean = vec![0.0f32; hz * a];
+    let mut std = vec![1.0f32; hz * a];
+    let mut actions = vec![0.0f32; hz * n * a];
+    let mut scores = vec![0.0f64; n];
+    let mut order: Vec<usize> = (0..n).collect();
+    for _ in 0..iterations {
+        for k in 0..hz {
+            for c in 0..n {
+                for j in 0..a {
+                    let x = mean[k * a + j] + std[k * a + j] * standard_normal(rng) as f32;
+                    actions[(k * n + c) * a + j] = x.clamp(-1.0, 1.0);
+                }
+            }
+        }
+        score(&actions, &mut scores);
+        // The best top_k, then the refit of mean and standard deviation per (step, joint).
+        order.sort_unstable_by(|&x, &y| scores[y].total_cmp(&scores[x]));
+        let elite = &order[..top_k];
+        for k in 0..hz {
+            for j in 0..a {
+                let values = elite.iter().map(|&c| actions[(k * n + c) * a + j]);
+                let m = values.clone().sum::<f32>() / top_k as f32;
+                let var = values.map(|v| (v - m) * (v - m)).sum::<f32>() / top_k as f32;
+                mean[k * a + j] = m;
+                std[k * a + j] = var.sqrt();
+            }
+        }
+    }
+    mean
 }
 
 impl Agent for PlanningAgent {
@@ -339,5 +364,75 @@ impl Agent for PlanningAgent {
 
     fn cost_weights(&self) -> Option<CostWeights> {
         Some(self.weights)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cross_entropy_finds_the_optimum_of_a_toy_objective() {
+        // A toy "model" whose return is -sum_k sum_j (a_kj - a*_kj)^2: the optimum is the
+        // sequence a*, inside [-1, 1], with return 0. CEM from N(0, 1) must land on it.
+        let (horizon, a) = (4, ACTION_DIM);
+        let best: Vec<f32> = (0..horizon * a)
+            .map(|i| -0.8 + 1.6 * i as f32 / (horizon * a - 1) as f32)
+            .collect();
+        let settings = CemSettings {
+            horizon,
+            iterations: 10,
+            candidates: 400,
+            top_k: 40,
+        };
+        let n = settings.candidates;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut calls = 0;
+        let mean = cross_entropy(settings, &mut rng, |actions, scores| {
+            calls += 1;
+            for (c, score) in scores.iter_mut().enumerate() {
+                *score = -(0..horizon * a)
+                    .map(|i| {
+                        let (k, j) = (i / a, i % a);
+                        let d = actions[(k * n + c) * a + j] - best[i];
+                        f64::from(d * d)
+                    })
+                    .sum::<f64>();
+            }
+        });
+        assert_eq!(calls, 10);
+        for (m, b) in mean.iter().zip(&best) {
+            assert!((m - b).abs() < 0.05, "mean {mean:?} against {best:?}");
+        }
+    }
+
+    #[test]
+    fn cross_entropy_respects_the_action_bounds() {
+        // The return grows with every action without limit; the best feasible sequence is all
+        // ones, which clipping to [-1, 1] makes reachable and never exceedable.
+        let settings = CemSettings {
+            horizon: 2,
+            iterations: 6,
+            candidates: 200,
+            top_k: 20,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut worst_seen = 0.0f32;
+        let mean = cross_entropy(settings, &mut rng, |actions, scores| {
+            worst_seen = actions.iter().fold(worst_seen, |w, &x| w.max(x.abs()));
+            let n = scores.len();
+            let per = actions.len() / n;
+            for (c, score) in scores.iter_mut().enumerate() {
+                // Candidate c's components, step by step (time-major layout).
+                *score = (0..per)
+                    .map(|i| {
+                        let (k, j) = (i / ACTION_DIM, i % ACTION_DIM);
+                        f64::from(actions[(k * n + c) * ACTION_DIM + j])
+                    })
+                    .sum();
+            }
+        });
+        assert!(worst_seen <= 1.0);
+        assert!(mean.iter().all(|&m| m > 0.95), "{mean:?}");
     }
 }

@@ -63,10 +63,7 @@ impl ConfigArgs {
             config.train.algo = algo;
         }
         overrides(&mut config);
-        config
-            .validated()
-            .context("after command-line overrides")
-            .map_err(Into::into)
+        config.validated().context("after command-line overrides")
     }
 }
 

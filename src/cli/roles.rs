@@ -10,7 +10,6 @@ use std::time::Duration;
 use anyhow::Context as _;
 use armprior_actor::ActorOptions;
 use armprior_bus::{self as bus, BusOptions, Keys, Mode, Session};
-use zenoh::Wait as _;
 
 use super::ConfigArgs;
 
@@ -52,8 +51,12 @@ pub struct LearnerArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Continue from the run folder's checkpoint (under its config.toml).
-    #[arg(long, conflicts_with_all = ["config", "control", "costs", "seed"])]
+    #[arg(long, conflicts_with_all = ["config", "control", "costs", "seed", "auto_resume"])]
     pub resume: bool,
+    /// Resume when the run folder holds a checkpoint (its config.toml then wins over the
+    /// config arguments), else start afresh: what a restarted container wants.
+    #[arg(long)]
+    pub auto_resume: bool,
 }
 
 /// `armprior planner`: the learner role with `train.algo = planet`.
@@ -62,6 +65,7 @@ pub fn planner(mut args: LearnerArgs) -> anyhow::Result<()> {
     if args.resume {
         return learner(args);
     }
+    // (With --auto-resume and a checkpoint, the folder's config.toml names the algorithm.)
     args.config.algo = Some(armprior_common::Algo::Planet);
     learner(args)
 }
@@ -73,7 +77,15 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
-    let config = if args.resume {
+    let checkpointed = out.join("checkpoint").is_dir() || out.join("checkpoint.old").is_dir();
+    let resume = args.resume || (args.auto_resume && checkpointed);
+    if resume && !args.resume {
+        eprintln!(
+            "{} holds a checkpoint: resuming it under its config.toml",
+            out.display()
+        );
+    }
+    let config = if resume {
         let mut config = armprior_common::Config::read(&out.join("config.toml"))?;
         if let Some(steps) = args.steps {
             config.train.steps = steps;
@@ -96,7 +108,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     let _server = bus::serve_config(&session, &keys, &config)?;
     let options = LearnerOptions {
         out: out.clone(),
-        resume: args.resume,
+        resume,
         id: "l0".into(),
     };
     let stop = super::stop::on_signal()?;
@@ -268,19 +280,9 @@ pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
     let inbox = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
     let cards = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
     // Roles joining (liveliness token declared; history: those already up) and leaving.
-    let _alive = session
-        .liveliness()
-        .declare_subscriber(keys.all_alive())
-        .history(true)
-        .callback(|sample| {
-            let sign = match sample.kind() {
-                zenoh::sample::SampleKind::Put => "joined",
-                zenoh::sample::SampleKind::Delete => "left",
-            };
-            println!("{} {sign}", sample.key_expr());
-        })
-        .wait()
-        .map_err(|e| anyhow::anyhow!("subscribing to liveliness: {e}"))?;
+    let _alive = bus::watch_alive(&session, &keys, |key, up| {
+        println!("{key} {}", if up { "joined" } else { "left" });
+    })?;
     eprintln!("watching {} (Ctrl-C to stop)", keys.all());
     loop {
         if let Some((key, bytes)) = inbox.recv_timeout(Duration::from_millis(50)) {

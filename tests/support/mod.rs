@@ -128,3 +128,26 @@ pub fn wait_for_port(port: u16, timeout: Duration) {
         std::net::TcpStream::connect(("127.0.0.1", port)).ok()
     });
 }
+
+/// Runs the armprior binary to completion and asserts it succeeded; returns its stdout.
+pub fn armprior_ok(args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(args)
+        .output()
+        .expect("the armprior binary runs");
+    assert!(
+        out.status.success(),
+        "armprior {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The env_steps column of a run folder's `metrics.csv`.
+pub fn curve_steps(run: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
