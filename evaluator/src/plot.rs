@@ -8,6 +8,7 @@
 use armprior_common::config::EnvConfig;
 use armprior_common::kinematics::joint_positions;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::evaluate::{Episode, Evaluation};
 use crate::{Error, Result};
@@ -45,12 +46,14 @@ pub fn trajectories_svg(
     let plot_height = (plot_width as f64 * (y_range.end - y_range.start)
         / (x_range.end - x_range.start))
         .round() as u32;
-    let height = plot_height + bottom + top + 10;
+    let legend_height = LEGEND_ROW * evaluations.len() as u32 + 10;
+    let height = plot_height + bottom + top + 10 + legend_height;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_error)?;
-        let mut chart = ChartBuilder::on(&root)
+        let (plot, legend) = root.split_vertically(height - legend_height);
+        let mut chart = ChartBuilder::on(&plot)
             .caption(title, ("sans-serif", 16))
             .margin_right(20)
             .margin_top(10)
@@ -62,6 +65,8 @@ pub fn trajectories_svg(
             .configure_mesh()
             .x_desc("x (m)")
             .y_desc("y (m)")
+            .x_label_formatter(&|x| format!("{:.1}", x + 0.0))
+            .y_label_formatter(&|y| format!("{:.1}", y + 0.0))
             .light_line_style(WHITE.mix(0.0))
             .draw()
             .map_err(plot_error)?;
@@ -95,25 +100,14 @@ pub fn trajectories_svg(
             .draw_series(LineSeries::new(arm, arm_style))
             .map_err(plot_error)?;
 
-        // Paths, the first evaluation drawn last so it lies on top; one legend entry each.
+        // Paths, the first evaluation drawn last so it lies on top.
         for (k, evaluation) in evaluations.iter().enumerate().rev() {
             let style = colour(k).mix(0.85).stroke_width(2);
-            let reached = evaluation.episodes.iter().filter(|e| e.success).count();
-            let label = format!(
-                "{}: {reached}/{} targets reached",
-                evaluation.agent,
-                evaluation.episodes.len()
-            );
-            for (i, episode) in evaluation.episodes.iter().enumerate() {
+            for episode in &evaluation.episodes {
                 let path = episode.trajectory.position.iter().map(|p| (p[0], p[1]));
-                let series = chart
+                chart
                     .draw_series(LineSeries::new(path, style))
                     .map_err(plot_error)?;
-                if i == 0 {
-                    series
-                        .label(label.clone())
-                        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
-                }
             }
         }
         // Targets: a circle of radius d_target, filled where the first evaluation reached it.
@@ -138,16 +132,43 @@ pub fn trajectories_svg(
                 BLACK.filled(),
             )))
             .map_err(plot_error)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .background_style(WHITE.mix(0.9))
-            .border_style(RGBColor(0xcc, 0xcc, 0xcc))
-            .draw()
-            .map_err(plot_error)?;
+        let entries: Vec<(String, RGBColor)> = evaluations
+            .iter()
+            .enumerate()
+            .map(|(k, evaluation)| {
+                let reached = evaluation.episodes.iter().filter(|e| e.success).count();
+                let label = format!(
+                    "{}: {reached}/{} targets reached",
+                    evaluation.agent,
+                    evaluation.episodes.len()
+                );
+                (label, colour(k))
+            })
+            .collect();
+        draw_legend(&legend, &entries)?;
         root.present().map_err(plot_error)?;
     }
     Ok(svg)
+}
+
+/// Height of one legend row (px).
+const LEGEND_ROW: u32 = 18;
+
+/// A legend in its own strip below a plot, one row per entry, so it never covers data.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: &[(String, RGBColor)],
+) -> Result<()> {
+    for (row, (label, c)) in entries.iter().enumerate() {
+        let y = (row as u32 * LEGEND_ROW + LEGEND_ROW / 2) as i32;
+        area.draw(&PathElement::new([(60, y), (84, y)], c.stroke_width(3)))
+            .map_err(plot_error)?;
+        let font =
+            TextStyle::from(("sans-serif", 13).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+        area.draw(&Text::new(label.clone(), (92, y), font))
+            .map_err(plot_error)?;
+    }
+    Ok(())
 }
 
 /// The hand's speed |v(t)| (m/s, from the velocity column) against time (s).
@@ -237,10 +258,12 @@ pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
         .fold((0.0f64, 1.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (WIDTH, 520)).into_drawing_area();
+        let height = 520 + 2 * LEGEND_ROW + 10;
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_error)?;
         let root = root.titled(title, ("sans-serif", 16)).map_err(plot_error)?;
-        let panels = root.split_evenly((2, 1));
+        let (upper, legend) = root.split_vertically(root.dim_in_pixel().1 - 2 * LEGEND_ROW - 10);
+        let panels = upper.split_evenly((2, 1));
         let rates: [(&str, &Series, RGBColor); 2] = [
             ("training episodes", curve.train_success, colour(0)),
             ("grid evaluation", curve.eval_success, colour(2)),
@@ -258,24 +281,17 @@ pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
             .x_label_formatter(&|x| format!("{x:.0}"))
             .draw()
             .map_err(plot_error)?;
+        let mut entries = Vec::new();
         for (label, points, c) in rates {
             if points.is_empty() {
                 continue;
             }
-            let style = c.stroke_width(2);
             chart
-                .draw_series(LineSeries::new(points.iter().copied(), style))
-                .map_err(plot_error)?
-                .label(label)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+                .draw_series(LineSeries::new(points.iter().copied(), c.stroke_width(2)))
+                .map_err(plot_error)?;
+            entries.push((format!("success rate, {label}"), c));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(RGBColor(0xcc, 0xcc, 0xcc))
-            .draw()
-            .map_err(plot_error)?;
+        draw_legend(&legend, &entries)?;
 
         let mut chart = ChartBuilder::on(&panels[1])
             .margin(8)

@@ -4,7 +4,6 @@
 //! it on the bus; actors and evaluators take it from there.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::Context as _;
@@ -73,6 +72,7 @@ pub fn planner(mut args: LearnerArgs) -> anyhow::Result<()> {
 #[cfg(feature = "torch")]
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     use armprior_learner::LearnerOptions;
+    use std::sync::atomic::Ordering;
     let out = args
         .out
         .clone()
