@@ -73,3 +73,40 @@ fn sigterm_checkpoints_and_resume_trains_no_step_twice() {
     assert!(steps.iter().filter(|&&s| s <= at).count() >= 4, "{steps:?}");
     assert_eq!(steps.last(), Some(&(at + 600)), "{steps:?}");
 }
+
+#[test]
+fn a_second_signal_exits_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = support::write_tiny(dir.path());
+    let run = dir.path().join("run");
+    let mut train = support::Proc::spawn(
+        "train",
+        dir.path(),
+        &[
+            "train",
+            "--config",
+            &config,
+            "--steps",
+            "1000000",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+    );
+    // Running (its curve has a row) before the signals, so the handlers are in place.
+    support::eventually(Duration::from_secs(120), "a curve row", || {
+        let text = std::fs::read_to_string(run.join("metrics.csv")).ok()?;
+        (text.lines().count() >= 2).then_some(())
+    });
+    let pid = train.child.id().to_string();
+    for _ in 0..2 {
+        let kill = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+        assert!(kill.success());
+        // Apart, or the kernel merges two pending SIGTERMs into one.
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let status = support::eventually(Duration::from_secs(10), "the exit", || {
+        train.child.try_wait().unwrap()
+    });
+    // 130: the second signal's immediate exit, not the first one's clean stop (0).
+    assert_eq!(status.code(), Some(130), "{}", train.log());
+}
