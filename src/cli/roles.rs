@@ -259,9 +259,14 @@ pub fn router(args: RouterArgs) -> anyhow::Result<()> {
         session.zid(),
         args.listen.join(", ")
     );
-    loop {
-        std::thread::sleep(Duration::from_secs(3600));
+    // SIGTERM ends it: as a container's PID 1 it would otherwise ignore the signal and
+    // `docker-compose stop` would wait out its grace period (10 s) for a SIGKILL.
+    let stop = super::stop::on_signal()?;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(100));
     }
+    bus::close(&session);
+    Ok(())
 }
 
 #[derive(clap::Args, Debug)]
@@ -284,7 +289,8 @@ pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
         println!("{key} {}", if up { "joined" } else { "left" });
     })?;
     eprintln!("watching {} (Ctrl-C to stop)", keys.all());
-    loop {
+    let stop = super::stop::on_signal()?;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
         if let Some((key, bytes)) = inbox.recv_timeout(Duration::from_millis(50)) {
             match serde_json::from_slice::<serde_json::Value>(&bytes) {
                 Ok(v) => println!("{key} {}", summarise(&v)),
@@ -309,6 +315,7 @@ pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
             }
         }
     }
+    Ok(())
 }
 
 /// `name=value` pairs of a metrics message's numbers, by name (nested ones, such as the
