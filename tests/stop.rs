@@ -60,18 +60,11 @@ fn sigterm_checkpoints_and_resume_trains_no_step_twice() {
     assert_eq!(saved["updates"].as_u64(), Some(at - 400), "{saved}");
     assert!(stopped_in < Duration::from_secs(20), "{stopped_in:?}");
 
-    let target = (at + 600).to_string();
-    support::armprior_ok(&["train", "--resume", run_arg, "--steps", &target]);
-    let end: Value = serde_json::from_str(&std::fs::read_to_string(&counters).unwrap()).unwrap();
-    assert_eq!(end["env_steps"].as_u64(), Some(at + 600));
     // Exactly one update per step past learning_starts over both parts: no step trained
-    // twice, none skipped.
-    assert_eq!(end["updates"].as_u64(), Some(at + 600 - 400));
-    let steps = support::curve_steps(&run);
-    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    // twice, none skipped; one curve.
+    let steps = support::resume_600_more_and_check(&run, at);
     // The rows of the first part (one per 200 steps up to the signal), then the resumed ones.
     assert!(steps.iter().filter(|&&s| s <= at).count() >= 4, "{steps:?}");
-    assert_eq!(steps.last(), Some(&(at + 600)), "{steps:?}");
 }
 
 #[test]

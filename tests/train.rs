@@ -127,16 +127,8 @@ fn killed_run_resumes_from_its_checkpoint_and_continues_the_curve() {
     first.kill();
     let at = saved["env_steps"].as_u64().unwrap();
 
-    let target = (at + 600).to_string();
-    support::armprior_ok(&["train", "--resume", run_arg, "--steps", &target]);
-    let end: Value = serde_json::from_str(&std::fs::read_to_string(&counters).unwrap()).unwrap();
-    assert_eq!(end["env_steps"].as_u64(), Some(at + 600));
-    // UTD 1 after 400 learning-start steps, over both parts of the run.
-    assert_eq!(end["updates"].as_u64(), Some(at + 600 - 400));
-    // One learning curve: rows every 200 steps, strictly increasing, ending at the target.
-    let steps = support::curve_steps(&run);
-    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
-    assert_eq!(steps.last(), Some(&(at + 600)));
+    // The resumed run trains each step once; its curve has a row every 200 steps.
+    let steps = support::resume_600_more_and_check(&run, at);
     assert!(steps.len() as u64 >= (at + 600) / 200, "{steps:?}");
     assert!(run.join("scorecard.json").is_file());
 }

@@ -151,3 +151,26 @@ pub fn curve_steps(run: &Path) -> Vec<u64> {
         .map(|l| l.split(',').next().unwrap().parse().unwrap())
         .collect()
 }
+
+/// Resumes the tiny run in `run` (checkpointed at `at` steps) for 600 more steps and checks
+/// that it trained each step exactly once: UTD 1 after the tiny config's 400 learning-start
+/// steps over both parts, and one learning curve, strictly increasing, ending at the target.
+/// Returns the curve's step column.
+pub fn resume_600_more_and_check(run: &Path, at: u64) -> Vec<u64> {
+    let target = (at + 600).to_string();
+    armprior_ok(&[
+        "train",
+        "--resume",
+        run.to_str().unwrap(),
+        "--steps",
+        &target,
+    ]);
+    let text = std::fs::read_to_string(run.join("checkpoint/counters.json")).unwrap();
+    let end: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(end["env_steps"].as_u64(), Some(at + 600), "{end}");
+    assert_eq!(end["updates"].as_u64(), Some(at + 600 - 400), "{end}");
+    let steps = curve_steps(run);
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    assert_eq!(steps.last(), Some(&(at + 600)), "{steps:?}");
+    steps
+}
