@@ -132,3 +132,33 @@ fn killed_run_resumes_from_its_checkpoint_and_continues_the_curve() {
     assert!(steps.len() as u64 >= (at + 600) / 200, "{steps:?}");
     assert!(run.join("scorecard.json").is_file());
 }
+
+#[test]
+fn resume_takes_a_mid_swap_checkpoint_and_refuses_counters_that_do_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = support::write_tiny(dir.path());
+    let run = dir.path().join("run");
+    let run_arg = run.to_str().unwrap();
+    support::armprior_ok(&[
+        "train", "--config", &config, "--steps", "1000", "--out", run_arg,
+    ]);
+    // Killed between the two renames of a checkpoint swap: only checkpoint.old is left.
+    std::fs::rename(run.join("checkpoint"), run.join("checkpoint.old")).unwrap();
+    let steps = support::resume_600_more_and_check(&run, 1000);
+    assert!(steps.contains(&1000), "{steps:?}");
+    assert!(!run.join("checkpoint.old").exists());
+
+    // Counters that claim more steps than the replay ever took in.
+    let path = run.join("checkpoint/counters.json");
+    let mut counters: Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    counters["env_steps"] = Value::from(u64::MAX);
+    std::fs::write(&path, counters.to_string()).unwrap();
+    let out = armprior(&["train", "--resume", run_arg, "--steps", "2000"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("replay.bin") && err.contains("do not belong together"),
+        "{err}"
+    );
+}

@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 
+use armprior_common::bounds::TransitionBounds;
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::policy_net::PolicyWeights;
 use armprior_common::scorecard::Scorecard;
@@ -139,6 +140,23 @@ impl TransitionBatch {
         }
         if !self.episodes.iter().all(|e| e.episode_return.is_finite()) {
             return Err(Reject::BadValue("non-finite episode return".into()));
+        }
+        Ok(())
+    }
+}
+
+impl TransitionBatch {
+    /// [`Self::validate`], then every reward and observation against what the run's task
+    /// can produce ([`TransitionBounds`]): values a real actor never sends are refused as
+    /// bad values, so the replay and the networks stay finite.
+    pub fn validate_within(&self, bounds: &TransitionBounds) -> Result<(), Reject> {
+        self.validate()?;
+        for (i, t) in self.rows(self.len()).enumerate() {
+            bounds
+                .check_reward(t.reward)
+                .and_then(|()| bounds.check_observation(t.obs))
+                .and_then(|()| bounds.check_observation(t.next_obs))
+                .map_err(|why| Reject::BadValue(format!("transition {i}: {why}")))?;
         }
         Ok(())
     }

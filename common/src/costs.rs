@@ -19,6 +19,12 @@ pub const COST_NAMES: [&str; 5] = [
     "continuity",
 ];
 
+/// The largest weight a cost may have. Each cost is in [0, 1] per step and the task reward
+/// sums to 1 over a whole episode, so at w = 100 one step's costs can outweigh the whole task
+/// 500 times over (the paper's largest weight is 0.5); beyond it nothing is learnable, and a
+/// weight like 1e300 only makes every reward non-finite.
+pub const MAX_COST_WEIGHT: f64 = 100.0;
+
 /// Weight of each cost in `r = r_task - sum w * r_cost`. All 0 by default.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
@@ -66,11 +72,18 @@ impl CostWeights {
         if spec.is_empty() || spec == "none" {
             return Ok(weights);
         }
+        let mut seen: Vec<&str> = Vec::new();
         for item in spec.split(',') {
             let (name, value) = item.split_once('=').ok_or_else(|| {
                 Error::Costs(format!("{item:?}: expected NAME=WEIGHT, e.g. energy=0.1"))
             })?;
             let name = name.trim();
+            if seen.contains(&name) {
+                return Err(Error::Costs(format!(
+                    "{name} is given twice; give each cost once"
+                )));
+            }
+            seen.push(name);
             let value: f64 = value.trim().parse().map_err(|_| {
                 Error::Costs(format!(
                     "{item:?}: weight {:?} is not a number",
@@ -89,12 +102,12 @@ impl CostWeights {
         Ok(weights)
     }
 
-    /// Every weight finite and non-negative.
+    /// Every weight finite, non-negative and at most [`MAX_COST_WEIGHT`].
     pub fn validate(&self) -> Result<()> {
         for (name, w) in COST_NAMES.iter().zip(self.as_array()) {
-            if !(w.is_finite() && w >= 0.0) {
+            if !(w.is_finite() && (0.0..=MAX_COST_WEIGHT).contains(&w)) {
                 return Err(Error::Costs(format!(
-                    "{name} = {w}: a weight must be finite and >= 0"
+                    "{name} = {w}: a weight must be finite, >= 0 and <= {MAX_COST_WEIGHT}"
                 )));
             }
         }
@@ -256,6 +269,15 @@ mod tests {
         let w = CostWeights::parse("duration=0.1,directness=0.5").unwrap();
         // 0.1 * 0.25 + 0.5 * 0.04 = 0.045
         assert!((c.weighted_sum(&w) - 0.045).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cost_specs_refuse_repeats_and_weights_past_the_bound() {
+        let err = CostWeights::parse("energy=0.1,energy=0.2").unwrap_err();
+        assert!(err.to_string().contains("energy is given twice"), "{err}");
+        let err = CostWeights::parse("energy=1e300").unwrap_err();
+        assert!(err.to_string().contains("<= 100"), "{err}");
+        assert!(CostWeights::parse("energy=100").is_ok());
     }
 
     #[test]

@@ -8,6 +8,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod arm;
+pub mod bounds;
 pub mod config;
 pub mod costs;
 pub mod env;

@@ -31,7 +31,8 @@ pub trait Algorithm: Sized {
     /// The learner saved in checkpoint folder `dir`, whose counters are `counters`.
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self>;
     fn algo(&self) -> Algo;
-    fn schedule(&self) -> Schedule;
+    /// When it updates and publishes, from its section of `config`.
+    fn schedule(config: &Config) -> Schedule;
     /// Stores the first `n` transitions of a validated batch; the algorithm decides what
     /// `terminated` and `truncated` mean for its targets.
     fn push_batch(&mut self, batch: &TransitionBatch, n: usize);

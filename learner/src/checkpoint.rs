@@ -30,11 +30,37 @@ pub fn checkpoint_dir(out: &Path) -> PathBuf {
     out.join("checkpoint")
 }
 
-/// The counters of the checkpoint in run folder `out`, if it has one.
+/// A run folder killed mid-swap holds `checkpoint.old` and no `checkpoint`: the old one is
+/// the whole one, so it is put back first.
+pub fn recover(out: &Path) -> Result<()> {
+    let dir = checkpoint_dir(out);
+    let old = out.join("checkpoint.old");
+    if !dir.is_dir() && old.is_dir() {
+        std::fs::rename(&old, &dir).map_err(io(&old))?;
+    }
+    Ok(())
+}
+
+/// The counters of the checkpoint in run folder `out` (after [`recover`]), checked for what
+/// counters can be: at most as many successes as episodes, finite seconds.
 pub fn read_counters(out: &Path) -> Result<Counters> {
+    recover(out)?;
     let path = checkpoint_dir(out).join("counters.json");
     let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-    serde_json::from_str(&text).map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))
+    let counters: Counters = serde_json::from_str(&text)
+        .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
+    if counters.successes > counters.episodes
+        || !(counters.seconds.is_finite() && counters.seconds >= 0.0)
+    {
+        return Err(Error::Checkpoint(format!(
+            "{}: {} successes in {} episodes after {} s cannot be",
+            path.display(),
+            counters.successes,
+            counters.episodes,
+            counters.seconds
+        )));
+    }
+    Ok(counters)
 }
 
 /// Writes `path` through a temporary file and a rename, so a reader never sees half of it.
@@ -67,14 +93,19 @@ pub fn save<A: Algorithm>(algorithm: &A, counters: &Counters, out: &Path) -> Res
 
 /// The algorithm and counters of run folder `out`'s checkpoint.
 pub fn load<A: Algorithm>(config: &armprior_common::Config, out: &Path) -> Result<(A, Counters)> {
-    let dir = checkpoint_dir(out);
-    let old = out.join("checkpoint.old");
-    if !dir.is_dir() && old.is_dir() {
-        // Killed mid-swap: the old checkpoint is the whole one.
-        std::fs::rename(&old, &dir).map_err(io(&old))?;
-    }
     let counters = read_counters(out)?;
-    let algorithm = A::load(config, &dir, &counters)?;
+    let schedule = A::schedule(config);
+    let counted = counters.env_steps.saturating_sub(schedule.learning_starts);
+    if counters.updates as f64 > schedule.update_to_data_ratio * counted as f64 + 1.0 {
+        return Err(Error::Checkpoint(format!(
+            "{}: {} updates for {} steps is more than update_to_data_ratio {} allows",
+            checkpoint_dir(out).join("counters.json").display(),
+            counters.updates,
+            counters.env_steps,
+            schedule.update_to_data_ratio
+        )));
+    }
+    let algorithm = A::load(config, &checkpoint_dir(out), &counters)?;
     Ok((algorithm, counters))
 }
 

@@ -24,6 +24,9 @@ pub enum Error {
     Torch(#[from] tch::TchError),
     #[error("checkpoint: {0}")]
     Checkpoint(String),
+    /// The training statistics went non-finite: the networks are broken.
+    #[error("training diverged: {0}")]
+    Diverged(String),
     #[error(transparent)]
     Bus(#[from] armprior_bus::Error),
     #[error(transparent)]

@@ -18,6 +18,7 @@ use armprior_bus::{
     self as bus, Keys, LearnerMetrics, Progress, ScorecardMessage, Session, WeightsPublisher,
     JSON_SCHEMA,
 };
+use armprior_common::bounds::TransitionBounds;
 use armprior_common::{Config, Validated};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -172,7 +173,8 @@ pub fn run<A: Algorithm>(
         counters.env_steps,
     )?;
     let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ counters.env_steps.rotate_left(17));
-    let mut scheduler = Scheduler::new(learner.algorithm.schedule(), t);
+    let mut scheduler = Scheduler::new(A::schedule(config), t);
+    let bounds = TransitionBounds::new(&config.env, &config.costs);
 
     let inbox = bus::subscribe(session, &keys.all_transitions(), b.inbox_capacity)?;
     let cards = bus::subscribe(session, &keys.all_scorecards(), 64)?;
@@ -210,7 +212,12 @@ pub fn run<A: Algorithm>(
             // The updates the data in hand owes (at most a batch's worth) go into this
             // checkpoint: a resumed run owes nothing for steps it took in before the stop.
             while scheduler.update_owed() {
-                learner.algorithm.update(&mut rng);
+                let stats = learner.algorithm.update(&mut rng);
+                finite_stats(
+                    learner.algorithm.stat_names(),
+                    &stats,
+                    learner.algorithm.updates(),
+                )?;
                 scheduler.updated(learner.algorithm.updates());
             }
             tracing::info!(
@@ -224,6 +231,11 @@ pub fn run<A: Algorithm>(
         }
         if scheduler.update_owed() {
             window.stats = learner.algorithm.update(&mut rng);
+            finite_stats(
+                learner.algorithm.stat_names(),
+                &window.stats,
+                learner.algorithm.updates(),
+            )?;
             if scheduler.updated(learner.algorithm.updates()) {
                 publish_weights(&learner, false)?;
             }
@@ -232,6 +244,7 @@ pub fn run<A: Algorithm>(
             let algorithm = &mut learner.algorithm;
             let intake = intake::ingest(
                 &bytes,
+                &bounds,
                 &mut |batch, n| algorithm.push_batch(batch, n),
                 &mut learner.counters,
                 &mut acked,
@@ -288,6 +301,18 @@ pub fn run<A: Algorithm>(
     Ok(learner.counters())
 }
 
+/// An update whose statistics are not finite has broken the networks: the learner stops
+/// with this error before it publishes or checkpoints them, so the last checkpoint (and the
+/// weights the actors hold) stay the last good ones.
+fn finite_stats(names: &[&str], stats: &[f64], updates: u64) -> Result<()> {
+    match names.iter().zip(stats).find(|(_, v)| !v.is_finite()) {
+        None => Ok(()),
+        Some((name, v)) => Err(crate::Error::Diverged(format!(
+            "{name} = {v} at update {updates}; the last checkpoint is the last good state"
+        ))),
+    }
+}
+
 /// The live counters in the last curve row's metrics, between rows.
 fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>) {
     latest.seconds = learner.seconds();
@@ -296,4 +321,23 @@ fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>) {
     latest.batches_lost = learner.counters.batches_lost;
     latest.updates = learner.algorithm.updates();
     latest.env_steps = learner.counters.env_steps;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_non_finite_statistic_stops_the_learner_naming_it() {
+        let names = ["losses/critic", "alpha"];
+        assert!(finite_stats(&names, &[0.5, 0.1], 7).is_ok());
+        let err = finite_stats(&names, &[f64::NAN, 0.1], 7)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("losses/critic = NaN at update 7"), "{err}");
+        let err = finite_stats(&names, &[0.5, f64::INFINITY], 8)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("alpha = inf"), "{err}");
+    }
 }

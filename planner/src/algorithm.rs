@@ -6,7 +6,7 @@ use std::path::Path;
 
 use armprior_bus::{self as bus, TransitionBatch};
 use armprior_common::config::Algo;
-use armprior_common::{Config, PlanetConfig};
+use armprior_common::Config;
 use armprior_learner::{Algorithm, Counters, Error, Result, Schedule};
 use rand_chacha::ChaCha8Rng;
 
@@ -27,7 +27,6 @@ pub const PLANET_STATS: [&str; 5] = [
 pub const MODEL_FILE: &str = "model.safetensors";
 
 pub struct PlanetLearner {
-    cfg: PlanetConfig,
     trainer: ModelTrainer,
     replay: SequenceReplay,
 }
@@ -44,7 +43,6 @@ fn planner_error(e: crate::Error) -> Error {
 impl Algorithm for PlanetLearner {
     fn create(config: &Config) -> Result<Self> {
         Ok(Self {
-            cfg: config.planet.clone(),
             trainer: ModelTrainer::new(&config.planet, config.train.seed),
             replay: SequenceReplay::new(config.planet.replay_capacity),
         })
@@ -56,22 +54,19 @@ impl Algorithm for PlanetLearner {
         let path = dir.join("sequences.bin");
         let replay = SequenceReplay::load(&path, config.planet.replay_capacity)
             .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
-        Ok(Self {
-            cfg: config.planet.clone(),
-            trainer,
-            replay,
-        })
+        Ok(Self { trainer, replay })
     }
 
     fn algo(&self) -> Algo {
         Algo::Planet
     }
 
-    fn schedule(&self) -> Schedule {
+    fn schedule(config: &Config) -> Schedule {
+        let p = &config.planet;
         Schedule {
-            learning_starts: self.cfg.learning_starts,
-            update_to_data_ratio: self.cfg.update_to_data_ratio,
-            weight_publish_period: self.cfg.weight_publish_period,
+            learning_starts: p.learning_starts,
+            update_to_data_ratio: p.update_to_data_ratio,
+            weight_publish_period: p.weight_publish_period,
         }
     }
 

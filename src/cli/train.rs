@@ -50,15 +50,26 @@ pub struct TrainArgs {
     pub resume: Option<PathBuf>,
 }
 
-/// The default run name: `ALGO-CONTROL-COSTS-seedS`, as one key chunk.
+/// The default run name: `ALGO-CONTROL-COSTS-seedS`, as one key chunk. A cost mix too long
+/// for the 64 characters of a key chunk is named by a hash of its label instead
+/// (`costs-1a2b3c4d`), so the default name is always valid and still tells mixes apart.
 pub fn default_run_name(config: &Config) -> String {
-    format!(
-        "{}-{}-{}-seed{}",
-        config.train.algo,
-        config.env.control,
-        config.costs.label().replace(['=', ','], "_"),
-        config.train.seed
-    )
+    let name = |costs: &str| {
+        format!(
+            "{}-{}-{costs}-seed{}",
+            config.train.algo, config.env.control, config.train.seed
+        )
+    };
+    let label = config.costs.label();
+    let full = name(&label.replace(['=', ','], "_"));
+    if full.len() <= 64 {
+        return full;
+    }
+    // FNV-1a: stable across builds and platforms (std's hasher is not).
+    let hash = label.bytes().fold(0x811c_9dc5u32, |h, b| {
+        (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
+    });
+    name(&format!("costs-{hash:08x}"))
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -258,4 +269,29 @@ fn learning_curve(csv: &Path, config: &Config) -> anyhow::Result<String> {
     Ok(armprior_evaluator::plot::learning_curve_svg(
         &curve, &title,
     )?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_run_names_are_always_one_key_chunk() {
+        let mut config = Config::default();
+        assert_eq!(default_run_name(&config), "sac-torque-none-seed0");
+        config.costs = armprior_common::CostWeights::parse(
+            "duration=0.1,energy=0.1,directness=0.1,smoothness=0.1,continuity=0.1",
+        )
+        .unwrap();
+        config.train.seed = 12;
+        let name = default_run_name(&config);
+        assert!(
+            name.starts_with("sac-torque-costs-") && name.ends_with("-seed12"),
+            "{name}"
+        );
+        armprior_bus::chunk("run name", &name).unwrap();
+        // Another mix, another name.
+        config.costs.energy = 0.2;
+        assert_ne!(default_run_name(&config), name);
+    }
 }

@@ -9,8 +9,10 @@ use serde::{Deserialize, Serialize};
 use crate::costs::CostWeights;
 use crate::{Error, Result, N_JOINTS};
 
+mod memory;
 mod validate;
 
+pub use memory::MemoryEstimate;
 pub use validate::Validated;
 
 /// The whole configuration. A TOML file may give any subset of sections and fields; the rest
@@ -498,6 +500,11 @@ pub struct TrainConfig {
     /// The learner checkpoints (networks, optimisers, counters, replay) every this many
     /// environment steps, and at the end. Default `20000`.
     pub checkpoint_period: u64,
+    /// The most memory (MiB) a config may ask for, as [`Config::memory_estimate`] counts it
+    /// (replay, inbox, networks with their optimiser state, planning and evaluation
+    /// buffers); a config over it is refused before anything is allocated. Default `16384`
+    /// (16 GiB, two thirds of this project's 24 GiB machines; the defaults need about 85 MB).
+    pub memory_limit_mb: u64,
 }
 
 /// How roles use the bus. Defaults keep the learner's update-to-data ratio exact with a
@@ -544,6 +551,7 @@ impl Default for TrainConfig {
             torch_threads: 1,
             arms_per_actor: 1,
             checkpoint_period: 20_000,
+            memory_limit_mb: 16_384,
         }
     }
 }

@@ -38,6 +38,22 @@ impl Config {
         self.planet.validate()?;
         self.train.validate()?;
         self.bus.validate()?;
+        let estimate = self.memory_estimate();
+        let limit = u128::from(self.train.memory_limit_mb) << 20;
+        if estimate.total() > limit {
+            let mib = |bytes: u128| bytes >> 20;
+            return Err(Error::Config(format!(
+                "this config needs about {} MiB (replay {}, transitions inbox {}, networks {}, \
+                 evaluation trajectories {}), over train.memory_limit_mb = {}: lower the sizes \
+                 or raise the limit",
+                mib(estimate.total()),
+                mib(estimate.replay),
+                mib(estimate.inbox),
+                mib(estimate.networks),
+                mib(estimate.evaluation),
+                self.train.memory_limit_mb
+            )));
+        }
         Ok(Validated(self))
     }
 }
@@ -219,6 +235,20 @@ impl TrainConfig {
         at_least_one("train.log_period", self.log_period)?;
         at_least_one("train.arms_per_actor", self.arms_per_actor as u64)?;
         at_least_one("train.checkpoint_period", self.checkpoint_period)?;
+        at_least_one("train.memory_limit_mb", self.memory_limit_mb)?;
+        // Each actor is a thread of this process; thousands would only contend (and a
+        // failed thread spawn panics). More actors run as `armprior actor` processes.
+        for (name, n) in [
+            ("train.actors", self.actors),
+            ("train.arms_per_actor", self.arms_per_actor),
+        ] {
+            if n > MAX_THREADS {
+                return Err(Error::Config(format!(
+                    "{name} = {n}: at most {MAX_THREADS} in one process; run more actors as \
+                     `armprior actor` processes"
+                )));
+            }
+        }
         if self.torch_threads < 1 {
             return Err(Error::Config(format!(
                 "train.torch_threads = {}: need at least 1",
@@ -245,6 +275,9 @@ impl BusConfig {
         Ok(())
     }
 }
+
+/// The most actors (threads) and arms per actor one process runs.
+const MAX_THREADS: usize = 256;
 
 fn positive(name: &str, x: f64) -> Result<()> {
     if x.is_finite() && x > 0.0 {
@@ -333,6 +366,43 @@ mod tests {
         };
         let err = planet.validate().unwrap_err().to_string();
         assert!(err.contains("planet.candidates = 5"), "{err}");
+    }
+
+    #[test]
+    fn configs_that_crashed_or_hung_are_refused_naming_the_field() {
+        let refused = |edit: &dyn Fn(&mut Config), what: &str| {
+            let mut c = Config::default();
+            edit(&mut c);
+            let err = c.validated().unwrap_err().to_string();
+            assert!(err.contains(what), "{what}: {err}");
+        };
+        refused(&|c| c.sac.replay_capacity = 100_000_000_000, "replay");
+        refused(
+            &|c| c.bus.inbox_capacity = 100_000_000_000,
+            "transitions inbox",
+        );
+        refused(&|c| c.sac.hidden = 1_000_000_000, "networks");
+        refused(
+            &|c| c.env.episode_steps = 4_000_000_000,
+            "evaluation trajectories",
+        );
+        refused(
+            &|c| {
+                c.eval.rings = 100_000;
+                c.eval.sectors = 100_000;
+            },
+            "evaluation trajectories",
+        );
+        refused(&|c| c.train.actors = 100_000, "train.actors = 100000");
+        refused(
+            &|c| c.costs.energy = 1e300,
+            "a weight must be finite, >= 0 and <= 100",
+        );
+        // The limit is the config's own: a small one refuses the defaults.
+        refused(
+            &|c| c.train.memory_limit_mb = 10,
+            "over train.memory_limit_mb = 10",
+        );
     }
 
     #[test]

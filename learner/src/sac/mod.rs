@@ -48,8 +48,26 @@ impl Algorithm for SacLearner {
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
         let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates)?;
         sac.load(dir, counters.updates)?;
-        let replay = ReplayBuffer::load(&dir.join("replay.bin"), config.sac.replay_capacity)
+        let path = dir.join("replay.bin");
+        let replay = ReplayBuffer::load(&path, config.sac.replay_capacity)
             .map_err(|e| Error::Checkpoint(e.to_string()))?;
+        // Every transition taken in went into the ring, so its fill and write position follow
+        // from the step count; counters that disagree belong to another replay (or were
+        // edited).
+        let capacity = config.sac.replay_capacity as u64;
+        let (len, next) = replay.ring();
+        let expected = (
+            counters.env_steps.min(capacity),
+            counters.env_steps % capacity.max(1),
+        );
+        if (len as u64, next as u64) != expected {
+            return Err(Error::Checkpoint(format!(
+                "{}: holds {len} transitions (next slot {next}), but counters.json says \
+                 env_steps = {}: the two do not belong together",
+                path.display(),
+                counters.env_steps
+            )));
+        }
         Ok(Self {
             sac,
             replay,
@@ -62,11 +80,12 @@ impl Algorithm for SacLearner {
         Algo::Sac
     }
 
-    fn schedule(&self) -> Schedule {
+    fn schedule(config: &Config) -> Schedule {
+        let s = &config.sac;
         Schedule {
-            learning_starts: self.cfg.learning_starts,
-            update_to_data_ratio: self.cfg.update_to_data_ratio,
-            weight_publish_period: self.cfg.weight_publish_period,
+            learning_starts: s.learning_starts,
+            update_to_data_ratio: s.update_to_data_ratio,
+            weight_publish_period: s.weight_publish_period,
         }
     }
 

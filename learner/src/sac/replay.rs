@@ -131,14 +131,26 @@ impl ReplayBuffer {
     }
 
     /// Reads what [`Self::save`] wrote, into a buffer of `capacity` (which must equal the
-    /// saved one: the ring's order depends on it).
+    /// saved one: the ring's order depends on it); every error names the file (a truncated
+    /// one says so).
     pub fn load(path: &Path, capacity: usize) -> std::io::Result<Self> {
-        let bad = |why: String| {
-            std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                format!("{}: {why}", path.display()),
-            )
-        };
+        Self::read(path, capacity).map_err(|e| {
+            let why = match e.kind() {
+                std::io::ErrorKind::UnexpectedEof => "the file ends early (truncated)".into(),
+                _ => e.to_string(),
+            };
+            std::io::Error::new(e.kind(), format!("{}: {why}", path.display()))
+        })
+    }
+
+    /// The position of the next write and the number stored: a checkpoint's counters must
+    /// agree with them.
+    pub fn ring(&self) -> (usize, usize) {
+        (self.len, self.next)
+    }
+
+    fn read(path: &Path, capacity: usize) -> std::io::Result<Self> {
+        let bad = |why: String| std::io::Error::new(std::io::ErrorKind::InvalidData, why);
         let mut r = BufReader::new(std::fs::File::open(path)?);
         let mut magic = [0u8; 8];
         r.read_exact(&mut magic)?;
@@ -278,5 +290,13 @@ mod tests {
         assert_eq!(back.done, buffer.done);
         let err = ReplayBuffer::load(&path, 4).err().unwrap();
         assert!(err.to_string().contains("replay_capacity = 4"), "{err}");
+        // Cut short: the error names the file and says it is truncated.
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+        let err = ReplayBuffer::load(&path, 3).err().unwrap().to_string();
+        assert!(
+            err.contains("replay.bin") && err.contains("truncated"),
+            "{err}"
+        );
     }
 }
