@@ -52,7 +52,7 @@ fn learner_rejects_and_counts_bad_transitions_and_stays_finite() {
         BusOptions::client(&endpoint).open().ok()
     });
     let keys = Keys::new("hostile").unwrap();
-    let (on_metrics, metrics) = Inbox::bounded(10_000);
+    let (on_metrics, metrics) = Inbox::bounded(10_000.into());
     let _sub = session
         .declare_subscriber(keys.metrics("learner", "l0"))
         .callback(on_metrics)

@@ -29,7 +29,7 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
         BusOptions::client(&endpoint).open().ok()
     });
     let keys = Keys::new("it").unwrap();
-    let (on_sample, inbox) = Inbox::bounded(100_000);
+    let (on_sample, inbox) = Inbox::bounded(100_000.into());
     let _sub = session
         .declare_subscriber(keys.all())
         .callback(on_sample)

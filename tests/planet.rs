@@ -66,7 +66,7 @@ fn planner_role_trains_a_world_model_for_an_actor_and_an_evaluator() {
         BusOptions::client(&endpoint).open().ok()
     });
     let keys = Keys::new("pl").unwrap();
-    let (on_sample, inbox) = Inbox::bounded(100_000);
+    let (on_sample, inbox) = Inbox::bounded(100_000.into());
     let _sub = session
         .declare_subscriber(keys.all())
         .callback(on_sample)

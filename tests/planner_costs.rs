@@ -57,13 +57,13 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
 
     let session = BusOptions::default().open().unwrap();
     let keys = Keys::new("costs-live").unwrap();
-    let (on_card, cards) = Inbox::bounded(64);
+    let (on_card, cards) = Inbox::bounded(64.into());
     let _cards = session
         .declare_subscriber(keys.all_scorecards())
         .callback(on_card)
         .wait()
         .unwrap();
-    let (on_metrics, metrics) = Inbox::bounded(64);
+    let (on_metrics, metrics) = Inbox::bounded(64.into());
     let _metrics = session
         .declare_subscriber(keys.metrics("evaluator", "e0"))
         .callback(on_metrics)

@@ -35,7 +35,9 @@ pub mod wire;
 
 pub use agent::{take_cost_weights, Agent, ArmPolicy, Refused, SacAgent, WeightsUpdate};
 pub use error::{Error, Result};
-pub use inbox::{subscribe, subscribe_weights, watch_alive, Envelope, Inbox, Subscription};
+pub use inbox::{
+    subscribe, subscribe_weights, watch_alive, Envelope, Inbox, InboxLimits, Subscription,
+};
 pub use keys::{chunk, Keys};
 pub use messages::{
     ActorMetrics, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage, NamedTensor,

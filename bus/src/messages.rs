@@ -146,6 +146,18 @@ impl TransitionBatch {
 }
 
 impl TransitionBatch {
+    /// The most bytes an encoded batch from a real actor takes: `transitions` of them (the
+    /// config's `bus.batch_transitions`; an actor also sends early, never more), an episode
+    /// summary per arm, and a 64-character actor id, doubled for slack. The learner drops
+    /// larger payloads unread.
+    pub fn max_encoded_len(transitions: usize, arms: usize) -> usize {
+        // Postcard: f32 are 4 bytes, bools 1, lengths and integers varints (at most 10).
+        let transition = (2 * OBS_DIM + ACTION_DIM + 1) * 4 + 2;
+        let summary = 10 + 5 + 8 + 1;
+        let header = 2 + 1 + 64 + 3 * 10 + 2 * 5 + 7 * 10;
+        2 * (header + transitions * transition + arms * summary)
+    }
+
     /// [`Self::validate`], then every reward and observation against what the run's task
     /// can produce ([`TransitionBounds`]): values a real actor never sends are refused as
     /// bad values, so the replay and the networks stay finite.
@@ -225,7 +237,8 @@ pub struct LearnerMetrics {
     pub rejected: RejectCounts,
     /// Batches lost in transit, from gaps in the actors' sequence numbers.
     pub batches_lost: u64,
-    /// Samples that found the inbox full.
+    /// Samples the transitions inbox dropped: full (in messages or in bytes), or a payload
+    /// larger than a real batch can be.
     pub inbox_dropped: u64,
     pub buffer_size: u64,
     /// `sac` or `planet`.
@@ -339,6 +352,27 @@ mod tests {
         // The time limit survives the wire: the learner, not the actor, decides what it means.
         assert_eq!(back.row(1), transition(1.5, false, true).as_ref());
         assert_eq!(back.rows(5).count(), 2);
+    }
+
+    #[test]
+    fn a_full_batch_encodes_within_its_bound() {
+        let mut batch = TransitionBatch::new(&"a".repeat(64), u64::MAX);
+        batch.policy_version = u64::MAX;
+        for _ in 0..32 {
+            batch.push(&transition(0.5, false, false));
+        }
+        for _ in 0..4 {
+            batch.episodes.push(EpisodeSummary {
+                seed: u64::MAX,
+                steps: u32::MAX,
+                episode_return: 0.5,
+                success: true,
+            });
+        }
+        let len = crate::wire::encode(&batch).len();
+        let bound = TransitionBatch::max_encoded_len(32, 4);
+        // Within the bound, and the bound not far above (it is doubled for slack).
+        assert!(len <= bound && 3 * len > bound, "{len} against {bound}");
     }
 
     #[test]

@@ -15,8 +15,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use armprior_bus::{
-    self as bus, Keys, LearnerMetrics, Progress, ScorecardMessage, Session, WeightsPublisher,
-    JSON_SCHEMA,
+    self as bus, InboxLimits, Keys, LearnerMetrics, Progress, ScorecardMessage, Session,
+    TransitionBatch, WeightsPublisher, JSON_SCHEMA,
 };
 use armprior_common::bounds::TransitionBounds;
 use armprior_common::{Config, Validated};
@@ -176,7 +176,12 @@ pub fn run<A: Algorithm>(
     let mut scheduler = Scheduler::new(A::schedule(config), t);
     let bounds = TransitionBounds::new(&config.env, &config.costs);
 
-    let inbox = bus::subscribe(session, &keys.all_transitions(), b.inbox_capacity)?;
+    let limits = InboxLimits {
+        messages: b.inbox_capacity,
+        bytes: b.inbox_bytes,
+        message_bytes: TransitionBatch::max_encoded_len(b.batch_transitions, t.arms_per_actor),
+    };
+    let inbox = bus::subscribe(session, &keys.all_transitions(), limits)?;
     let cards = bus::subscribe(session, &keys.all_scorecards(), 64)?;
     let weights = WeightsPublisher::new(session, keys, algo)?;
     let progress = bus::publisher(session, &keys.progress(), false)?;
@@ -285,7 +290,7 @@ pub fn run<A: Algorithm>(
         }
         if last_metrics.elapsed() >= metrics_period {
             last_metrics = Instant::now();
-            refresh(&mut latest, &learner);
+            refresh(&mut latest, &learner, inbox.dropped());
             bus::put_json(session, &metrics_key, &latest);
         }
     }
@@ -296,7 +301,7 @@ pub fn run<A: Algorithm>(
         publish_weights(&learner, true)?;
         acknowledge(&BTreeMap::new(), &learner, true)?;
     }
-    refresh(&mut latest, &learner);
+    refresh(&mut latest, &learner, inbox.dropped());
     bus::put_json(session, &metrics_key, &latest);
     Ok(learner.counters())
 }
@@ -314,7 +319,8 @@ fn finite_stats(names: &[&str], stats: &[f64], updates: u64) -> Result<()> {
 }
 
 /// The live counters in the last curve row's metrics, between rows.
-fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>) {
+fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>, dropped: u64) {
+    latest.inbox_dropped = dropped;
     latest.seconds = learner.seconds();
     latest.batches_rejected = learner.counters.rejected.total();
     latest.rejected = learner.counters.rejected;

@@ -47,8 +47,11 @@ impl Config {
             // One frame per step: observation, action, reward (and the episode's first frame).
             Algo::Planet => n(self.planet.replay_capacity) * (obs + act + 1) * F32 * 2,
         };
+        // The channel allocates a slot (48 bytes) per message up front; the payloads it
+        // holds are bounded by bus.inbox_bytes as well as by their count.
         let message = n(self.bus.batch_transitions) * transition + 256;
-        let inbox = n(self.bus.inbox_capacity) * message;
+        let payloads = (n(self.bus.inbox_capacity) * message).min(n(self.bus.inbox_bytes));
+        let inbox = n(self.bus.inbox_capacity) * 48 + payloads;
         let networks = match self.train.algo {
             Algo::Sac => {
                 let (h, b) = (n(self.sac.hidden), n(self.sac.batch_size));
@@ -91,8 +94,9 @@ mod tests {
         let e = Config::default().memory_estimate();
         // SAC's replay: 300000 transitions x (2 x 21 + 3 + 2) f32 = 56.4 MB.
         assert_eq!(e.replay, 300_000 * 47 * 4);
-        // The inbox: 4096 messages of 32 transitions (188 B each) plus 256 B.
-        assert_eq!(e.inbox, 4096 * (32 * 188 + 256));
+        // The inbox: 4096 slots of 48 B, and 4096 messages of 32 transitions (188 B each)
+        // plus 256 B, under the 64 MiB byte bound.
+        assert_eq!(e.inbox, 4096 * 48 + 4096 * (32 * 188 + 256));
         assert!(e.total() < 1 << 30, "{e:?}");
     }
 

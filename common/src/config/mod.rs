@@ -521,6 +521,10 @@ pub struct BusConfig {
     /// Messages a receiver holds between its Zenoh callback and its loop; beyond it, new
     /// samples are dropped and counted. Default `4096`.
     pub inbox_capacity: usize,
+    /// Payload bytes the learner's transitions inbox holds; beyond it new samples are
+    /// dropped and counted, so a flood of large puts cannot grow the learner's memory.
+    /// Default `67108864` (64 MiB: 2.6 times the 4096 largest batches of the defaults).
+    pub inbox_bytes: usize,
     /// Seconds between the learner's acknowledgements. Default `0.02`.
     pub progress_period: f64,
     /// Seconds between two live-metrics messages of a role. Default `1.0`.
@@ -533,6 +537,7 @@ impl Default for BusConfig {
             batch_transitions: 32,
             max_in_flight: 256,
             inbox_capacity: 4096,
+            inbox_bytes: 64 << 20,
             progress_period: 0.02,
             metrics_period: 1.0,
         }

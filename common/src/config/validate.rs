@@ -264,6 +264,7 @@ impl BusConfig {
         at_least_one("bus.batch_transitions", self.batch_transitions as u64)?;
         at_least_one("bus.max_in_flight", self.max_in_flight)?;
         at_least_one("bus.inbox_capacity", self.inbox_capacity as u64)?;
+        at_least_one("bus.inbox_bytes", self.inbox_bytes as u64)?;
         positive("bus.progress_period", self.progress_period)?;
         positive("bus.metrics_period", self.metrics_period)?;
         if self.max_in_flight < self.batch_transitions as u64 {
