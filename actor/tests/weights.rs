@@ -1,6 +1,6 @@
 //! An actor on a real (in-process) Zenoh session: it acts with the weights published to it,
-//! and refuses malformed ones (garbage bytes, another wire version, wrong shapes, NaN) while
-//! it keeps acting with its last good policy.
+//! and refuses malformed ones (garbage bytes, another wire version, wrong shapes, NaN, an older
+//! version replayed) while it keeps acting with its last good policy.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -91,10 +91,12 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
             other_version,
             message(wrong_shape),
             message(nan),
+            // A replay of older weights: well formed, but version 5 after version 7.
+            message(weights(5)),
         ] {
             weights_key.put_bytes(bad).unwrap();
         }
-        // Give the actor time to see all four, then check it still acts with version 7.
+        // Give the actor time to see all five, then check it still acts with version 7.
         std::thread::sleep(Duration::from_millis(500));
         while batches.try_recv().is_some() {}
         for _ in 0..5 {
@@ -103,7 +105,7 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
         }
         stop.store(true, Ordering::Relaxed);
         let report = actor.join().unwrap().unwrap();
-        assert_eq!(report.weights_rejected, 4);
+        assert_eq!(report.weights_rejected, 5);
         assert_eq!(report.policy_version, 7);
         assert!(report.env_steps > 0);
     });

@@ -43,6 +43,18 @@ impl Refused {
     }
 }
 
+/// Refuses weights of a version older than `current` (a replayed message: versions only
+/// grow within a run, across resumes too). The same version again is accepted: the learner
+/// sends its last weights once more with `last` set.
+pub fn not_older(current: Option<u64>, incoming: u64) -> Result<(), Refused> {
+    match current {
+        Some(current) if incoming < current => {
+            Err(Refused::Message(Reject::Stale { incoming, current }))
+        }
+        _ => Ok(()),
+    }
+}
+
 /// An agent acting for `arms` arms side by side (a planner keeps a belief per arm).
 pub trait Agent {
     /// The scorecard row label.
@@ -146,6 +158,7 @@ impl Agent for SacAgent {
 
     fn apply_weights(&mut self, bytes: &[u8]) -> Result<WeightsUpdate, Refused> {
         let message: WeightsMessage = wire::decode(bytes).map_err(Refused::Message)?;
+        not_older(self.version(), message.policy.version)?;
         let update = WeightsUpdate {
             version: message.policy.version,
             env_steps: message.env_steps,
@@ -174,5 +187,23 @@ impl Agent for SacAgent {
             .as_mut()
             .expect("SacAgent::act before any weights")
             .act(obs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn older_weights_are_stale_and_the_same_version_is_taken_again() {
+        assert!(not_older(None, 0).is_ok());
+        assert!(not_older(Some(3900), 3900).is_ok());
+        assert!(not_older(Some(3900), 3901).is_ok());
+        let mut counts = RejectCounts::default();
+        match not_older(Some(3900), 650) {
+            Err(refused) => refused.count(&mut counts),
+            Ok(()) => panic!("a replayed version was taken"),
+        }
+        assert_eq!((counts.stale, counts.total()), (1, 1));
     }
 }

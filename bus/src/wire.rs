@@ -25,6 +25,9 @@ pub enum Reject {
     WrongDimensions(String),
     #[error("non-finite or out-of-range value: {0}")]
     BadValue(String),
+    /// Weights older than those in use: a replayed message, never applied.
+    #[error("weights version {incoming} is older than the version {current} in use")]
+    Stale { incoming: u64, current: u64 },
 }
 
 impl Reject {
@@ -35,6 +38,7 @@ impl Reject {
             Self::UnknownVersion(_) => "unknown_version",
             Self::WrongDimensions(_) => "wrong_dimensions",
             Self::BadValue(_) => "bad_value",
+            Self::Stale { .. } => "stale",
         }
     }
 }
@@ -46,6 +50,9 @@ pub struct RejectCounts {
     pub unknown_version: u64,
     pub wrong_dimensions: u64,
     pub bad_value: u64,
+    /// Weights older than those in use (absent from checkpoints of earlier builds).
+    #[serde(default)]
+    pub stale: u64,
 }
 
 impl RejectCounts {
@@ -55,11 +62,12 @@ impl RejectCounts {
             Reject::UnknownVersion(_) => self.unknown_version += 1,
             Reject::WrongDimensions(_) => self.wrong_dimensions += 1,
             Reject::BadValue(_) => self.bad_value += 1,
+            Reject::Stale { .. } => self.stale += 1,
         }
     }
 
     pub fn total(&self) -> u64 {
-        self.garbage + self.unknown_version + self.wrong_dimensions + self.bad_value
+        self.garbage + self.unknown_version + self.wrong_dimensions + self.bad_value + self.stale
     }
 }
 

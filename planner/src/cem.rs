@@ -326,6 +326,7 @@ impl Agent for PlanningAgent {
 
     fn apply_weights(&mut self, bytes: &[u8]) -> Result<WeightsUpdate, Refused> {
         let message: ModelMessage = bus::decode(bytes).map_err(Refused::Message)?;
+        bus::agent::not_older(self.version, message.version)?;
         self.load(&message).map_err(Refused::Weights)?;
         Ok(WeightsUpdate {
             version: message.version,
