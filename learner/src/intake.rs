@@ -18,23 +18,61 @@ pub struct Ingested {
     pub returns: f64,
 }
 
-/// Decodes, validates (against the run's `bounds` too) and stores one transitions message:
-/// the learner's whole intake path, public so the bus benchmark times exactly it. `store`
-/// gets the validated batch and how many of its transitions fit the step budget. `acked`
-/// maps each actor to one past its last sequence number; gaps count as lost batches.
+/// What the intake holds every batch to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Checks {
+    /// The values the run's task can produce.
+    pub values: TransitionBounds,
+    /// The largest sequence gap a real actor can leave: it never has more than
+    /// `bus.max_in_flight` transitions (so batches) unacknowledged.
+    pub max_gap: u64,
+}
+
+impl Checks {
+    pub fn new(config: &armprior_common::Config) -> Self {
+        Self {
+            values: TransitionBounds::new(&config.env, &config.costs),
+            max_gap: config.bus.max_in_flight,
+        }
+    }
+}
+
+/// Decodes, validates (against `checks` too) and stores one transitions message: the
+/// learner's whole intake path, public so the bus benchmark times exactly it. `store` gets
+/// the validated batch and how many of its transitions fit the step budget. `acked` maps each
+/// actor to one past its last sequence number. A gap counts as lost batches; a gap larger
+/// than any real actor leaves, or a sequence number going backwards (other than a restart at
+/// 0), is refused, so a forged number cannot corrupt the counters or the flow control.
 pub fn ingest(
     bytes: &[u8],
-    bounds: &TransitionBounds,
+    checks: &Checks,
     store: &mut dyn FnMut(&TransitionBatch, usize),
     counters: &mut Counters,
     acked: &mut BTreeMap<String, u64>,
     budget: u64,
 ) -> Result<Ingested, Reject> {
     let batch: TransitionBatch = bus::decode(bytes)?;
-    batch.validate_within(bounds)?;
-    if let Some(&next) = acked.get(&batch.actor) {
-        counters.batches_lost += batch.seq.saturating_sub(next);
-    }
+    batch.validate_within(&checks.values)?;
+    let lost = match acked.get(&batch.actor) {
+        None => 0,
+        // An actor restarted under the same id starts again at 0.
+        Some(_) if batch.seq == 0 => 0,
+        Some(&next) if batch.seq < next => {
+            return Err(Reject::Stale {
+                incoming: batch.seq,
+                current: next,
+            })
+        }
+        Some(&next) if batch.seq - next > checks.max_gap => {
+            return Err(Reject::BadValue(format!(
+                "sequence number {} after {next}: a gap no actor within the flow-control \
+                 window of {} leaves",
+                batch.seq, checks.max_gap
+            )))
+        }
+        Some(&next) => batch.seq - next,
+    };
+    counters.batches_lost += lost;
     acked.insert(batch.actor.clone(), batch.seq + 1);
     let room = budget.saturating_sub(counters.env_steps) as usize;
     let taken = batch.len().min(room);
@@ -60,8 +98,11 @@ mod tests {
     use armprior_common::env::{ACTION_DIM, OBS_DIM};
     use armprior_common::transition::Transition;
 
-    fn bounds() -> TransitionBounds {
-        TransitionBounds::new(&EnvConfig::default(), &CostWeights::default())
+    fn bounds() -> Checks {
+        Checks {
+            values: TransitionBounds::new(&EnvConfig::default(), &CostWeights::default()),
+            max_gap: 256,
+        }
     }
 
     fn transition(reward: f32) -> Transition {
@@ -129,6 +170,40 @@ mod tests {
         );
         assert!(matches!(garbage, Err(Reject::Garbage(_))));
         assert_eq!(stored, vec![32, 18]);
+    }
+
+    #[test]
+    fn forged_and_replayed_sequence_numbers_are_refused_and_a_restart_starts_afresh() {
+        let mut counters = Counters::default();
+        let mut acked = BTreeMap::new();
+        let take = |bytes: &[u8], counters: &mut Counters, acked: &mut BTreeMap<_, _>| {
+            ingest(bytes, &bounds(), &mut |_, _| {}, counters, acked, u64::MAX)
+        };
+        take(&batch("a0", 0, 1), &mut counters, &mut acked).unwrap();
+        take(&batch("a0", 1, 1), &mut counters, &mut acked).unwrap();
+        // A forged jump of 1e15: refused, nothing counted as lost, the ack unchanged.
+        let forged = take(
+            &batch("a0", 1_000_000_000_000_000, 1),
+            &mut counters,
+            &mut acked,
+        );
+        assert!(matches!(forged, Err(Reject::BadValue(m)) if m.contains("flow-control")));
+        assert_eq!((counters.batches_lost, acked["a0"]), (0, 2));
+        // A replay of batch 1: stale.
+        let replayed = take(&batch("a0", 1, 1), &mut counters, &mut acked);
+        assert!(matches!(
+            replayed,
+            Err(Reject::Stale {
+                incoming: 1,
+                current: 2
+            })
+        ));
+        // The largest real gap (256 batches) is lost batches, not a refusal.
+        take(&batch("a0", 2 + 256, 1), &mut counters, &mut acked).unwrap();
+        assert_eq!(counters.batches_lost, 256);
+        // A restart under the same id: sequence 0 again, a fresh count.
+        take(&batch("a0", 0, 1), &mut counters, &mut acked).unwrap();
+        assert_eq!((counters.batches_lost, acked["a0"]), (256, 1));
     }
 
     #[test]

@@ -18,7 +18,6 @@ use armprior_bus::{
     self as bus, InboxLimits, Keys, LearnerMetrics, Progress, ScorecardMessage, Session,
     TransitionBatch, WeightsPublisher, JSON_SCHEMA,
 };
-use armprior_common::bounds::TransitionBounds;
 use armprior_common::{Config, Validated};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -174,7 +173,7 @@ pub fn run<A: Algorithm>(
     )?;
     let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ counters.env_steps.rotate_left(17));
     let mut scheduler = Scheduler::new(A::schedule(config), t);
-    let bounds = TransitionBounds::new(&config.env, &config.costs);
+    let checks = intake::Checks::new(config);
 
     let limits = InboxLimits {
         messages: b.inbox_capacity,
@@ -249,7 +248,7 @@ pub fn run<A: Algorithm>(
             let algorithm = &mut learner.algorithm;
             let intake = intake::ingest(
                 &bytes,
-                &bounds,
+                &checks,
                 &mut |batch, n| algorithm.push_batch(batch, n),
                 &mut learner.counters,
                 &mut acked,

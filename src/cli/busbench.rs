@@ -85,7 +85,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
         .collect();
     let total = per_actor * args.actors * config.bus.batch_transitions;
     let capacity = config.sac.replay_capacity;
-    let bounds = armprior_common::bounds::TransitionBounds::new(&config.env, &config.costs);
+    let checks = armprior_learner::intake::Checks::new(&config);
 
     let endpoint = format!("tcp/127.0.0.1:{}", args.port);
     let sender = BusOptions {
@@ -124,7 +124,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
             for m in stream {
                 ingest(
                     m,
-                    &bounds,
+                    &checks,
                     &mut |batch, n| replay.push_batch(batch, n, false),
                     &mut counters,
                     &mut acked,
@@ -158,7 +158,7 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
                 };
                 ingest(
                     &bytes,
-                    &bounds,
+                    &checks,
                     &mut |batch, n| replay.push_batch(batch, n, false),
                     &mut counters,
                     &mut acked,

@@ -150,7 +150,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
 pub struct ActorArgs {
     #[command(flatten)]
     pub bus: BusArgs,
-    /// Id on the bus [default: HOSTNAME-PID].
+    /// Id on the bus [default: HOSTNAME-PID-RANDOM].
     #[arg(long)]
     pub id: Option<String>,
     /// Seconds to wait for the learner's config.
@@ -171,7 +171,13 @@ fn default_id(prefix: &str) -> String {
     } else {
         host
     };
-    format!("{host}-{}", std::process::id())
+    // The random part keeps a restarted container (same hostname, PID 1) from taking over its
+    // predecessor's sequence numbers and acknowledgements.
+    format!(
+        "{host}-{}-{:04x}",
+        std::process::id(),
+        rand::random::<u16>()
+    )
 }
 
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
@@ -205,7 +211,7 @@ pub struct EvaluatorArgs {
     /// Where to write the scorecards [default: runs/RUN].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Id on the bus [default: HOSTNAME-PID].
+    /// Id on the bus [default: HOSTNAME-PID-RANDOM].
     #[arg(long)]
     pub id: Option<String>,
     /// Seconds to wait for the learner's config.
