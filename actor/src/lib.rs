@@ -183,6 +183,8 @@ pub fn run(
     let mut waiting = Duration::ZERO;
     let patience = Duration::from_secs_f64((50.0 * b.progress_period).max(1.0));
     let mut done = false;
+    let mut weight_refusals = bus::RefusalLog::new("weights");
+    let mut progress_refusals = bus::RefusalLog::new("a progress message");
 
     while !done && !stop.load(Ordering::Relaxed) {
         // New weights: keep the newest that validates.
@@ -192,7 +194,7 @@ pub fn run(
                 Err(refused) => {
                     refused.count(&mut rejected);
                     report.weights_rejected += 1;
-                    tracing::warn!(actor = %options.id, "refused weights: {refused}");
+                    weight_refusals.refused(&options.id, &refused);
                 }
             }
         }
@@ -224,7 +226,7 @@ pub fn run(
                 }
                 Err(reject) => {
                     rejected.count(&reject);
-                    tracing::warn!("refused a progress message: {reject}");
+                    progress_refusals.refused(&keys.progress(), &reject);
                 }
             }
         }

@@ -28,6 +28,7 @@ pub mod agent;
 pub mod error;
 pub mod inbox;
 pub mod keys;
+pub mod log;
 pub mod messages;
 pub mod publish;
 pub mod session;
@@ -39,6 +40,7 @@ pub use inbox::{
     subscribe, subscribe_weights, watch_alive, Envelope, Inbox, InboxLimits, Subscription,
 };
 pub use keys::{chunk, Keys};
+pub use log::RefusalLog;
 pub use messages::{
     ActorMetrics, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage, NamedTensor,
     Progress, ScorecardMessage, TransitionBatch, WeightsMessage,

@@ -174,6 +174,7 @@ pub fn run<A: Algorithm>(
     let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ counters.env_steps.rotate_left(17));
     let mut scheduler = Scheduler::new(A::schedule(config), t);
     let checks = intake::Checks::new(config);
+    let mut refusals = bus::RefusalLog::new("a transitions message");
 
     let limits = InboxLimits {
         messages: b.inbox_capacity,
@@ -258,7 +259,7 @@ pub fn run<A: Algorithm>(
                 Ok(batch) => window.add(&batch),
                 Err(reject) => {
                     learner.counters.rejected.count(&reject);
-                    tracing::warn!(%key, "refused a transitions message: {reject}");
+                    refusals.refused(&key, &reject);
                 }
             }
             scheduler.took_in(before, learner.counters.env_steps);
