@@ -61,36 +61,35 @@ use cli::{
 #[cfg(not(feature = "torch"))]
 use cli::{Unavailable as SacbenchArgs, Unavailable as PlanbenchArgs, Unavailable as BusbenchArgs};
 
-#[cfg(feature = "torch")]
+/// Runs the command; in a build without libtorch the commands that need it say so.
 fn run(command: Command) -> anyhow::Result<()> {
+    #[cfg(not(feature = "torch"))]
+    let missing = |what: &str| Err(cli::needs_torch(what));
     match command {
+        #[cfg(feature = "torch")]
         Command::Train(args) => cli::train::run(args),
+        #[cfg(feature = "torch")]
         Command::Learner(args) => cli::roles::learner(args),
+        #[cfg(feature = "torch")]
         Command::Planner(args) => cli::roles::planner(args),
+        #[cfg(feature = "torch")]
         Command::Sacbench(args) => cli::sacbench::run(args),
+        #[cfg(feature = "torch")]
         Command::Busbench(args) => cli::busbench::run(args),
+        #[cfg(feature = "torch")]
         Command::Planbench(args) => cli::planbench::run(args),
-        other => run_pure(other),
-    }
-}
-
-#[cfg(not(feature = "torch"))]
-fn run(command: Command) -> anyhow::Result<()> {
-    let what = match &command {
-        Command::Train(_) => "`armprior train`",
-        Command::Learner(_) => "`armprior learner`",
-        Command::Planner(_) => "`armprior planner`",
-        Command::Sacbench(_) => "`armprior sacbench`",
-        Command::Busbench(_) => "`armprior busbench`",
-        Command::Planbench(_) => "`armprior planbench`",
-        _ => return run_pure(command),
-    };
-    Err(cli::needs_torch(what))
-}
-
-/// The commands every build runs.
-fn run_pure(command: Command) -> anyhow::Result<()> {
-    match command {
+        #[cfg(not(feature = "torch"))]
+        Command::Train(_) => missing("`armprior train`"),
+        #[cfg(not(feature = "torch"))]
+        Command::Learner(_) => missing("`armprior learner`"),
+        #[cfg(not(feature = "torch"))]
+        Command::Planner(_) => missing("`armprior planner`"),
+        #[cfg(not(feature = "torch"))]
+        Command::Sacbench(_) => missing("`armprior sacbench`"),
+        #[cfg(not(feature = "torch"))]
+        Command::Busbench(_) => missing("`armprior busbench`"),
+        #[cfg(not(feature = "torch"))]
+        Command::Planbench(_) => missing("`armprior planbench`"),
         Command::Actor(args) => cli::roles::actor(args),
         Command::Evaluator(args) => cli::roles::evaluator(args),
         Command::Router(args) => cli::roles::router(args),
@@ -98,7 +97,6 @@ fn run_pure(command: Command) -> anyhow::Result<()> {
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),
         Command::Simbench(args) => cli::simbench::run(args),
-        _ => unreachable!("dispatched by run"),
     }
 }
 
