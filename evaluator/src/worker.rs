@@ -85,6 +85,7 @@ pub fn run(
     let mut rejected = RejectCounts::default();
     let mut scored = 0u64;
     let mut current: Option<WeightsUpdate> = None;
+    let mut refusals = bus::RefusalLog::new("a weights message");
     if let Some(out) = out {
         let dir = out.join("scorecards");
         std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
@@ -104,7 +105,7 @@ pub fn run(
                 Ok(update) => update,
                 Err(refused) => {
                     refused.count(&mut rejected);
-                    tracing::warn!("evaluator refused a weights message: {refused}");
+                    refusals.refused(id, &refused);
                     continue;
                 }
             };

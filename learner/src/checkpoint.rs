@@ -30,6 +30,11 @@ pub fn checkpoint_dir(out: &Path) -> PathBuf {
     out.join("checkpoint")
 }
 
+/// Whether run folder `out` holds a checkpoint (whole, or mid-swap as `checkpoint.old`).
+pub fn exists(out: &Path) -> bool {
+    checkpoint_dir(out).is_dir() || out.join("checkpoint.old").is_dir()
+}
+
 /// A run folder killed mid-swap holds `checkpoint.old` and no `checkpoint`: the old one is
 /// the whole one, so it is put back first.
 pub fn recover(out: &Path) -> Result<()> {

@@ -40,7 +40,6 @@ pub struct LearnerOptions {
 }
 
 /// Counters between two rows of the learning curve.
-#[derive(Default)]
 struct Window {
     episodes: u64,
     successes: u64,
@@ -49,16 +48,19 @@ struct Window {
     stats: Vec<f64>,
     start_steps: u64,
     start_updates: u64,
-    started: Option<Instant>,
+    started: Instant,
 }
 
 impl Window {
     fn starting(counters: &Counters, updates: u64) -> Self {
         Self {
+            episodes: 0,
+            successes: 0,
+            returns: 0.0,
+            stats: Vec::new(),
             start_steps: counters.env_steps,
             start_updates: updates,
-            started: Some(Instant::now()),
-            ..Self::default()
+            started: Instant::now(),
         }
     }
 
@@ -90,6 +92,17 @@ impl<A: Algorithm> Learner<A> {
         }
     }
 
+    /// One update of the algorithm; its statistics, unless they are not finite.
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        let stats = self.algorithm.update(rng);
+        finite_stats(
+            self.algorithm.stat_names(),
+            &stats,
+            self.algorithm.updates(),
+        )?;
+        Ok(stats)
+    }
+
     fn save(&self, options: &LearnerOptions) -> Result<()> {
         let _span = tracing::info_span!("checkpoint", steps = self.counters.env_steps).entered();
         checkpoint::save(&self.algorithm, &self.counters(), &options.out)
@@ -102,10 +115,7 @@ impl<A: Algorithm> Learner<A> {
         window: &Window,
         extra: (u64, usize),
     ) -> LearnerMetrics {
-        let dt = window
-            .started
-            .map_or(0.0, |t| t.elapsed().as_secs_f64())
-            .max(1e-9);
+        let dt = window.started.elapsed().as_secs_f64().max(1e-9);
         let episodes = window.episodes.max(1) as f64;
         let (inbox_dropped, actors) = extra;
         LearnerMetrics {
@@ -217,12 +227,7 @@ pub fn run<A: Algorithm>(
             // The updates the data in hand owes (at most a batch's worth) go into this
             // checkpoint: a resumed run owes nothing for steps it took in before the stop.
             while scheduler.update_owed() {
-                let stats = learner.algorithm.update(&mut rng);
-                finite_stats(
-                    learner.algorithm.stat_names(),
-                    &stats,
-                    learner.algorithm.updates(),
-                )?;
+                learner.update(&mut rng)?;
                 scheduler.updated(learner.algorithm.updates());
             }
             tracing::info!(
@@ -235,12 +240,7 @@ pub fn run<A: Algorithm>(
             break;
         }
         if scheduler.update_owed() {
-            window.stats = learner.algorithm.update(&mut rng);
-            finite_stats(
-                learner.algorithm.stat_names(),
-                &window.stats,
-                learner.algorithm.updates(),
-            )?;
+            window.stats = learner.update(&mut rng)?;
             if scheduler.updated(learner.algorithm.updates()) {
                 publish_weights(&learner, false)?;
             }

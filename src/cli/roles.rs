@@ -77,8 +77,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
-    let checkpointed = out.join("checkpoint").is_dir() || out.join("checkpoint.old").is_dir();
-    let resume = args.resume || (args.auto_resume && checkpointed);
+    let resume = args.resume || (args.auto_resume && armprior_learner::checkpoint::exists(&out));
     if resume && !args.resume {
         eprintln!(
             "{} holds a checkpoint: resuming it under its config.toml",
