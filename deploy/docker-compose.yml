@@ -1,4 +1,6 @@
-# A distributed armprior run: one router, one learner, one evaluator and N actors, each its
+# A distributed armprior run over plain TCP, for a private network you trust; the secure
+# deployment (mutual TLS, passwords, access control, signed weights) is
+# docker-compose.secure.yml. One router, one learner, one evaluator and N actors, each its
 # own container on a private network. Build the image first (deploy/build-image.sh), then
 #
 #   docker-compose -f deploy/docker-compose.yml up --scale actor=4
@@ -37,8 +39,9 @@ services:
     volumes: ["./runs:/runs"]
     # Time for the final checkpoint (replay included) before Docker sends SIGKILL.
     stop_grace_period: 60s
-    # Finished runs stay finished; a crashed learner restarts from its checkpoint.
-    restart: "no"
+    # A crashed learner (non-zero exit) restarts and, with --auto-resume, continues from its
+    # checkpoint; a finished or stopped one exits 0 and stays down.
+    restart: on-failure
 
   evaluator:
     <<: *role

@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if ! command -v cargo >/dev/null 2>&1; then
-    echo "error: cargo not found. Install Rust 1.86 or newer (https://rustup.rs), then rerun." >&2
+    echo "error: cargo not found. Install Rust 1.88 or newer (https://rustup.rs), then rerun." >&2
     exit 1
 fi
 for component in rustfmt clippy; do

@@ -35,6 +35,8 @@ enum Command {
     Router(cli::roles::RouterArgs),
     /// Print a run's live metrics and scorecards.
     Watch(cli::roles::WatchArgs),
+    /// Credentials for a secure deployment: `armprior secure init DIR`.
+    Secure(cli::secure::SecureArgs),
     /// Score a policy on the grid of test targets and write its scorecard.
     Eval(cli::eval::EvalArgs),
     /// Print the movement metrics of one recorded trajectory (CSV) as JSON.
@@ -94,6 +96,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Evaluator(args) => cli::roles::evaluator(args),
         Command::Router(args) => cli::roles::router(args),
         Command::Watch(args) => cli::roles::watch(args),
+        Command::Secure(args) => cli::secure::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),
         Command::Simbench(args) => cli::simbench::run(args),

@@ -1,7 +1,8 @@
 //! Hostile input on the transitions key of a running `armprior train --listen`: garbage
-//! bytes, a message of an unknown wire version, wrong dimensions and NaNs. The learner
-//! refuses each one, counts it by kind in its live metrics, and its replay buffer and
-//! weights stay finite; the run still finishes with a scorecard.
+//! bytes, a message of an unknown wire version, wrong dimensions and NaNs, then a flood of
+//! 20 payloads of 50 MB. The learner refuses each one, counts it by kind in its live metrics
+//! (the flood as inbox drops), its memory stays bounded, and its replay buffer and weights
+//! stay finite; the run still finishes with a scorecard.
 
 mod support;
 
@@ -72,9 +73,9 @@ fn learner_rejects_and_counts_bad_transitions_and_stays_finite() {
     t.next_obs[4] = f32::NAN;
     nan.push(&t);
     let messages = [
-        // Wire version 2 (this build's), then bytes that are no batch (a string length past
+        // Wire version 3 (this build's), then bytes that are no batch (a string length past
         // the end).
-        vec![2, 0xde, 0xad, 0xbe, 0xef],
+        vec![3, 0xde, 0xad, 0xbe, 0xef],
         unknown_version,
         bus::encode(&wrong_dims),
         bus::encode(&nan),
@@ -101,6 +102,35 @@ fn learner_rejects_and_counts_bad_transitions_and_stays_finite() {
     assert_eq!(seen.rejected.wrong_dimensions, 1, "{seen:?}");
     assert_eq!(seen.rejected.bad_value, 1, "{seen:?}");
     assert_eq!(seen.batches_rejected, 4);
+
+    // The probe's flood: 20 reliable puts of 50 MB took the learner from 150 MB to 1.2 GB
+    // when its inbox was bounded by count alone. Each is over the per-message limit (a real
+    // batch's size), so none is queued: the peak resident set grows by what Zenoh holds to
+    // reassemble one, not by the flood.
+    let peak = |pid: u32| -> u64 {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+        let line = status.lines().find(|l| l.starts_with("VmHWM:")).unwrap();
+        line.split_whitespace()
+            .nth(1)
+            .unwrap()
+            .parse::<u64>()
+            .unwrap()
+            / 1024
+    };
+    let before = peak(train.child.id());
+    let huge = vec![7u8; 50 << 20];
+    for _ in 0..20 {
+        publisher.put(huge.clone()).wait().unwrap();
+    }
+    let flooded = eventually(Duration::from_secs(60), "the flood counted", || {
+        let (_, bytes) = metrics.recv_timeout(Duration::from_millis(100))?;
+        let m: LearnerMetrics = serde_json::from_slice(&bytes).unwrap();
+        (m.inbox_dropped >= 20).then_some(m)
+    });
+    let after = peak(train.child.id());
+    eprintln!("learner peak RSS {before} MB before the 1 GB flood, {after} MB after");
+    assert!(after < before + 400, "{before} MB -> {after} MB");
+    assert_eq!(flooded.batches_rejected, 4, "{flooded:?}");
     train.wait_success(Duration::from_secs(240));
 
     // Weights and every stored transition are finite.

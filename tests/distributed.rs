@@ -1,7 +1,8 @@
 //! The distributed roles as separate processes through `armprior router` on loopback: a
 //! learner, two actors and an evaluator. Transitions flow from both actors, weights come back
 //! (the actors act with a trained policy version), and a final scorecard is published on the
-//! bus and written into the run folder.
+//! bus and written into the run folder. A third actor is killed (SIGKILL) mid-run: the learner
+//! notices it leave and counts what it lost, and the run completes without it.
 
 mod support;
 
@@ -36,6 +37,13 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
         .wait()
         .unwrap();
 
+    let (on_metrics, learner_metrics) = Inbox::bounded(100_000.into());
+    let _metrics = session
+        .declare_subscriber(keys.metrics("learner", "l0"))
+        .callback(on_metrics)
+        .wait()
+        .unwrap();
+
     let bus_args = ["--connect", endpoint.as_str(), "--run", "it"];
     let with = |extra: &[&str]| -> Vec<String> {
         extra
@@ -56,8 +64,27 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
         Proc::spawn("actor-a2", dir.path(), &strs(&a2_args)),
     ];
     let mut evaluator = Proc::spawn("evaluator", dir.path(), &strs(&eval_args));
+    let a3_args = with(&["actor", "--id", "a3"]);
+    let mut doomed = Proc::spawn("actor-a3", dir.path(), &strs(&a3_args));
+    // Once the learner takes in from all three, kill -9.
+    support::eventually(
+        Duration::from_secs(120),
+        "transitions from three actors",
+        || {
+            let (_, bytes) = learner_metrics.recv_timeout(Duration::from_millis(100))?;
+            let m: bus::LearnerMetrics = serde_json::from_slice(&bytes).ok()?;
+            (m.actors >= 3).then_some(())
+        },
+    );
+    doomed.kill();
 
     learner.wait_success(Duration::from_secs(240));
+    let log = learner.log();
+    let left = log
+        .lines()
+        .find(|l| l.contains("an actor left the run") && l.contains("a3."))
+        .unwrap_or_else(|| panic!("the learner did not notice a3 leave:\n{log}"));
+    eprintln!("{left}");
     evaluator.wait_success(Duration::from_secs(60));
     for actor in &mut actors {
         actor.wait_success(Duration::from_secs(30));
@@ -71,10 +98,15 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
         if key.starts_with("armprior/it/transitions/") {
             let batch: TransitionBatch = bus::decode(&bytes).unwrap();
             batch.validate().unwrap();
-            senders.insert(batch.actor.clone());
+            // NAME.SESSION: the actor's name, then its Zenoh session id.
+            let (name, session) = batch.actor.split_once('.').unwrap();
+            assert!(!session.is_empty(), "{}", batch.actor);
+            senders.insert(name.to_owned());
             acted_with.insert(batch.policy_version);
         } else if key == keys.weights(armprior_common::Algo::Sac) {
-            let message: WeightsMessage = bus::decode(&bytes).unwrap();
+            // Sealed, unsigned on this plain bus.
+            let body = bus::Verify::Nothing.open(&bytes).unwrap();
+            let message: WeightsMessage = bus::decode(&body).unwrap();
             message.policy.validate().unwrap();
             weight_versions.insert(message.policy.version);
         } else if key.starts_with("armprior/it/scorecards/") {
@@ -84,6 +116,7 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
             }
         }
     }
+    senders.remove("a3");
     assert_eq!(senders, BTreeSet::from(["a1".to_owned(), "a2".to_owned()]));
     // Weights came back: published versions, and batches collected with one of them.
     assert!(
@@ -119,4 +152,69 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
     assert_eq!(counters["env_steps"], 1500);
     // Update-to-data ratio 1 after 400 learning-start steps: 1100 updates.
     assert_eq!(counters["updates"], 1100);
+}
+
+#[test]
+fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write_tiny(dir.path());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let run_dir = dir.path().join("run");
+    let run = run_dir.to_str().unwrap();
+    let router_args = ["router", "--listen", endpoint.as_str()];
+    let mut router = Proc::spawn("router", dir.path(), &router_args);
+    let bus_args = ["--connect", endpoint.as_str(), "--run", "rr"];
+    let with = |extra: &[&str]| -> Vec<String> {
+        extra
+            .iter()
+            .chain(bus_args.iter())
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let learner_args = with(&[
+        "learner", "--config", &config, "--steps", "3000", "--out", run,
+    ]);
+    support::eventually(Duration::from_secs(20), "the router", || {
+        BusOptions::client(&endpoint).open().ok()
+    });
+    let mut learner = Proc::spawn("learner", dir.path(), &strs(&learner_args));
+    let mut actor = Proc::spawn("actor", dir.path(), &strs(&with(&["actor", "--id", "a1"])));
+    let eval_args = with(&["evaluator", "--id", "e1", "--out", run]);
+    let mut evaluator = Proc::spawn("evaluator", dir.path(), &strs(&eval_args));
+    let keys = Keys::new("rr").unwrap();
+    // The learner's live metrics, seen by a fresh client of the router at `endpoint`.
+    let learner_steps = |timeout: Duration| -> Option<(u64, Duration)> {
+        let start = std::time::Instant::now();
+        let session = support::eventually(Duration::from_secs(20), "the router", || {
+            BusOptions::client(&endpoint).open().ok()
+        });
+        let (on_metrics, metrics) = Inbox::bounded(1000.into());
+        let _sub = session
+            .declare_subscriber(keys.metrics("learner", "l0"))
+            .callback(on_metrics)
+            .wait()
+            .unwrap();
+        let (_, bytes) = metrics.recv_timeout(timeout)?;
+        let m: bus::LearnerMetrics = serde_json::from_slice(&bytes).unwrap();
+        bus::close(&session);
+        Some((m.env_steps, start.elapsed()))
+    };
+    support::eventually(Duration::from_secs(120), "600 steps taken in", || {
+        learner_steps(Duration::from_secs(5)).filter(|(steps, _)| *steps >= 600)
+    });
+    // Down for 2 s mid-run, then up again on the same endpoint.
+    router.kill();
+    std::thread::sleep(Duration::from_secs(2));
+    let _router = Proc::spawn("router-again", dir.path(), &router_args);
+    let (steps, after) = learner_steps(Duration::from_secs(60)).expect("the learner back");
+    eprintln!("learner metrics {after:?} after the router restart, at {steps} steps");
+    learner.wait_success(Duration::from_secs(240));
+    evaluator.wait_success(Duration::from_secs(60));
+    actor.wait_success(Duration::from_secs(30));
+    let counters: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("checkpoint/counters.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(counters["env_steps"], 3000);
+    assert!(run_dir.join("scorecard.json").is_file());
 }

@@ -101,7 +101,8 @@ fn planner_role_trains_a_world_model_for_an_actor_and_an_evaluator() {
     let mut last_card = None;
     while let Some((key, bytes)) = inbox.try_recv() {
         if key == keys.weights(Algo::Planet) {
-            let message: ModelMessage = bus::decode(&bytes).unwrap();
+            let body = bus::Verify::Nothing.open(&bytes).unwrap();
+            let message: ModelMessage = bus::decode(&body).unwrap();
             assert!(message
                 .tensors
                 .iter()

@@ -70,7 +70,10 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
         .wait()
         .unwrap();
     let weights = bus::WeightsPublisher::new(&session, &keys, Algo::Planet).unwrap();
-    let model = ModelTrainer::new(&config.planet, 0).export(40, false);
+    // This test is the (unsigned, plain) model trainer: its session's token is up.
+    let learner = bus::session_id(&session);
+    let _alive = bus::alive(&session, &keys, "learner", &learner).unwrap();
+    let model = ModelTrainer::new(&config.planet, 0).export(&learner, 40, false);
     let stop = AtomicBool::new(false);
 
     /// Stops the evaluator however the test ends, so a failed assertion fails instead of
@@ -86,13 +89,20 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
         let _stop = StopOnDrop(&stop);
         let evaluator = s.spawn(|| {
             let mut agent = PlanningAgent::new(&config.planet, &config.env, config.costs, false);
-            armprior_evaluator::worker::run(&session, &keys, &config, &mut agent, None, "e0", &stop)
+            let options = armprior_evaluator::worker::WorkerOptions {
+                out: None,
+                id: "e0",
+                verify: bus::Verify::Nothing,
+            };
+            armprior_evaluator::worker::run(&session, &keys, &config, &mut agent, options, &stop)
         });
         // The evaluator's subscriber may not be up yet; the publisher's cache serves it
         // when it is, and a repeat covers the time before.
         let start = Instant::now();
         let first = loop {
-            weights.put(bus::encode(&model)).unwrap();
+            weights
+                .put(bus::trust::seal(None, bus::encode(&model)))
+                .unwrap();
             if let Some((_, bytes)) = cards.recv_timeout(Duration::from_millis(500)) {
                 break serde_json::from_slice::<ScorecardMessage>(&bytes).unwrap();
             }

@@ -17,13 +17,17 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use armprior_bus::{
-    self as bus, ActorMetrics, Agent, BusOptions, EpisodeSummary, Keys, Progress, RejectCounts,
-    Session, TransitionBatch, JSON_SCHEMA,
+    self as bus, ActorMetrics, Agent, EpisodeSummary, Keys, RejectCounts, Session, TransitionBatch,
+    JSON_SCHEMA,
 };
 use armprior_common::transition::Transition;
 use armprior_common::{
     Algo, Config, CostWeights, Observation, Policy, RandomPolicy, ReachEnv, Validated,
 };
+
+/// How long a starting actor waits to know the learner's session (it has answered for the
+/// config by then, so its token is up; this only covers the liveliness round trip).
+const LEARNER_WAIT: Duration = Duration::from_secs(5);
 
 /// What stops an actor: the bus, or the environment refusing an action.
 #[derive(Debug, thiserror::Error)]
@@ -36,14 +40,26 @@ pub enum Error {
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// Who this actor is and which episodes it runs.
+/// Who this actor is, which episodes it runs and what it trusts.
 #[derive(Debug, Clone)]
 pub struct ActorOptions {
-    /// Its id on the bus (one key chunk), e.g. `a0` or `host-1234`.
+    /// Its name (one key chunk of at most [`MAX_NAME`] characters), e.g. `a0` or
+    /// `host-1234-9f3a`: it seeds the episodes. On the bus the actor is `NAME.SESSION` (its
+    /// Zenoh session id), so a restarted actor is a new stream to the learner.
     pub id: String,
     /// Episode numbers start here (a resumed run passes its step count so no episode seed
     /// repeats).
     pub first_episode: u64,
+    /// What weights must be signed with.
+    pub verify: bus::Verify,
+}
+
+/// The longest actor name: with `.` and a 32-digit session id it makes one 64-character chunk.
+pub const MAX_NAME: usize = 31;
+
+/// The actor's id on the bus: its name and its session.
+pub fn bus_id(name: &str, session: &Session) -> String {
+    format!("{name}.{}", bus::session_id(session))
 }
 
 /// What an actor did, when it stops.
@@ -137,14 +153,26 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<ActorReport> {
     bus::chunk("actor id", &options.id)?;
-    let _span = tracing::info_span!("actor", id = %options.id).entered();
+    if options.id.len() > MAX_NAME {
+        return Err(bus::Error::Invalid(format!(
+            "actor id {:?}: at most {MAX_NAME} characters (the bus adds the session id)",
+            options.id
+        ))
+        .into());
+    }
+    let me = bus_id(&options.id, session);
+    let _span = tracing::info_span!("actor", id = %me).entered();
     let b = &config.bus;
+    // The gate knows the live learners before the weights' late-joiner cache answers.
+    let learners = bus::Learners::watch(session, keys)?;
+    learners.wait_for_one(LEARNER_WAIT);
+    let mut gate = bus::WeightsGate::new(options.verify, learners);
     let weights_inbox = bus::subscribe_weights(session, keys, config.train.algo, 16)?;
     let costs_inbox = bus::subscribe(session, &keys.planner_costs(), 16)?;
     let progress_inbox = bus::subscribe(session, &keys.progress(), 64)?;
-    let transitions = bus::publisher(session, &keys.transitions(&options.id), true)?;
-    let metrics_key = keys.metrics("actor", &options.id);
-    let _alive = bus::alive(session, keys, "actor", &options.id)?;
+    let transitions = bus::publisher(session, &keys.transitions(&me), true)?;
+    let metrics_key = keys.metrics("actor", &me);
+    let _alive = bus::alive(session, keys, "actor", &me)?;
 
     let seed = config.train.seed;
     // SAC learns the costs from its reward; PlaNet's model learns the task reward alone and
@@ -177,7 +205,8 @@ pub fn run(
     let mut rejected = RejectCounts::default();
     let mut flow = FlowControl::default();
     let mut seq = 0u64;
-    let mut batch = TransitionBatch::new(&options.id, seq);
+    let mut sent = 0u64;
+    let mut batch = TransitionBatch::new(&me, seq);
     let start = Instant::now();
     let mut last_metrics = Instant::now();
     let mut waiting = Duration::ZERO;
@@ -189,16 +218,16 @@ pub fn run(
     while !done && !stop.load(Ordering::Relaxed) {
         // New weights: keep the newest that validates.
         while let Some((_, bytes)) = weights_inbox.try_recv() {
-            match agent.apply_weights(&bytes) {
+            match agent.apply_weights(&bytes, &mut gate) {
                 Ok(update) => done |= update.last,
                 Err(refused) => {
                     refused.count(&mut rejected);
                     report.weights_rejected += 1;
-                    weight_refusals.refused(&options.id, &refused);
+                    weight_refusals.refused(&me, &refused);
                 }
             }
         }
-        bus::take_cost_weights(&costs_inbox, agent, &mut rejected, &options.id);
+        bus::take_cost_weights(&costs_inbox, agent, &mut rejected, &me);
         let blocked = flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight;
         // Blocked: sleep until the learner's next acknowledgement (it publishes one every
         // bus.progress_period), rather than poll.
@@ -214,13 +243,13 @@ pub fn run(
             .into_iter()
             .chain(std::iter::from_fn(|| progress_inbox.try_recv()))
         {
-            match bus::decode::<Progress>(&bytes) {
+            match gate.progress(&bytes) {
                 Ok(progress) => {
                     done |= progress.done;
                     let mine = progress
                         .acked
                         .iter()
-                        .find(|(id, _)| *id == options.id)
+                        .find(|(id, _)| *id == me)
                         .map(|&(_, next)| next);
                     flow.acknowledge(mine, blocked, patience);
                 }
@@ -236,7 +265,7 @@ pub fn run(
                 schema: JSON_SCHEMA,
                 run: keys.run().to_owned(),
                 role: "actor".into(),
-                id: options.id.clone(),
+                id: me.clone(),
                 seconds: start.elapsed().as_secs_f64(),
                 env_steps: report.env_steps,
                 episodes: report.episodes,
@@ -298,67 +327,20 @@ pub fn run(
         }
         batch.policy_version = version;
         if batch.len() >= b.batch_transitions || episode_ended {
+            sent += batch.len() as u64;
+            batch.sent = sent;
             transitions.put(&batch)?;
             flow.sent(seq, batch.len() as u64);
             seq += 1;
-            batch = TransitionBatch::new(&options.id, seq);
+            batch = TransitionBatch::new(&me, seq);
         }
     }
     tracing::info!(
-        actor = %options.id,
+        actor = %me,
         steps = report.env_steps,
         episodes = report.episodes,
         unacknowledged = flow.unacknowledged,
         "actor stopping"
     );
     Ok(report)
-}
-
-/// Opens a client session to `connect` and runs an actor on it (the `armprior actor` role).
-pub fn run_client(
-    connect: &str,
-    keys: &Keys,
-    config: &Validated<Config>,
-    options: &ActorOptions,
-    agent: &mut dyn Agent,
-    stop: &AtomicBool,
-) -> Result<ActorReport> {
-    let session = BusOptions::client(connect).open()?;
-    let report = run(&session, keys, config, options, agent, stop);
-    bus::close(&session);
-    report
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn episode_seeds_differ_across_actors_and_episodes() {
-        let mut seen = std::collections::HashSet::new();
-        for id in ["a0", "a1", "host-7"] {
-            for n in 0..100 {
-                assert!(seen.insert(episode_seed(0, id, n)));
-            }
-        }
-        assert_eq!(episode_seed(3, "a0", 5), episode_seed(3, "a0", 5));
-        assert_ne!(episode_seed(3, "a0", 5), episode_seed(4, "a0", 5));
-    }
-
-    #[test]
-    fn flow_control_releases_on_ack_and_gives_up_on_an_unknown_learner() {
-        let mut flow = FlowControl::default();
-        flow.sent(0, 32);
-        flow.sent(1, 32);
-        flow.sent(2, 10);
-        // The learner took in batches 0 and 1: 10 transitions remain in flight.
-        flow.acknowledge(Some(2), false, Duration::ZERO);
-        assert_eq!(flow.in_flight, 10);
-        // A learner that does not know this actor, while it is not blocked: nothing changes.
-        flow.acknowledge(None, false, Duration::ZERO);
-        assert_eq!(flow.in_flight, 10);
-        // Blocked and unknown beyond the patience (zero here): the window is written off.
-        flow.acknowledge(None, true, Duration::ZERO);
-        assert_eq!((flow.in_flight, flow.unacknowledged), (0, 10));
-    }
 }

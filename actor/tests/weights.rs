@@ -1,12 +1,16 @@
 //! An actor on a real (in-process) Zenoh session: it acts with the weights published to it,
-//! and refuses malformed ones (garbage bytes, another wire version, wrong shapes, NaN, an older
-//! version replayed) while it keeps acting with its last good policy.
+//! and refuses malformed or untrusted ones (garbage bytes, another wire version, wrong shapes,
+//! NaN, an older version replayed, unsigned, signed by another key, from a session that is not
+//! a live learner) while it keeps acting with its last good policy; a forged `last` or `done`
+//! does not stop it.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use armprior_actor::ActorOptions;
-use armprior_bus::{self as bus, BusOptions, Inbox, Keys, TransitionBatch, WeightsMessage};
+use armprior_bus::{
+    self as bus, BusOptions, Inbox, Keys, Progress, Signer, TransitionBatch, Verify, WeightsMessage,
+};
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::policy_net::{DenseLayer, PolicyWeights};
 use armprior_common::{Algo, Config};
@@ -31,10 +35,12 @@ fn weights(version: u64) -> PolicyWeights {
     }
 }
 
-fn message(policy: PolicyWeights) -> Vec<u8> {
+/// A weights message from session `learner`, encoded (not yet sealed).
+fn message(learner: &str, policy: PolicyWeights, last: bool) -> Vec<u8> {
     bus::encode(&WeightsMessage {
+        learner: learner.into(),
         env_steps: 0,
-        last: false,
+        last,
         policy,
     })
 }
@@ -64,10 +70,18 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
     let config = config.validated().unwrap();
     let batches = bus::subscribe(&session, &keys.all_transitions(), 100_000).unwrap();
     let weights_key = bus::publisher(&session, &keys.weights(Algo::Sac), true).unwrap();
+    let progress_key = bus::publisher(&session, &keys.progress(), false).unwrap();
+    // This test is the learner: its session's token is up, and it holds the signing key.
+    let learner = bus::session_id(&session);
+    let _alive = bus::alive(&session, &keys, "learner", &learner).unwrap();
+    let (key, _) = Signer::generate().unwrap();
+    let (forger, _) = Signer::generate().unwrap();
+    let signed = |policy: PolicyWeights| key.seal(message(&learner, policy, false));
     let stop = AtomicBool::new(false);
     let options = ActorOptions {
         id: "a0".into(),
         first_episode: 0,
+        verify: Verify::SignedBy(key.public_key()),
     };
     std::thread::scope(|s| {
         let actor = s.spawn(|| {
@@ -76,27 +90,40 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
         });
         // Random exploration first: policy version 0.
         batch_where(&batches, |v| v == 0);
-        weights_key.put_bytes(message(weights(7))).unwrap();
+        weights_key.put_bytes(signed(weights(7))).unwrap();
         batch_where(&batches, |v| v == 7);
 
         let mut wrong_shape = weights(8);
         wrong_shape.fc2.weight.pop();
         let mut nan = weights(9);
         nan.mean.bias[1] = f32::NAN;
-        let mut other_version = message(weights(10));
-        // Wire version 1: a build from before `truncated` went on the wire.
-        other_version[0] = 1;
+        let mut other_version = signed(weights(10));
+        // Wire version 2: a build from before weights were sealed.
+        other_version[0] = 2;
         for bad in [
             vec![0xde, 0xad, 0xbe, 0xef],
             other_version,
-            message(wrong_shape),
-            message(nan),
+            signed(wrong_shape),
+            signed(nan),
             // A replay of older weights: well formed, but version 5 after version 7.
-            message(weights(5)),
+            signed(weights(5)),
+            // The probe's takeover, three ways: unsigned, signed by another key, and signed
+            // but from a session that is no live learner; each says it is the run's last.
+            bus::trust::seal(None, message(&learner, weights(777_777), true)),
+            forger.seal(message(&learner, weights(777_777), true)),
+            key.seal(message("0123abcd", weights(777_777), true)),
         ] {
             weights_key.put_bytes(bad).unwrap();
         }
-        // Give the actor time to see all five, then check it still acts with version 7.
+        // A forged `done` from a session that is no live learner.
+        progress_key
+            .put(&Progress {
+                learner: "0123abcd".into(),
+                done: true,
+                ..Progress::default()
+            })
+            .unwrap();
+        // Give the actor time to see them all, then check it still acts with version 7.
         std::thread::sleep(Duration::from_millis(500));
         while batches.try_recv().is_some() {}
         for _ in 0..5 {
@@ -105,7 +132,7 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
         }
         stop.store(true, Ordering::Relaxed);
         let report = actor.join().unwrap().unwrap();
-        assert_eq!(report.weights_rejected, 5);
+        assert_eq!(report.weights_rejected, 8);
         assert_eq!(report.policy_version, 7);
         assert!(report.env_steps > 0);
     });

@@ -9,6 +9,7 @@ use armprior_common::policy::Policy;
 use armprior_common::policy_net::MlpPolicy;
 use armprior_common::{Error, Observation};
 
+use crate::gate::WeightsGate;
 use crate::inbox::Inbox;
 use crate::messages::WeightsMessage;
 use crate::wire::{self, Reject, RejectCounts};
@@ -43,15 +44,9 @@ impl Refused {
     }
 }
 
-/// Refuses weights of a version older than `current` (a replayed message: versions only
-/// grow within a run, across resumes too). The same version again is accepted: the learner
-/// sends its last weights once more with `last` set.
-pub fn not_older(current: Option<u64>, incoming: u64) -> Result<(), Refused> {
-    match current {
-        Some(current) if incoming < current => {
-            Err(Refused::Message(Reject::Stale { incoming, current }))
-        }
-        _ => Ok(()),
+impl From<Reject> for Refused {
+    fn from(reject: Reject) -> Self {
+        Self::Message(reject)
     }
 }
 
@@ -59,8 +54,13 @@ pub fn not_older(current: Option<u64>, incoming: u64) -> Result<(), Refused> {
 pub trait Agent {
     /// The scorecard row label.
     fn name(&self) -> String;
-    /// Applies one weights message as it came off the bus.
-    fn apply_weights(&mut self, bytes: &[u8]) -> Result<WeightsUpdate, Refused>;
+    /// Applies one weights message as it came off the bus, once `gate` has passed it (its
+    /// signature, sender and version), and commits it to the gate.
+    fn apply_weights(
+        &mut self,
+        bytes: &[u8],
+        gate: &mut WeightsGate,
+    ) -> Result<WeightsUpdate, Refused>;
     /// The version of the weights in use; `None` before the first.
     fn version(&self) -> Option<u64>;
     /// Arm `arm` begins an episode with this seed.
@@ -156,14 +156,18 @@ impl Agent for SacAgent {
         self.name.clone()
     }
 
-    fn apply_weights(&mut self, bytes: &[u8]) -> Result<WeightsUpdate, Refused> {
-        let message: WeightsMessage = wire::decode(bytes).map_err(Refused::Message)?;
-        not_older(self.version(), message.policy.version)?;
+    fn apply_weights(
+        &mut self,
+        bytes: &[u8],
+        gate: &mut WeightsGate,
+    ) -> Result<WeightsUpdate, Refused> {
+        let message: WeightsMessage = gate.open(bytes)?;
         let update = WeightsUpdate {
             version: message.policy.version,
             env_steps: message.env_steps,
             last: message.last,
         };
+        let learner = message.learner.clone();
         match self.policy.as_mut() {
             Some(p) => p.set_weights(message.policy).map_err(Refused::Weights)?,
             None => {
@@ -173,6 +177,12 @@ impl Agent for SacAgent {
                 self.policy = Some(p);
             }
         }
+        gate.commit(&crate::messages::Stamp {
+            learner: &learner,
+            version: update.version,
+            env_steps: update.env_steps,
+            last: update.last,
+        });
         Ok(update)
     }
 
@@ -187,23 +197,5 @@ impl Agent for SacAgent {
             .as_mut()
             .expect("SacAgent::act before any weights")
             .act(obs)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn older_weights_are_stale_and_the_same_version_is_taken_again() {
-        assert!(not_older(None, 0).is_ok());
-        assert!(not_older(Some(3900), 3900).is_ok());
-        assert!(not_older(Some(3900), 3901).is_ok());
-        let mut counts = RejectCounts::default();
-        match not_older(Some(3900), 650) {
-            Err(refused) => refused.count(&mut counts),
-            Ok(()) => panic!("a replayed version was taken"),
-        }
-        assert_eq!((counts.stale, counts.total()), (1, 1));
     }
 }

@@ -9,6 +9,12 @@ pub enum Error {
     /// A key chunk, endpoint or message that cannot be used, with what to fix.
     #[error("bus: {0}")]
     Invalid(String),
+    /// A file that cannot be read or written, named.
+    #[error("{}: {message}", path.display())]
+    File {
+        path: std::path::PathBuf,
+        message: String,
+    },
     #[error(transparent)]
     Core(#[from] armprior_common::Error),
 }

@@ -236,6 +236,45 @@ pub fn watch_alive(
         .map_err(zenoh_error("subscribing to liveliness"))
 }
 
+/// Roles of one kind coming up and going away, as a bounded queue of `(id, up)`: what the
+/// learner uses to notice a killed actor.
+pub struct Roster {
+    rx: Receiver<(String, bool)>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl Roster {
+    /// The next change, if one is waiting.
+    pub fn try_recv(&self) -> Option<(String, bool)> {
+        self.rx.try_recv().ok()
+    }
+}
+
+/// Watches the liveliness tokens of `role` (`armprior/<run>/alive/<role>/*`); a change that
+/// does not fit the queue (1024) is dropped, so a flood of tokens cannot grow the role.
+pub fn watch_role(session: &zenoh::Session, keys: &Keys, role: &str) -> Result<Roster> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(1024);
+    let prefix = keys.alive(role, "");
+    let subscriber = session
+        .liveliness()
+        .declare_subscriber(keys.alive(role, "*"))
+        .history(true)
+        .callback(move |sample| {
+            if let Some(id) = sample.key_expr().as_str().strip_prefix(&prefix) {
+                let up = sample.kind() == zenoh::sample::SampleKind::Put;
+                let _ = tx.try_send((id.to_owned(), up));
+            }
+        })
+        .wait()
+        .map_err(zenoh_error(format!(
+            "subscribing to the {role}s' liveliness"
+        )))?;
+    Ok(Roster {
+        rx,
+        _subscriber: subscriber,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

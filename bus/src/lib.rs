@@ -6,14 +6,19 @@
 //! | key expression | payload | sender |
 //! |---|---|---|
 //! | `armprior/<run>/transitions/<actor>` | [`TransitionBatch`], postcard | each actor |
-//! | `armprior/<run>/weights/sac` | [`WeightsMessage`], postcard, cached for late joiners | SAC learner |
-//! | `armprior/<run>/weights/planet` | [`ModelMessage`], postcard, cached for late joiners | PlaNet model trainer |
-//! | `armprior/<run>/planner/costs` | JSON `CostWeights` | anyone: the decision-time costs of planning actors and evaluators |
+//! | `armprior/<run>/weights/sac` | [`WeightsMessage`], postcard, [sealed](trust::Sealed), cached for late joiners | SAC learner |
+//! | `armprior/<run>/weights/planet` | [`ModelMessage`], postcard, [sealed](trust::Sealed), cached for late joiners | PlaNet model trainer |
+//! | `armprior/<run>/planner/costs` | JSON `CostWeights` | an operator (anyone on a plain bus): the decision-time costs of planning actors and evaluators |
 //! | `armprior/<run>/learner/progress` | [`Progress`], postcard | learner |
 //! | `armprior/<run>/config` | the resolved config, TOML (a queryable) | learner |
 //! | `armprior/<run>/metrics/<role>/<id>` | JSON [`LearnerMetrics`], [`ActorMetrics`], [`EvaluatorMetrics`] | every role |
 //! | `armprior/<run>/scorecards/<policy_version>` | JSON [`ScorecardMessage`] | evaluators |
-//! | `armprior/<run>/alive/<role>/<id>` | liveliness token | every role |
+//! | `armprior/<run>/alive/<role>/<id>` | liveliness token (a learner's id is its session id) | every role |
+//!
+//! Trust: receivers believe learner messages only from a live learner session, in version
+//! order, and signed where they hold the learner's key ([`gate`], [`trust`]);
+//! `armprior secure init` ([`secure`]) makes the mTLS, password and access-control files
+//! that let the router refuse a put from a role that has no business there.
 //!
 //! Flow control: transitions go out reliably with congestion control Block, and every actor
 //! keeps at most `bus.max_in_flight` transitions that the learner has not acknowledged in its
@@ -26,27 +31,33 @@
 
 pub mod agent;
 pub mod error;
+pub mod gate;
 pub mod inbox;
 pub mod keys;
 pub mod log;
 pub mod messages;
 pub mod publish;
+pub mod secure;
 pub mod session;
+pub mod trust;
 pub mod wire;
 
 pub use agent::{take_cost_weights, Agent, ArmPolicy, Refused, SacAgent, WeightsUpdate};
 pub use error::{Error, Result};
+pub use gate::{session_id, Learners, WeightsGate};
 pub use inbox::{
-    subscribe, subscribe_weights, watch_alive, Envelope, Inbox, InboxLimits, Subscription,
+    subscribe, subscribe_weights, watch_alive, watch_role, Envelope, Inbox, InboxLimits, Roster,
+    Subscription,
 };
 pub use keys::{chunk, Keys};
 pub use log::RefusalLog;
 pub use messages::{
     ActorMetrics, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage, NamedTensor,
-    Progress, ScorecardMessage, TransitionBatch, WeightsMessage,
+    Progress, ScorecardMessage, Stamp, Stamped, TransitionBatch, WeightsMessage,
 };
 pub use publish::{alive, publisher, put_json, put_json_reliable, Publisher, WeightsPublisher};
 pub use session::{close, fetch_config, serve_config, BusOptions, Mode};
+pub use trust::{PublicKey, Signer, Trust, Verify};
 pub use wire::{
     decode, decode_cost_weights, encode, to_json, Reject, RejectCounts, JSON_SCHEMA, WIRE_VERSION,
 };

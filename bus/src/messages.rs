@@ -27,8 +27,11 @@ pub struct EpisodeSummary {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TransitionBatch {
     pub actor: String,
-    /// 0, 1, 2, ... per actor process.
+    /// 0, 1, 2, ... per actor session.
     pub seq: u64,
+    /// Transitions this actor session has sent, this batch's included: the learner counts
+    /// what never arrived from the difference.
+    pub sent: u64,
     /// Version of the policy that acted (0: random exploration before any weights).
     pub policy_version: u64,
     pub obs_dim: u32,
@@ -154,7 +157,7 @@ impl TransitionBatch {
         // Postcard: f32 are 4 bytes, bools 1, lengths and integers varints (at most 10).
         let transition = (2 * OBS_DIM + ACTION_DIM + 1) * 4 + 2;
         let summary = 10 + 5 + 8 + 1;
-        let header = 2 + 1 + 64 + 3 * 10 + 2 * 5 + 7 * 10;
+        let header = 2 + 1 + 64 + 4 * 10 + 2 * 5 + 7 * 10;
         2 * (header + transitions * transition + arms * summary)
     }
 
@@ -174,9 +177,27 @@ impl TransitionBatch {
     }
 }
 
+/// What every learner message that can change a receiver's state carries: the learner's
+/// session (believed only while that learner is up), and for weights their version, age and
+/// whether they are the run's last.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Stamp<'a> {
+    pub learner: &'a str,
+    pub version: u64,
+    pub env_steps: u64,
+    pub last: bool,
+}
+
+/// A weights or model message, as the [`crate::gate::WeightsGate`] checks it.
+pub trait Stamped {
+    fn stamp(&self) -> Stamp<'_>;
+}
+
 /// The learner's policy, published every `sac.weight_publish_period` updates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WeightsMessage {
+    /// The publishing learner's Zenoh session id.
+    pub learner: String,
     /// Transitions the learner had taken in when it exported these weights.
     pub env_steps: u64,
     /// True for the run's last weights: actors stop, evaluators write the final scorecard.
@@ -196,6 +217,8 @@ pub struct NamedTensor {
 /// receiver checks every name and shape against its own model and every value for finiteness.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelMessage {
+    /// The publishing trainer's Zenoh session id.
+    pub learner: String,
     /// Training steps taken when the model was exported: its version.
     pub version: u64,
     /// Transitions the trainer had taken in.
@@ -210,12 +233,37 @@ pub struct ModelMessage {
 /// control).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Progress {
+    /// The learner's Zenoh session id: actors believe `done` and the acknowledgements only
+    /// from a live learner.
+    pub learner: String,
     pub env_steps: u64,
     pub updates: u64,
     /// (actor id, one past the last sequence number taken in from it).
     pub acked: Vec<(String, u64)>,
     /// The run reached its step budget.
     pub done: bool,
+}
+
+impl Stamped for WeightsMessage {
+    fn stamp(&self) -> Stamp<'_> {
+        Stamp {
+            learner: &self.learner,
+            version: self.policy.version,
+            env_steps: self.env_steps,
+            last: self.last,
+        }
+    }
+}
+
+impl Stamped for ModelMessage {
+    fn stamp(&self) -> Stamp<'_> {
+        Stamp {
+            learner: &self.learner,
+            version: self.version,
+            env_steps: self.env_steps,
+            last: self.last,
+        }
+    }
 }
 
 /// Live metrics of the learner, JSON on `armprior/<run>/metrics/learner/<id>`.
@@ -237,6 +285,9 @@ pub struct LearnerMetrics {
     pub rejected: RejectCounts,
     /// Batches lost in transit, from gaps in the actors' sequence numbers.
     pub batches_lost: u64,
+    /// Transitions actors stepped that never arrived: those of lost batches, and those an
+    /// actor that went away (killed) had counted in its metrics but not yet sent.
+    pub transitions_lost: u64,
     /// Samples the transitions inbox dropped: full (in messages or in bytes), or a payload
     /// larger than a real batch can be.
     pub inbox_dropped: u64,

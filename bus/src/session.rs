@@ -1,6 +1,7 @@
 //! Zenoh sessions: the mode and endpoints of a role ([`BusOptions`]), and the run's config
 //! served by the learner and fetched by every other role.
 
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use armprior_common::{Config, Validated};
@@ -19,6 +20,10 @@ pub struct BusOptions {
     pub listen: Vec<String>,
     /// Where to connect, e.g. `tcp/10.0.0.5:7447` (a router or `zenohd`).
     pub connect: Vec<String>,
+    /// A Zenoh config file (JSON5, as `zenohd -c` takes; `armprior secure init` writes one
+    /// per role) that armprior's own settings (mode, endpoints, timestamping, multicast
+    /// scouting off) are merged over.
+    pub config_file: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -40,6 +45,44 @@ impl BusOptions {
             mode: Mode::Client,
             listen: Vec::new(),
             connect: vec![endpoint.to_owned()],
+            config_file: None,
+        }
+    }
+
+    /// The same, with `config_file` as the base config.
+    pub fn with_config_file(mut self, config_file: Option<PathBuf>) -> Self {
+        self.config_file = config_file;
+        self
+    }
+
+    fn base_config(&self) -> Result<zenoh::Config> {
+        match &self.config_file {
+            None => Ok(zenoh::Config::default()),
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| Error::File {
+                path: path.clone(),
+                message: format!("not a Zenoh config (JSON5, as zenohd -c takes): {e}"),
+            }),
+        }
+    }
+
+    /// armprior's part of the config file (`metadata.armprior`: the role the credentials
+    /// are for, the weights keys); empty without a file.
+    pub fn trust(&self) -> Result<crate::trust::Trust> {
+        let Some(path) = &self.config_file else {
+            return Ok(crate::trust::Trust::default());
+        };
+        let config = self.base_config()?;
+        let metadata: serde_json::Value = config
+            .get_json("metadata")
+            .ok()
+            .and_then(|json| serde_json::from_str(&json).ok())
+            .unwrap_or_default();
+        match metadata.get("armprior") {
+            None | Some(serde_json::Value::Null) => Ok(crate::trust::Trust::default()),
+            Some(value) => serde_json::from_value(value.clone()).map_err(|e| Error::File {
+                path: path.clone(),
+                message: format!("metadata.armprior: {e}"),
+            }),
         }
     }
 
@@ -52,7 +95,7 @@ impl BusOptions {
                 )));
             }
         }
-        let mut config = zenoh::Config::default();
+        let mut config = self.base_config()?;
         let mode = match self.mode {
             Mode::Peer => "peer",
             Mode::Client => "client",
@@ -80,8 +123,13 @@ impl BusOptions {
     pub fn open(&self) -> Result<zenoh::Session> {
         let config = self.zenoh_config()?;
         zenoh::open(config).wait().map_err(zenoh_error(format!(
-            "opening a zenoh {:?} session (listen {:?}, connect {:?})",
-            self.mode, self.listen, self.connect
+            "opening a zenoh {:?} session (listen {:?}, connect {:?}{})",
+            self.mode,
+            self.listen,
+            self.connect,
+            self.config_file
+                .as_ref()
+                .map_or(String::new(), |p| format!(", config {}", p.display()))
         )))
     }
 }

@@ -10,7 +10,9 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 ///
 /// 2: transitions carry `truncated` beside `terminated` (version 1 folded the time limit into
 /// `terminated` on the actor, with a SAC setting).
-pub const WIRE_VERSION: u16 = 2;
+/// 3: weights and models travel sealed (signed or not, [`crate::trust::Sealed`]); they and
+/// the progress message name the learner's session; transitions carry the count sent.
+pub const WIRE_VERSION: u16 = 3;
 /// `"schema"` of the JSON messages (metrics and scorecards).
 pub const JSON_SCHEMA: u32 = 1;
 
@@ -28,6 +30,16 @@ pub enum Reject {
     /// Weights older than those in use: a replayed message, never applied.
     #[error("weights version {incoming} is older than the version {current} in use")]
     Stale { incoming: u64, current: u64 },
+    /// Weights without a signature where the role holds the learner's public key.
+    #[error("unsigned weights (this role only takes weights signed by the learner's key)")]
+    Unsigned,
+    /// Weights signed, but not by the learner's key, or altered after signing.
+    #[error("weights signed by another key, or altered after signing")]
+    BadSignature,
+    /// A learner message from a session that is not a live learner of the run (a forged
+    /// sender, or a learner that has gone).
+    #[error("from session {0:?}, which is not this run's current learner")]
+    ForeignSession(String),
 }
 
 impl Reject {
@@ -39,6 +51,9 @@ impl Reject {
             Self::WrongDimensions(_) => "wrong_dimensions",
             Self::BadValue(_) => "bad_value",
             Self::Stale { .. } => "stale",
+            Self::Unsigned => "unsigned",
+            Self::BadSignature => "bad_signature",
+            Self::ForeignSession(_) => "foreign_session",
         }
     }
 }
@@ -53,6 +68,15 @@ pub struct RejectCounts {
     /// Weights older than those in use (absent from checkpoints of earlier builds).
     #[serde(default)]
     pub stale: u64,
+    /// Unsigned weights where signed ones are required.
+    #[serde(default)]
+    pub unsigned: u64,
+    /// Weights whose signature does not check out.
+    #[serde(default)]
+    pub bad_signature: u64,
+    /// Learner messages (weights, progress) from a session that is not a live learner.
+    #[serde(default)]
+    pub foreign_session: u64,
 }
 
 impl RejectCounts {
@@ -63,11 +87,21 @@ impl RejectCounts {
             Reject::WrongDimensions(_) => self.wrong_dimensions += 1,
             Reject::BadValue(_) => self.bad_value += 1,
             Reject::Stale { .. } => self.stale += 1,
+            Reject::Unsigned => self.unsigned += 1,
+            Reject::BadSignature => self.bad_signature += 1,
+            Reject::ForeignSession(_) => self.foreign_session += 1,
         }
     }
 
     pub fn total(&self) -> u64 {
-        self.garbage + self.unknown_version + self.wrong_dimensions + self.bad_value + self.stale
+        self.garbage
+            + self.unknown_version
+            + self.wrong_dimensions
+            + self.bad_value
+            + self.stale
+            + self.unsigned
+            + self.bad_signature
+            + self.foreign_session
     }
 }
 
@@ -117,15 +151,15 @@ mod tests {
     fn decode_names_unknown_versions_and_garbage() {
         let batch = TransitionBatch::new("a0", 0);
         let mut bytes = encode(&batch);
-        // The first byte is the wire version as a postcard varint: 2.
-        assert_eq!(bytes[0], 2);
+        // The first byte is the wire version as a postcard varint: 3.
+        assert_eq!(bytes[0], 3);
         bytes[0] = 1;
         assert_eq!(
             decode::<TransitionBatch>(&bytes),
             Err(Reject::UnknownVersion(1))
         );
         assert!(matches!(
-            decode::<TransitionBatch>(&[2, 0xff, 0xff, 0xff]),
+            decode::<TransitionBatch>(&[3, 0xff, 0xff, 0xff]),
             Err(Reject::Garbage(_))
         ));
         let mut long = encode(&batch);

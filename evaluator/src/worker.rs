@@ -19,12 +19,16 @@ use std::time::Duration;
 
 use armprior_bus::{
     self as bus, Agent, ArmPolicy, EvaluatorMetrics, Keys, RejectCounts, ScorecardMessage, Session,
-    WeightsUpdate, JSON_SCHEMA,
+    Verify, WeightsUpdate, JSON_SCHEMA,
 };
 use armprior_common::{Config, RandomPolicy, Validated};
 
 use crate::error::io_error;
 use crate::{evaluate, grid_targets, Result, Scorecard};
+
+/// How long a starting evaluator waits to know the learner's session (it has answered for
+/// the config by then, so its token is up; this only covers the liveliness round trip).
+const LEARNER_WAIT: Duration = Duration::from_secs(5);
 
 /// The scorecard row name of a trained SAC policy: the same whether the evaluator scores it
 /// during a run or `armprior eval --policy RUN_DIR` scores it later.
@@ -65,6 +69,17 @@ pub fn score(
     })
 }
 
+/// Who an evaluator is and what it trusts.
+#[derive(Debug, Clone, Copy)]
+pub struct WorkerOptions<'a> {
+    /// The run folder the scorecards are written into (none: only published).
+    pub out: Option<&'a Path>,
+    /// Id on the bus.
+    pub id: &'a str,
+    /// What weights must be signed with.
+    pub verify: Verify,
+}
+
 /// Runs an evaluator with `agent` until the run's last policy is scored (returned) or `stop`
 /// is set.
 pub fn run(
@@ -72,10 +87,14 @@ pub fn run(
     keys: &Keys,
     config: &Validated<Config>,
     agent: &mut dyn Agent,
-    out: Option<&Path>,
-    id: &str,
+    options: WorkerOptions<'_>,
     stop: &AtomicBool,
 ) -> Result<Option<ScorecardMessage>> {
+    let WorkerOptions { out, id, verify } = options;
+    // The gate knows the live learners before the weights' late-joiner cache answers.
+    let learners = bus::Learners::watch(session, keys)?;
+    learners.wait_for_one(LEARNER_WAIT);
+    let mut gate = bus::WeightsGate::new(verify, learners);
     let weights = bus::subscribe_weights(session, keys, config.train.algo, 64)?;
     let costs = bus::subscribe(session, &keys.planner_costs(), 16)?;
     let _alive = bus::alive(session, keys, "evaluator", id)?;
@@ -101,7 +120,7 @@ pub fn run(
             let Some((_, newest)) = weights.newest(Duration::from_millis(100)) else {
                 continue;
             };
-            let update = match agent.apply_weights(&newest) {
+            let update = match agent.apply_weights(&newest, &mut gate) {
                 Ok(update) => update,
                 Err(refused) => {
                     refused.count(&mut rejected);

@@ -44,8 +44,9 @@ pub trait Algorithm: Sized {
     fn updates(&self) -> u64;
     /// Names of the update statistics (learning-curve columns).
     fn stat_names(&self) -> &'static [&'static str];
-    /// The weights message actors and evaluators take, encoded.
-    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>>;
+    /// The weights message actors and evaluators take, encoded (the role seals it), naming
+    /// the `learner` session that sends it.
+    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<Vec<u8>>;
     /// Writes the learner's whole state (networks, optimisers, replay) into `dir`.
     fn save(&self, dir: &Path) -> Result<()>;
     /// Writes what `armprior eval --policy RUN_DIR` reads into the run folder `out`.

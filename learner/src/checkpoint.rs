@@ -23,6 +23,9 @@ pub struct Counters {
     #[serde(default)]
     pub rejected: RejectCounts,
     pub batches_lost: u64,
+    /// Transitions stepped by actors that never arrived (absent before wire version 3).
+    #[serde(default)]
+    pub transitions_lost: u64,
 }
 
 /// The checkpoint folder of run folder `out`.

@@ -1,5 +1,5 @@
 //! The learner's intake: one transitions message decoded, validated and stored, with the
-//! actor's sequence numbers checked for lost batches.
+//! actor's sequence numbers and sent count checked for lost batches and transitions.
 
 use std::collections::BTreeMap;
 
@@ -17,6 +17,20 @@ pub struct Ingested {
     pub successes: u64,
     pub returns: f64,
 }
+
+/// What the learner knows of one actor session's stream (an actor's id on the bus ends in its
+/// Zenoh session id, so a restarted actor is a new stream).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stream {
+    /// One past the last sequence number taken in: the acknowledgement.
+    pub next: u64,
+    /// Transitions of it accounted for: arrived (before the step budget cut them), or
+    /// counted as lost.
+    pub accounted: u64,
+}
+
+/// The streams by actor id.
+pub type Streams = BTreeMap<String, Stream>;
 
 /// What the intake holds every batch to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,43 +51,82 @@ impl Checks {
     }
 }
 
-/// Decodes, validates (against `checks` too) and stores one transitions message: the
-/// learner's whole intake path, public so the bus benchmark times exactly it. `store` gets
-/// the validated batch and how many of its transitions fit the step budget. `acked` maps each
-/// actor to one past its last sequence number. A gap counts as lost batches; a gap larger
-/// than any real actor leaves, or a sequence number going backwards (other than a restart at
-/// 0), is refused, so a forged number cannot corrupt the counters or the flow control.
+/// Decodes, validates (against `checks` too) and stores one transitions message that came on
+/// `key`: the learner's whole intake path, public so the bus benchmark times exactly it.
+/// `store` gets the validated batch and how many of its transitions fit the step budget.
+/// A gap in the sequence counts as lost batches, and the transitions the sent count says they
+/// held as lost transitions. Refused, so a forged number cannot corrupt the counters or the
+/// flow control: a batch whose actor is not the one its key names, a sequence number going
+/// backwards (a replay), a gap larger than any real actor leaves, and a sent count that does
+/// not add up.
 pub fn ingest(
     bytes: &[u8],
+    key: &str,
     checks: &Checks,
     store: &mut dyn FnMut(&TransitionBatch, usize),
     counters: &mut Counters,
-    acked: &mut BTreeMap<String, u64>,
+    streams: &mut Streams,
     budget: u64,
 ) -> Result<Ingested, Reject> {
     let batch: TransitionBatch = bus::decode(bytes)?;
+    if key.rsplit('/').next() != Some(batch.actor.as_str()) {
+        return Err(Reject::BadValue(format!(
+            "a batch of actor {:?} on key {key}",
+            batch.actor
+        )));
+    }
     batch.validate_within(&checks.values)?;
-    let lost = match acked.get(&batch.actor) {
-        None => 0,
-        // An actor restarted under the same id starts again at 0.
-        Some(_) if batch.seq == 0 => 0,
-        Some(&next) if batch.seq < next => {
-            return Err(Reject::Stale {
-                incoming: batch.seq,
-                current: next,
-            })
-        }
-        Some(&next) if batch.seq - next > checks.max_gap => {
+    let len = batch.len() as u64;
+    let stream = streams.get(&batch.actor).copied();
+    if let Some(s) = stream.filter(|s| batch.seq < s.next) {
+        return Err(Reject::Stale {
+            incoming: batch.seq,
+            current: s.next,
+        });
+    }
+    // What this batch's sent count says went missing before it (a stream first seen now
+    // started before this learner did: nothing of it is counted).
+    let missing = batch
+        .sent
+        .checked_sub(len)
+        .and_then(|before| before.checked_sub(stream.map_or(before, |s| s.accounted)));
+    let (lost, missing) = match (stream, missing) {
+        (_, None) => {
             return Err(Reject::BadValue(format!(
-                "sequence number {} after {next}: a gap no actor within the flow-control \
-                 window of {} leaves",
-                batch.seq, checks.max_gap
+                "sent count {} below the {} transitions that arrived",
+                batch.sent,
+                stream.map_or(0, |s| s.accounted) + len
             )))
         }
-        Some(&next) => batch.seq - next,
+        (None, Some(_)) => (0, 0),
+        (Some(s), Some(missing))
+            if batch.seq - s.next > checks.max_gap || missing > checks.max_gap =>
+        {
+            return Err(Reject::BadValue(format!(
+                "sequence number {} after {} ({missing} transitions missing): a gap no actor \
+                 within the flow-control window of {} leaves",
+                batch.seq, s.next, checks.max_gap
+            )))
+        }
+        (Some(s), Some(missing)) if (batch.seq == s.next) != (missing == 0) => {
+            return Err(Reject::BadValue(format!(
+                "sequence number {} after {} with {missing} transitions missing",
+                batch.seq, s.next
+            )))
+        }
+        (Some(s), Some(missing)) => (batch.seq - s.next, missing),
     };
     counters.batches_lost += lost;
-    acked.insert(batch.actor.clone(), batch.seq + 1);
+    counters.transitions_lost += missing;
+    streams.insert(
+        batch.actor.clone(),
+        Stream {
+            next: batch.seq + 1,
+            // Everything the actor sent so far, arrived or lost; for a stream first seen now,
+            // what it sent before is some earlier learner's business.
+            accounted: batch.sent,
+        },
+    );
     let room = budget.saturating_sub(counters.env_steps) as usize;
     let taken = batch.len().min(room);
     store(&batch, taken);
@@ -116,8 +169,10 @@ mod tests {
         }
     }
 
-    fn batch(actor: &str, seq: u64, n: usize) -> Vec<u8> {
+    /// Batch `seq` of `n` transitions from `actor`, which has sent `sent` in all with it.
+    fn batch(actor: &str, seq: u64, n: usize, sent: u64) -> Vec<u8> {
         let mut b = TransitionBatch::new(actor, seq);
+        b.sent = sent;
         for _ in 0..n {
             b.push(&transition(0.5));
         }
@@ -130,80 +185,104 @@ mod tests {
         bus::encode(&b)
     }
 
+    const KEY: &str = "armprior/r/transitions/a0";
+
     #[test]
     fn intake_cuts_at_the_budget_and_counts_gaps_as_lost() {
         let mut counters = Counters::default();
-        let mut acked = BTreeMap::new();
+        let mut streams = Streams::new();
         let mut stored = Vec::new();
         let mut store = |_: &TransitionBatch, n: usize| stored.push(n);
+        let mut take = |bytes: &[u8], counters: &mut Counters, streams: &mut Streams| {
+            ingest(bytes, KEY, &bounds(), &mut store, counters, streams, 50)
+        };
         // 32 + 32 transitions against a budget of 50: the second batch is cut to 18.
-        ingest(
-            &batch("a0", 0, 32),
-            &bounds(),
-            &mut store,
-            &mut counters,
-            &mut acked,
-            50,
-        )
-        .unwrap();
-        // seq 3 after seq 0: batches 1 and 2 were lost.
-        let second = ingest(
-            &batch("a0", 3, 32),
-            &bounds(),
-            &mut store,
-            &mut counters,
-            &mut acked,
-            50,
-        );
+        take(&batch("a0", 0, 32, 32), &mut counters, &mut streams).unwrap();
+        // seq 3 after seq 0: batches 1 and 2 (20 + 12 transitions, by the sent count
+        // 96 = 32 + 32 lost + 32) were lost.
+        let second = take(&batch("a0", 3, 32, 96), &mut counters, &mut streams);
         assert_eq!(second.unwrap().taken, 18);
         assert_eq!(counters.env_steps, 50);
-        assert_eq!(counters.batches_lost, 2);
+        assert_eq!((counters.batches_lost, counters.transitions_lost), (2, 32));
         assert_eq!((counters.episodes, counters.successes), (2, 2));
-        assert_eq!(acked["a0"], 4);
-        let garbage = ingest(
-            &[2, 9, 9],
-            &bounds(),
-            &mut store,
-            &mut counters,
-            &mut acked,
-            50,
+        assert_eq!(
+            streams["a0"],
+            Stream {
+                next: 4,
+                accounted: 96
+            }
         );
+        let garbage = take(&[3, 9, 9], &mut counters, &mut streams);
         assert!(matches!(garbage, Err(Reject::Garbage(_))));
         assert_eq!(stored, vec![32, 18]);
     }
 
     #[test]
-    fn forged_and_replayed_sequence_numbers_are_refused_and_a_restart_starts_afresh() {
+    fn forged_and_replayed_sequence_numbers_and_sent_counts_are_refused() {
         let mut counters = Counters::default();
-        let mut acked = BTreeMap::new();
-        let take = |bytes: &[u8], counters: &mut Counters, acked: &mut BTreeMap<_, _>| {
-            ingest(bytes, &bounds(), &mut |_, _| {}, counters, acked, u64::MAX)
+        let mut streams = Streams::new();
+        let take = |bytes: &[u8], counters: &mut Counters, streams: &mut Streams| {
+            ingest(
+                bytes,
+                KEY,
+                &bounds(),
+                &mut |_, _| {},
+                counters,
+                streams,
+                u64::MAX,
+            )
         };
-        take(&batch("a0", 0, 1), &mut counters, &mut acked).unwrap();
-        take(&batch("a0", 1, 1), &mut counters, &mut acked).unwrap();
-        // A forged jump of 1e15: refused, nothing counted as lost, the ack unchanged.
+        take(&batch("a0", 0, 1, 1), &mut counters, &mut streams).unwrap();
+        take(&batch("a0", 1, 1, 2), &mut counters, &mut streams).unwrap();
+        // A forged jump of 1e15 (the probe's attack): refused, nothing counted as lost,
+        // the acknowledgement unchanged.
         let forged = take(
-            &batch("a0", 1_000_000_000_000_000, 1),
+            &batch("a0", 1_000_000_000_000_000, 1, 3),
             &mut counters,
-            &mut acked,
+            &mut streams,
         );
         assert!(matches!(forged, Err(Reject::BadValue(m)) if m.contains("flow-control")));
-        assert_eq!((counters.batches_lost, acked["a0"]), (0, 2));
-        // A replay of batch 1: stale.
-        let replayed = take(&batch("a0", 1, 1), &mut counters, &mut acked);
-        assert!(matches!(
-            replayed,
-            Err(Reject::Stale {
-                incoming: 1,
-                current: 2
-            })
-        ));
-        // The largest real gap (256 batches) is lost batches, not a refusal.
-        take(&batch("a0", 2 + 256, 1), &mut counters, &mut acked).unwrap();
-        assert_eq!(counters.batches_lost, 256);
-        // A restart under the same id: sequence 0 again, a fresh count.
-        take(&batch("a0", 0, 1), &mut counters, &mut acked).unwrap();
-        assert_eq!((counters.batches_lost, acked["a0"]), (256, 1));
+        // So are a sent count of 1e15 and one that claims a loss with no gap.
+        let forged = take(&batch("a0", 2, 1, 1 << 50), &mut counters, &mut streams);
+        assert!(matches!(forged, Err(Reject::BadValue(_))));
+        let forged = take(&batch("a0", 2, 1, 10), &mut counters, &mut streams);
+        assert!(matches!(forged, Err(Reject::BadValue(m)) if m.contains("missing")));
+        // A batch on another actor's key.
+        let wrong = ingest(
+            &batch("a1", 0, 1, 1),
+            KEY,
+            &bounds(),
+            &mut |_, _| {},
+            &mut counters,
+            &mut streams,
+            u64::MAX,
+        );
+        assert!(matches!(wrong, Err(Reject::BadValue(m)) if m.contains("on key")));
+        assert_eq!((counters.batches_lost, counters.transitions_lost), (0, 0));
+        assert_eq!(streams["a0"].next, 2);
+        // A replay of batch 1, or of batch 0 (sequence 0 is no restart: a restarted actor
+        // is a new session, so a new id): stale.
+        for seq in [1, 0] {
+            let replayed = take(&batch("a0", seq, 1, seq + 1), &mut counters, &mut streams);
+            assert_eq!(
+                replayed,
+                Err(Reject::Stale {
+                    incoming: seq,
+                    current: 2
+                })
+            );
+        }
+        // The largest real gap (256 batches of one transition) is lost, not refused.
+        take(
+            &batch("a0", 2 + 256, 1, 2 + 256 + 1),
+            &mut counters,
+            &mut streams,
+        )
+        .unwrap();
+        assert_eq!(
+            (counters.batches_lost, counters.transitions_lost),
+            (256, 256)
+        );
     }
 
     #[test]
@@ -212,12 +291,14 @@ mod tests {
         forged.push(&transition(1e30));
         let mut counters = Counters::default();
         let mut stored = 0;
+        forged.sent = 1;
         let result = ingest(
             &bus::encode(&forged),
+            "armprior/r/transitions/evil",
             &bounds(),
             &mut |_, n| stored += n,
             &mut counters,
-            &mut BTreeMap::new(),
+            &mut Streams::new(),
             1000,
         );
         assert!(

@@ -12,6 +12,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use armprior_bus::{
@@ -25,7 +26,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::algorithm::Algorithm;
 use crate::checkpoint::{self, io, Counters};
 use crate::curve::CurveWriter;
-use crate::intake::{self, Ingested};
+use crate::intake::{self, Ingested, Streams};
 use crate::schedule::Scheduler;
 use crate::Result;
 
@@ -35,8 +36,11 @@ pub struct LearnerOptions {
     pub out: PathBuf,
     /// Continue from `out/checkpoint` instead of starting afresh.
     pub resume: bool,
-    /// Id on the bus.
+    /// Id of its metrics on the bus (its liveliness token is named by its session id).
     pub id: String,
+    /// The key that signs the weights (`weights_signing_key` of the role's Zenoh config);
+    /// unsigned without one.
+    pub signer: Option<Arc<bus::Signer>>,
 }
 
 /// Counters between two rows of the learning curve.
@@ -131,6 +135,7 @@ impl<A: Algorithm> Learner<A> {
             batches_rejected: self.counters.rejected.total(),
             rejected: self.counters.rejected,
             batches_lost: self.counters.batches_lost,
+            transitions_lost: self.counters.transitions_lost,
             inbox_dropped,
             buffer_size: self.algorithm.buffer_len() as u64,
             algo: self.algorithm.algo().name().to_owned(),
@@ -196,23 +201,30 @@ pub fn run<A: Algorithm>(
     let weights = WeightsPublisher::new(session, keys, algo)?;
     let progress = bus::publisher(session, &keys.progress(), false)?;
     let metrics_key = keys.metrics("learner", &options.id);
-    let _alive = bus::alive(session, keys, "learner", &options.id)?;
+    // Receivers believe weights and progress only from this session while its token lives.
+    let me = bus::session_id(session);
+    let _alive = bus::alive(session, keys, "learner", &me)?;
+    // Actors going away (a kill -9 included), and what each last said it had stepped.
+    let actors = bus::watch_role(session, keys, "actor")?;
+    let actor_metrics = bus::subscribe(session, &keys.metrics("actor", "*"), 256)?;
+    let mut reported: BTreeMap<String, u64> = BTreeMap::new();
     let publish_weights = |learner: &Learner<A>, last: bool| -> Result<()> {
-        let message = learner
+        let body = learner
             .algorithm
-            .weights_message(learner.counters.env_steps, last)?;
-        Ok(weights.put(message)?)
+            .weights_message(&me, learner.counters.env_steps, last)?;
+        Ok(weights.put(bus::trust::seal(options.signer.as_deref(), body))?)
     };
-    let acknowledge = |acked: &BTreeMap<String, u64>, learner: &Learner<A>, done: bool| {
+    let acknowledge = |streams: &Streams, learner: &Learner<A>, done: bool| {
         progress.put(&Progress {
+            learner: me.clone(),
             env_steps: learner.counters.env_steps,
             updates: learner.algorithm.updates(),
-            acked: acked.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+            acked: streams.iter().map(|(k, s)| (k.clone(), s.next)).collect(),
             done,
         })
     };
 
-    let mut acked: BTreeMap<String, u64> = BTreeMap::new();
+    let mut streams = Streams::new();
     let mut window = Window::starting(&learner.counters, learner.algorithm.updates());
     let mut last_progress = Instant::now();
     let mut last_metrics = Instant::now();
@@ -249,10 +261,11 @@ pub fn run<A: Algorithm>(
             let algorithm = &mut learner.algorithm;
             let intake = intake::ingest(
                 &bytes,
+                &key,
                 &checks,
                 &mut |batch, n| algorithm.push_batch(batch, n),
                 &mut learner.counters,
-                &mut acked,
+                &mut streams,
                 t.steps,
             );
             match intake {
@@ -274,7 +287,7 @@ pub fn run<A: Algorithm>(
                     last_eval = Some(card.success_rate);
                 }
             }
-            latest = learner.metrics(keys, &options.id, &window, (inbox.dropped(), acked.len()));
+            latest = learner.metrics(keys, &options.id, &window, (inbox.dropped(), streams.len()));
             curve.write(&latest, last_eval)?;
             on_log(&latest, last_eval);
             window = Window::starting(&learner.counters, learner.algorithm.updates());
@@ -286,7 +299,28 @@ pub fn run<A: Algorithm>(
         }
         if last_progress.elapsed() >= progress_period {
             last_progress = Instant::now();
-            acknowledge(&acked, &learner, false)?;
+            acknowledge(&streams, &learner, false)?;
+        }
+        while let Some((_, bytes)) = actor_metrics.try_recv() {
+            if let Ok(m) = serde_json::from_slice::<bus::ActorMetrics>(&bytes) {
+                if streams.contains_key(&m.id) {
+                    reported.insert(m.id, m.env_steps);
+                }
+            }
+        }
+        while let Some((id, up)) = actors.try_recv() {
+            if up {
+                continue;
+            }
+            // What it had stepped by its last metrics but never sent is lost with it.
+            if let Some(stream) = streams.remove(&id) {
+                let lost = reported
+                    .remove(&id)
+                    .unwrap_or(0)
+                    .saturating_sub(stream.accounted);
+                learner.counters.transitions_lost += lost;
+                tracing::warn!(actor = %id, transitions_lost = lost, "an actor left the run");
+            }
         }
         if last_metrics.elapsed() >= metrics_period {
             last_metrics = Instant::now();
@@ -299,7 +333,7 @@ pub fn run<A: Algorithm>(
     learner.save(options)?;
     if learner.counters.env_steps >= t.steps {
         publish_weights(&learner, true)?;
-        acknowledge(&BTreeMap::new(), &learner, true)?;
+        acknowledge(&Streams::new(), &learner, true)?;
     }
     refresh(&mut latest, &learner, inbox.dropped());
     bus::put_json(session, &metrics_key, &latest);
@@ -325,6 +359,7 @@ fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>, drop
     latest.batches_rejected = learner.counters.rejected.total();
     latest.rejected = learner.counters.rejected;
     latest.batches_lost = learner.counters.batches_lost;
+    latest.transitions_lost = learner.counters.transitions_lost;
     latest.updates = learner.algorithm.updates();
     latest.env_steps = learner.counters.env_steps;
 }

@@ -64,7 +64,7 @@ impl Scheduler {
     /// One update was taken, making `updates` in all: whether its weights go out.
     pub fn updated(&mut self, updates: u64) -> bool {
         self.updates_owed -= 1.0;
-        updates % self.schedule.weight_publish_period == 0
+        updates.is_multiple_of(self.schedule.weight_publish_period)
     }
 
     /// The work due, once no update is owed (nothing while one is).

@@ -95,8 +95,8 @@ impl Algorithm for PlanetLearner {
         &PLANET_STATS
     }
 
-    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>> {
-        Ok(bus::encode(&self.trainer.export(env_steps, last)))
+    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<Vec<u8>> {
+        Ok(bus::encode(&self.trainer.export(learner, env_steps, last)))
     }
 
     fn save(&self, dir: &Path) -> Result<()> {

@@ -151,8 +151,9 @@ impl ModelTrainer {
     }
 
     /// The model as a bus message.
-    pub fn export(&self, env_steps: u64, last: bool) -> ModelMessage {
+    pub fn export(&self, learner: &str, env_steps: u64, last: bool) -> ModelMessage {
         ModelMessage {
+            learner: learner.to_owned(),
             version: self.steps,
             env_steps,
             last,
@@ -314,7 +315,7 @@ mod tests {
     #[test]
     fn export_import_round_trips_and_refuses_bad_tensors() {
         let trainer = ModelTrainer::new(&small(), 1);
-        let message = trainer.export(10, false);
+        let message = trainer.export("test", 10, false);
         let other = ModelTrainer::new(&small(), 2);
         import_tensors(&other.vs, &message.tensors).unwrap();
         assert_eq!(export_tensors(&other.vs), message.tensors);

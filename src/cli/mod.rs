@@ -10,6 +10,7 @@ pub mod planbench;
 pub mod roles;
 #[cfg(feature = "torch")]
 pub mod sacbench;
+pub mod secure;
 pub mod simbench;
 pub mod stop;
 #[cfg(feature = "torch")]

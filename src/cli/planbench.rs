@@ -87,7 +87,7 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
         Some(dir) => super::eval::planet_agent(dir, &config)?,
         None => {
             let mut agent = PlanningAgent::new(&config.planet, &config.env, config.costs, false);
-            let fresh = ModelTrainer::new(&config.planet, 0).export(0, false);
+            let fresh = ModelTrainer::new(&config.planet, 0).export("planbench", 0, false);
             agent.load(&fresh)?;
             agent
         }

@@ -15,21 +15,47 @@ use super::ConfigArgs;
 /// Where the run lives on the bus.
 #[derive(clap::Args, Debug, Clone)]
 pub struct BusArgs {
-    /// The router (or zenohd) to connect to, e.g. tcp/127.0.0.1:7447.
+    /// The router (or zenohd) to connect to, e.g. tcp/127.0.0.1:7447, or tls/router:7447
+    /// with a secure config.
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: String,
     /// The run's name on the bus.
     #[arg(long)]
     pub run: String,
+    /// A Zenoh config file (JSON5, as zenohd -c takes), such as the ROLE.json5 that
+    /// `armprior secure init` writes: TLS certificates, password and the weights key.
+    /// armprior's own settings (mode, endpoints) are merged over it.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
 }
 
 impl BusArgs {
-    fn open(&self) -> anyhow::Result<(Session, Keys)> {
+    /// Opens the session of one of `roles`; with it, what the config file says it trusts.
+    fn open(&self, roles: &[&str]) -> anyhow::Result<(Session, Keys, bus::Trust)> {
         let keys = Keys::new(&self.run)?;
-        let session = BusOptions::client(&self.connect)
+        let options = BusOptions::client(&self.connect).with_config_file(self.zenoh_config.clone());
+        let trust = options.trust()?;
+        trust.check_role(roles)?;
+        secure_endpoints(&trust, std::slice::from_ref(&self.connect))?;
+        let session = options
             .open()
             .with_context(|| format!("is a router listening on {}?", self.connect))?;
-        Ok((session, keys))
+        Ok((session, keys, trust))
+    }
+}
+
+/// Credentials from `secure init` speak TLS only: a tcp/ endpoint would fail to connect with
+/// a less helpful message.
+fn secure_endpoints(trust: &bus::Trust, endpoints: &[String]) -> anyhow::Result<()> {
+    if trust.role.is_none() {
+        return Ok(());
+    }
+    match endpoints.iter().find(|e| !e.starts_with("tls/")) {
+        Some(e) => anyhow::bail!(
+            "endpoint {e}: the secure config speaks TLS only; write it as tls/HOST:PORT \
+             (HOST one of the names the router's certificate was made for, `secure init --hosts`)"
+        ),
+        None => Ok(()),
     }
 }
 
@@ -103,12 +129,18 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("config.toml"), config.to_toml())?;
     super::set_torch_threads(config.train.torch_threads);
-    let (session, keys) = args.bus.open()?;
+    // Either learner role's credentials serve both algorithms: their grants are the same.
+    let (session, keys, trust) = args.bus.open(&["learner", "planner"])?;
+    let signer = trust.signer()?.map(std::sync::Arc::new);
+    if let Some(signer) = &signer {
+        eprintln!("signing weights with key {}", signer.public_key().hex());
+    }
     let _server = bus::serve_config(&session, &keys, &config)?;
     let options = LearnerOptions {
         out: out.clone(),
         resume,
         id: "l0".into(),
+        signer,
     };
     let stop = super::stop::on_signal()?;
     let counters =
@@ -159,19 +191,20 @@ pub struct ActorArgs {
 
 fn default_id(prefix: &str) -> String {
     let host = std::fs::read_to_string("/etc/hostname").unwrap_or_default();
+    // At most 16 + 1 + 7 + 1 + 4 = 29 characters, within armprior_actor::MAX_NAME.
     let host: String = host
         .trim()
         .chars()
         .filter(|c| c.is_ascii_alphanumeric() || *c == '-')
-        .take(32)
+        .take(16)
         .collect();
     let host = if host.is_empty() {
         prefix.to_owned()
     } else {
         host
     };
-    // The random part keeps a restarted container (same hostname, PID 1) from taking over its
-    // predecessor's sequence numbers and acknowledgements.
+    // The random part gives a restarted container (same hostname, PID 1) its own episode
+    // seeds; the bus tells its stream apart by its session id.
     format!(
         "{host}-{}-{:04x}",
         std::process::id(),
@@ -180,12 +213,13 @@ fn default_id(prefix: &str) -> String {
 }
 
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
-    let (session, keys) = args.bus.open()?;
+    let (session, keys, trust) = args.bus.open(&["actor"])?;
     let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
     super::set_torch_threads(config.train.torch_threads);
     let options = ActorOptions {
         id: args.id.unwrap_or_else(|| default_id("actor")),
         first_episode: 0,
+        verify: trust.verify()?,
     };
     let stop = super::stop::on_signal()?;
     let mut agent = super::agents::actor_agent(&config, &options.id)?;
@@ -219,7 +253,7 @@ pub struct EvaluatorArgs {
 }
 
 pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
-    let (session, keys) = args.bus.open()?;
+    let (session, keys, trust) = args.bus.open(&["evaluator"])?;
     let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
     super::set_torch_threads(config.train.torch_threads);
     let out = args
@@ -229,15 +263,13 @@ pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
     let id = args.id.unwrap_or_else(|| default_id("evaluator"));
     let stop = super::stop::on_signal()?;
     let mut agent = super::agents::evaluator_agent(&config)?;
-    let card = armprior_evaluator::worker::run(
-        &session,
-        &keys,
-        &config,
-        agent.as_mut(),
-        Some(&out),
-        &id,
-        &stop,
-    )?;
+    let options = armprior_evaluator::worker::WorkerOptions {
+        out: Some(&out),
+        id: &id,
+        verify: trust.verify()?,
+    };
+    let card =
+        armprior_evaluator::worker::run(&session, &keys, &config, agent.as_mut(), options, &stop)?;
     bus::close(&session);
     if let Some(card) = card {
         print!("{}", card.scorecard.to_markdown());
@@ -247,18 +279,27 @@ pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
 
 #[derive(clap::Args, Debug)]
 pub struct RouterArgs {
-    /// Where to accept connections, e.g. tcp/0.0.0.0:7447.
+    /// Where to accept connections, e.g. tcp/0.0.0.0:7447, or tls/0.0.0.0:7447 with the
+    /// router.json5 of `armprior secure init`.
     #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
     pub listen: Vec<String>,
+    /// A Zenoh config file (JSON5, as zenohd -c takes), such as the router.json5 that
+    /// `armprior secure init` writes (mutual TLS, passwords, access control).
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
 }
 
 pub fn router(args: RouterArgs) -> anyhow::Result<()> {
-    let session = BusOptions {
+    let options = BusOptions {
         mode: Mode::Router,
         listen: args.listen.clone(),
         connect: Vec::new(),
-    }
-    .open()?;
+        config_file: args.zenoh_config.clone(),
+    };
+    let trust = options.trust()?;
+    trust.check_role(&["router"])?;
+    secure_endpoints(&trust, &args.listen)?;
+    let session = options.open()?;
     eprintln!(
         "armprior router {} listening on {}",
         session.zid(),
@@ -286,7 +327,7 @@ pub struct WatchArgs {
 /// Prints the run's live metrics (one line each), its scorecards (as tables), and roles as
 /// they join and leave.
 pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
-    let (session, keys) = args.bus.open()?;
+    let (session, keys, _) = args.bus.open(&["watch", "operator"])?;
     let inbox = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
     let cards = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
     // Roles joining (liveliness token declared; history: those already up) and leaving.

@@ -117,6 +117,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         mode: Mode::Peer,
         listen: args.listen.clone(),
         connect: Vec::new(),
+        config_file: None,
     }
     .open()?;
     let _config_server = bus::serve_config(&session, &keys, &config)?;
@@ -152,16 +153,25 @@ fn train(
     );
     bar.set_position(first_episode.min(t.steps));
 
+    // A key for this process alone: a peer that joins over --listen can read the weights but
+    // not forge them.
+    let (signer, _) = bus::Signer::generate()?;
+    let verify = bus::Verify::SignedBy(signer.public_key());
+    let signer = std::sync::Arc::new(signer);
     let (learned, card) = std::thread::scope(|s| {
         let evaluator = s.spawn(|| -> anyhow::Result<_> {
             let mut agent = super::agents::evaluator_agent(config)?;
+            let options = armprior_evaluator::worker::WorkerOptions {
+                out: Some(out),
+                id: "e0",
+                verify,
+            };
             Ok(armprior_evaluator::worker::run(
                 session,
                 keys,
                 config,
                 agent.as_mut(),
-                Some(out),
-                "e0",
+                options,
                 &stop_evaluator,
             )?)
         });
@@ -170,6 +180,7 @@ fn train(
                 let options = ActorOptions {
                     id: format!("a{k}"),
                     first_episode,
+                    verify,
                 };
                 let stop = &stop_actors;
                 s.spawn(move || -> anyhow::Result<_> {
@@ -189,6 +200,7 @@ fn train(
             out: out.to_path_buf(),
             resume,
             id: "l0".into(),
+            signer: Some(signer.clone()),
         };
         let learned =
             super::agents::run_learner(session, keys, config, &options, stop_learner, |m, eval| {

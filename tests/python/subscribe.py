@@ -1,7 +1,9 @@
 """Subscribe to armprior/<run>/** with the eclipse-zenoh package and check that the live
 metrics and a scorecard parse as JSON without any of armprior's types.
 
-usage: subscribe.py ENDPOINT RUN
+usage: subscribe.py ENDPOINT RUN [ZENOH_CONFIG]
+ZENOH_CONFIG: a client config file (the watch.json5 of `armprior secure init`: mutual TLS and
+a password); the endpoint is then tls/HOST:PORT.
 Prints one JSON line: the learner metrics and the scorecard summary it read.
 """
 import json
@@ -12,7 +14,7 @@ import time
 import zenoh
 
 endpoint, run = sys.argv[1], sys.argv[2]
-conf = zenoh.Config()
+conf = zenoh.Config.from_file(sys.argv[3]) if len(sys.argv) > 3 else zenoh.Config()
 conf.insert_json5("mode", '"client"')
 conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
 conf.insert_json5("scouting/multicast/enabled", "false")

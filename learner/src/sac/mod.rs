@@ -119,8 +119,9 @@ impl Algorithm for SacLearner {
         &SAC_STATS
     }
 
-    fn weights_message(&self, env_steps: u64, last: bool) -> Result<Vec<u8>> {
+    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<Vec<u8>> {
         Ok(bus::encode(&WeightsMessage {
+            learner: learner.to_owned(),
             env_steps,
             last,
             policy: self.sac.policy_weights()?,

@@ -1,0 +1,192 @@
+//! A secure deployment as `armprior secure init` makes it, on loopback: `armprior router` with
+//! its router.json5 (mutual TLS, passwords, the access-control list), a learner, an actor and
+//! an evaluator with their own configs, train to the end. Meanwhile: a client without
+//! credentials gets no session; a client with an actor's credentials puts forged weights and
+//! a forged `done`, and the router drops both (a watch subscriber never sees them); the
+//! weights that do arrive are signed with the key `secure init` made; and the Python
+//! `eclipse-zenoh` client with the watch credentials reads the live metrics over TLS.
+
+mod support;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use armprior_bus::{self as bus, BusOptions, Inbox, Keys, Progress, PublicKey, WeightsMessage};
+use support::{armprior_ok, free_port, write_tiny, Proc};
+use zenoh::Wait as _;
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
+/// `watch.json5` without its password: TLS credentials alone do not let a client in.
+fn without_password(creds: &Path, out: &Path) {
+    let text = std::fs::read_to_string(creds.join("watch.json5")).unwrap();
+    let json: String = text.lines().filter(|l| !l.starts_with("//")).collect();
+    let mut config: serde_json::Value = serde_json::from_str(&json).unwrap();
+    config["transport"].as_object_mut().unwrap().remove("auth");
+    std::fs::write(out, serde_json::to_string(&config).unwrap()).unwrap();
+}
+
+#[test]
+fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids() {
+    let dir = tempfile::tempdir().unwrap();
+    let creds = dir.path().join("creds");
+    armprior_ok(&["secure", "init", creds.to_str().unwrap()]);
+    let file = |role: &str| creds.join(format!("{role}.json5"));
+    let path = |role: &str| file(role).to_str().unwrap().to_owned();
+    let config = write_tiny(dir.path());
+    let port = free_port();
+    let endpoint = format!("tls/localhost:{port}");
+    let _router = Proc::spawn(
+        "router",
+        dir.path(),
+        &[
+            "router",
+            "--listen",
+            &format!("tls/127.0.0.1:{port}"),
+            "--zenoh-config",
+            &path("router"),
+        ],
+    );
+    support::wait_for_port(port, Duration::from_secs(30));
+
+    // No credentials, plain TCP, or TLS credentials without the password: no session.
+    assert!(BusOptions::client(&endpoint).open().is_err());
+    assert!(BusOptions::client(&format!("tcp/127.0.0.1:{port}"))
+        .open()
+        .is_err());
+    let no_password = dir.path().join("no-password.json5");
+    without_password(&creds, &no_password);
+    assert!(BusOptions::client(&endpoint)
+        .with_config_file(Some(no_password))
+        .open()
+        .is_err());
+
+    // The test watches the run with the watch credentials.
+    let watch = BusOptions::client(&endpoint)
+        .with_config_file(Some(file("watch")))
+        .open()
+        .unwrap();
+    let keys = Keys::new("sec").unwrap();
+    let (on_sample, inbox) = Inbox::bounded(100_000.into());
+    let _sub = watch
+        .declare_subscriber(keys.all())
+        .callback(on_sample)
+        .wait()
+        .unwrap();
+
+    let bus_args = |role: &str| -> Vec<String> {
+        ["--connect", &endpoint, "--run", "sec", "--zenoh-config"]
+            .iter()
+            .map(|s| s.to_string())
+            .chain([path(role)])
+            .collect()
+    };
+    let run_dir = dir.path().join("run");
+    let run = run_dir.to_str().unwrap();
+    let mut args: Vec<String> = [
+        "learner", "--config", &config, "--steps", "1500", "--out", run,
+    ]
+    .map(String::from)
+    .to_vec();
+    args.extend(bus_args("learner"));
+    let mut learner = Proc::spawn("learner", dir.path(), &strs(&args));
+    let mut args = vec!["actor".to_owned(), "--id".into(), "a1".into()];
+    args.extend(bus_args("actor"));
+    let mut actor = Proc::spawn("actor", dir.path(), &strs(&args));
+    let mut args: Vec<String> = ["evaluator", "--id", "e1", "--out", run]
+        .map(String::from)
+        .to_vec();
+    args.extend(bus_args("evaluator"));
+    let mut evaluator = Proc::spawn("evaluator", dir.path(), &strs(&args));
+
+    // An actor's credentials, used to take the run over as the probe did over plain TCP.
+    let rogue = BusOptions::client(&endpoint)
+        .with_config_file(Some(file("actor")))
+        .open()
+        .unwrap();
+    let forged_weights = b"forged weights from an actor's credentials".to_vec();
+    let forged_done = bus::encode(&Progress {
+        learner: "forged".into(),
+        done: true,
+        ..Progress::default()
+    });
+    // Once the learner is up, and again while the run goes on.
+    support::eventually(Duration::from_secs(60), "the learner's metrics", || {
+        std::fs::metadata(run_dir.join("metrics.csv")).ok()
+    });
+    for _ in 0..3 {
+        rogue
+            .put(
+                keys.weights(armprior_common::Algo::Sac),
+                forged_weights.clone(),
+            )
+            .wait()
+            .unwrap();
+        rogue
+            .put(keys.progress(), forged_done.clone())
+            .wait()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+    }
+
+    // The Python client, with the watch credentials, over TLS.
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".deps/venv/bin/python");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/subscribe.py");
+    let out = Command::new(&python)
+        .arg(&script)
+        .args([&endpoint, "sec", &path("watch")])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "subscribe.py over TLS: {}\nlearner log:\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        learner.log()
+    );
+    let seen: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(seen["metrics_role"], "learner", "{seen}");
+    assert!(seen["updates"].as_u64().unwrap() > 0, "{seen}");
+
+    learner.wait_success(Duration::from_secs(240));
+    evaluator.wait_success(Duration::from_secs(60));
+    actor.wait_success(Duration::from_secs(30));
+
+    let public = std::fs::read_to_string(creds.join("weights.pub")).unwrap();
+    let verify = bus::Verify::SignedBy(PublicKey::from_hex(public.trim()).unwrap());
+    let (mut signed_weights, mut progress, mut metrics) = (0, 0, 0);
+    while let Some((key, bytes)) = inbox.try_recv() {
+        assert_ne!(
+            bytes, forged_weights,
+            "forged weights reached a subscriber on {key}"
+        );
+        assert_ne!(
+            bytes, forged_done,
+            "a forged done reached a subscriber on {key}"
+        );
+        if key == keys.weights(armprior_common::Algo::Sac) {
+            let body = verify
+                .open(&bytes)
+                .expect("weights signed by the learner's key");
+            let message: WeightsMessage = bus::decode(&body).unwrap();
+            message.policy.validate().unwrap();
+            signed_weights += 1;
+        } else if key == keys.progress() {
+            progress += 1;
+        } else if key.starts_with("armprior/sec/metrics/") {
+            metrics += 1;
+        }
+    }
+    // What the roles may put did arrive.
+    assert!(signed_weights > 0 && progress > 0 && metrics > 0);
+    let counters: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("checkpoint/counters.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(counters["env_steps"], 1500);
+    assert!(run_dir.join("scorecard.json").is_file());
+    bus::close(&rogue);
+    bus::close(&watch);
+}
