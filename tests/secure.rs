@@ -142,9 +142,11 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         .unwrap();
     assert!(
         out.status.success(),
-        "subscribe.py over TLS: {}\nlearner log:\n{}",
+        "subscribe.py over TLS: {}\nlearner log:\n{}\nactor log:\n{}\nevaluator log:\n{}",
         String::from_utf8_lossy(&out.stderr),
-        learner.log()
+        learner.log(),
+        actor.log(),
+        evaluator.log()
     );
     let seen: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(seen["metrics_role"], "learner", "{seen}");

@@ -214,6 +214,7 @@ pub fn run(
     let mut done = false;
     let mut weight_refusals = bus::RefusalLog::new("weights");
     let mut progress_refusals = bus::RefusalLog::new("a progress message");
+    let mut cost_refusals = bus::RefusalLog::new("cost weights");
 
     while !done && !stop.load(Ordering::Relaxed) {
         // New weights: keep the newest that validates.
@@ -227,7 +228,7 @@ pub fn run(
                 }
             }
         }
-        bus::take_cost_weights(&costs_inbox, agent, &mut rejected, &me);
+        bus::take_cost_weights(&costs_inbox, agent, &mut rejected, &mut cost_refusals, &me);
         let blocked = flow.in_flight + (b.batch_transitions as u64) > b.max_in_flight;
         // Blocked: sleep until the learner's next acknowledgement (it publishes one every
         // bus.progress_period), rather than poll.

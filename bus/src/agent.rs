@@ -11,6 +11,7 @@ use armprior_common::{Error, Observation};
 
 use crate::gate::WeightsGate;
 use crate::inbox::Inbox;
+use crate::log::RefusalLog;
 use crate::messages::WeightsMessage;
 use crate::wire::{self, Reject, RejectCounts};
 
@@ -80,12 +81,13 @@ pub trait Agent {
 
 /// Hands every decision-time cost-weights message waiting in `inbox` (the
 /// `armprior/<run>/planner/costs` subscription) to `agent`, in order; malformed ones are
-/// refused and counted in `rejected`, and change nothing. Returns whether the agent now plans
-/// with weights it took from there.
+/// refused, counted in `rejected` and logged through `log` (rate-limited), and change
+/// nothing. Returns whether the agent now plans with weights it took from there.
 pub fn take_cost_weights(
     inbox: &Inbox,
     agent: &mut dyn Agent,
     rejected: &mut RejectCounts,
+    log: &mut RefusalLog,
     who: &str,
 ) -> bool {
     let mut changed = false;
@@ -99,7 +101,7 @@ pub fn take_cost_weights(
             }
             Err(reject) => {
                 rejected.count(&reject);
-                tracing::warn!(%who, "refused cost weights: {reject}");
+                log.refused(who, &reject);
             }
         }
     }

@@ -105,6 +105,7 @@ pub fn run(
     let mut scored = 0u64;
     let mut current: Option<WeightsUpdate> = None;
     let mut refusals = bus::RefusalLog::new("a weights message");
+    let mut cost_refusals = bus::RefusalLog::new("cost weights");
     if let Some(out) = out {
         let dir = out.join("scorecards");
         std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
@@ -112,7 +113,8 @@ pub fn run(
 
     while !stop.load(Ordering::Relaxed) {
         // New decision-time costs: score the current model again with them at once.
-        let rescore = bus::take_cost_weights(&costs, agent, &mut rejected, id) && current.is_some();
+        let rescore = bus::take_cost_weights(&costs, agent, &mut rejected, &mut cost_refusals, id)
+            && current.is_some();
         let update = if rescore {
             current.expect("rescoring needs a model")
         } else {
