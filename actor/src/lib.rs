@@ -274,6 +274,9 @@ pub fn run(
                 policy_version: report.policy_version,
                 weights_rejected: report.weights_rejected,
                 rejected,
+                inbox_dropped: weights_inbox.dropped()
+                    + costs_inbox.dropped()
+                    + progress_inbox.dropped(),
                 waiting_seconds: waiting.as_secs_f64(),
             };
             bus::put_json(session, &metrics_key, &metrics);

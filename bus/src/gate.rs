@@ -102,8 +102,8 @@ impl Learners {
     }
 }
 
-/// Whether a message from `learner` is believed: always in a test or a single process that
-/// has no bus to ask.
+/// Whether a message naming session `learner` is believed: [`Learners`] on a bus, a fixed
+/// set in tests.
 pub trait LiveLearners {
     fn is_live(&self, learner: &str) -> bool;
 }

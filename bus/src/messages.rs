@@ -318,6 +318,9 @@ pub struct ActorMetrics {
     pub policy_version: u64,
     pub weights_rejected: u64,
     pub rejected: RejectCounts,
+    /// Samples its inboxes (weights, cost weights, progress) dropped: full, or oversized.
+    #[serde(default)]
+    pub inbox_dropped: u64,
     /// Seconds spent waiting for the learner (flow control).
     pub waiting_seconds: f64,
 }
@@ -339,6 +342,9 @@ pub struct EvaluatorMetrics {
     pub planner_costs: String,
     /// Weights and cost-weight messages refused, by kind.
     pub rejected: RejectCounts,
+    /// Samples its inboxes (weights, cost weights) dropped: full, or oversized.
+    #[serde(default)]
+    pub inbox_dropped: u64,
 }
 
 /// What an evaluator publishes for one policy version on

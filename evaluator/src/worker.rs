@@ -159,6 +159,7 @@ pub fn run(
             success_rate: card.success_rate,
             planner_costs: card.planner_costs.clone(),
             rejected,
+            inbox_dropped: weights.dropped() + costs.dropped(),
         };
         bus::put_json(session, &metrics_key, &metrics);
         let json = serde_json::to_vec_pretty(&card)?;
