@@ -13,10 +13,6 @@ use armprior_bus::{self as bus, BusOptions, Inbox, Keys, TransitionBatch, Weight
 use support::{free_port, write_tiny, Proc};
 use zenoh::Wait as _;
 
-fn strs(v: &[String]) -> Vec<&str> {
-    v.iter().map(String::as_str).collect()
-}
-
 #[test]
 fn learner_two_actors_and_an_evaluator_train_through_a_router() {
     let dir = tempfile::tempdir().unwrap();
@@ -45,27 +41,21 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
         .unwrap();
 
     let bus_args = ["--connect", endpoint.as_str(), "--run", "it"];
-    let with = |extra: &[&str]| -> Vec<String> {
-        extra
-            .iter()
-            .chain(bus_args.iter())
-            .map(|s| s.to_string())
-            .collect()
-    };
+    let with = |own: &[&str]| support::role_args(own, &bus_args);
     let learner_args = with(&[
         "learner", "--config", &config, "--steps", "1500", "--out", run,
     ]);
-    let mut learner = Proc::spawn("learner", dir.path(), &strs(&learner_args));
+    let mut learner = Proc::spawn("learner", dir.path(), &learner_args);
     let a1_args = with(&["actor", "--id", "a1"]);
     let a2_args = with(&["actor", "--id", "a2"]);
     let eval_args = with(&["evaluator", "--id", "e1", "--out", run]);
     let mut actors = [
-        Proc::spawn("actor-a1", dir.path(), &strs(&a1_args)),
-        Proc::spawn("actor-a2", dir.path(), &strs(&a2_args)),
+        Proc::spawn("actor-a1", dir.path(), &a1_args),
+        Proc::spawn("actor-a2", dir.path(), &a2_args),
     ];
-    let mut evaluator = Proc::spawn("evaluator", dir.path(), &strs(&eval_args));
+    let mut evaluator = Proc::spawn("evaluator", dir.path(), &eval_args);
     let a3_args = with(&["actor", "--id", "a3"]);
-    let mut doomed = Proc::spawn("actor-a3", dir.path(), &strs(&a3_args));
+    let mut doomed = Proc::spawn("actor-a3", dir.path(), &a3_args);
     // Once the learner takes in from all three, kill -9.
     support::eventually(
         Duration::from_secs(120),
@@ -164,23 +154,17 @@ fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() 
     let router_args = ["router", "--listen", endpoint.as_str()];
     let mut router = Proc::spawn("router", dir.path(), &router_args);
     let bus_args = ["--connect", endpoint.as_str(), "--run", "rr"];
-    let with = |extra: &[&str]| -> Vec<String> {
-        extra
-            .iter()
-            .chain(bus_args.iter())
-            .map(|s| s.to_string())
-            .collect()
-    };
+    let with = |own: &[&str]| support::role_args(own, &bus_args);
     let learner_args = with(&[
         "learner", "--config", &config, "--steps", "3000", "--out", run,
     ]);
     support::eventually(Duration::from_secs(20), "the router", || {
         BusOptions::client(&endpoint).open().ok()
     });
-    let mut learner = Proc::spawn("learner", dir.path(), &strs(&learner_args));
-    let mut actor = Proc::spawn("actor", dir.path(), &strs(&with(&["actor", "--id", "a1"])));
+    let mut learner = Proc::spawn("learner", dir.path(), &learner_args);
+    let mut actor = Proc::spawn("actor", dir.path(), &with(&["actor", "--id", "a1"]));
     let eval_args = with(&["evaluator", "--id", "e1", "--out", run]);
-    let mut evaluator = Proc::spawn("evaluator", dir.path(), &strs(&eval_args));
+    let mut evaluator = Proc::spawn("evaluator", dir.path(), &eval_args);
     let keys = Keys::new("rr").unwrap();
     // The learner's live metrics, seen by a fresh client of the router at `endpoint`.
     let learner_steps = |timeout: Duration| -> Option<(u64, Duration)> {

@@ -16,10 +16,6 @@ use armprior_bus::{self as bus, BusOptions, Inbox, Keys, Progress, PublicKey, We
 use support::{armprior_ok, free_port, write_tiny, Proc};
 use zenoh::Wait as _;
 
-fn strs(v: &[String]) -> Vec<&str> {
-    v.iter().map(String::as_str).collect()
-}
-
 /// `watch.json5` without its password: TLS credentials alone do not let a client in.
 fn without_password(creds: &Path, out: &Path) {
     let text = std::fs::read_to_string(creds.join("watch.json5")).unwrap();
@@ -65,10 +61,13 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         .is_err());
 
     // The test watches the run with the watch credentials.
-    let watch = BusOptions::client(&endpoint)
-        .with_config_file(Some(file("watch")))
-        .open()
-        .unwrap();
+    let open_as = |role: &str| {
+        BusOptions::client(&endpoint)
+            .with_config_file(Some(file(role)))
+            .open()
+            .unwrap()
+    };
+    let watch = open_as("watch");
     let keys = Keys::new("sec").unwrap();
     let (on_sample, inbox) = Inbox::bounded(100_000.into());
     let _sub = watch
@@ -77,36 +76,35 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         .wait()
         .unwrap();
 
-    let bus_args = |role: &str| -> Vec<String> {
-        ["--connect", &endpoint, "--run", "sec", "--zenoh-config"]
-            .iter()
-            .map(|s| s.to_string())
-            .chain([path(role)])
-            .collect()
+    // Each role with its own credentials, from the file `secure init` wrote for it.
+    let with = |role: &str, own: &[&str]| {
+        let config = path(role);
+        let bus = [
+            "--connect",
+            &endpoint,
+            "--run",
+            "sec",
+            "--zenoh-config",
+            &config,
+        ];
+        support::role_args(own, &bus)
     };
     let run_dir = dir.path().join("run");
     let run = run_dir.to_str().unwrap();
-    let mut args: Vec<String> = [
-        "learner", "--config", &config, "--steps", "1500", "--out", run,
-    ]
-    .map(String::from)
-    .to_vec();
-    args.extend(bus_args("learner"));
-    let mut learner = Proc::spawn("learner", dir.path(), &strs(&args));
-    let mut args = vec!["actor".to_owned(), "--id".into(), "a1".into()];
-    args.extend(bus_args("actor"));
-    let mut actor = Proc::spawn("actor", dir.path(), &strs(&args));
-    let mut args: Vec<String> = ["evaluator", "--id", "e1", "--out", run]
-        .map(String::from)
-        .to_vec();
-    args.extend(bus_args("evaluator"));
-    let mut evaluator = Proc::spawn("evaluator", dir.path(), &strs(&args));
+    let learner_args = with(
+        "learner",
+        &[
+            "learner", "--config", &config, "--steps", "1500", "--out", run,
+        ],
+    );
+    let mut learner = Proc::spawn("learner", dir.path(), &learner_args);
+    let actor_args = with("actor", &["actor", "--id", "a1"]);
+    let mut actor = Proc::spawn("actor", dir.path(), &actor_args);
+    let eval_args = with("evaluator", &["evaluator", "--id", "e1", "--out", run]);
+    let mut evaluator = Proc::spawn("evaluator", dir.path(), &eval_args);
 
     // An actor's credentials, used to take the run over as the probe did over plain TCP.
-    let rogue = BusOptions::client(&endpoint)
-        .with_config_file(Some(file("actor")))
-        .open()
-        .unwrap();
+    let rogue = open_as("actor");
     let forged_weights = b"forged weights from an actor's credentials".to_vec();
     let forged_done = bus::encode(&Progress {
         learner: "forged".into(),

@@ -25,10 +25,6 @@ use armprior_common::{
     Algo, Config, CostWeights, Observation, Policy, RandomPolicy, ReachEnv, Validated,
 };
 
-/// How long a starting actor waits to know the learner's session (it has answered for the
-/// config by then, so its token is up; this only covers the liveliness round trip).
-const LEARNER_WAIT: Duration = Duration::from_secs(5);
-
 /// What stops an actor: the bus, or the environment refusing an action.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -163,10 +159,8 @@ pub fn run(
     let me = bus_id(&options.id, session);
     let _span = tracing::info_span!("actor", id = %me).entered();
     let b = &config.bus;
-    // The gate knows the live learners before the weights' late-joiner cache answers.
-    let learners = bus::Learners::watch(session, keys)?;
-    learners.wait_for_one(LEARNER_WAIT);
-    let mut gate = bus::WeightsGate::new(options.verify, learners);
+    // Before the weights subscription, whose late-joiner cache answers at once.
+    let mut gate = bus::WeightsGate::watch(session, keys, options.verify)?;
     let weights_inbox = bus::subscribe_weights(session, keys, config.train.algo, 16)?;
     let costs_inbox = bus::subscribe(session, &keys.planner_costs(), 16)?;
     let progress_inbox = bus::subscribe(session, &keys.progress(), 64)?;

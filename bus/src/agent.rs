@@ -163,29 +163,28 @@ impl Agent for SacAgent {
         bytes: &[u8],
         gate: &mut WeightsGate,
     ) -> Result<WeightsUpdate, Refused> {
-        let message: WeightsMessage = gate.open(bytes)?;
-        let update = WeightsUpdate {
-            version: message.policy.version,
-            env_steps: message.env_steps,
-            last: message.last,
-        };
-        let learner = message.learner.clone();
+        let WeightsMessage {
+            learner,
+            env_steps,
+            last,
+            policy,
+        } = gate.open(bytes)?;
+        let version = policy.version;
         match self.policy.as_mut() {
-            Some(p) => p.set_weights(message.policy).map_err(Refused::Weights)?,
+            Some(p) => p.set_weights(policy).map_err(Refused::Weights)?,
             None => {
-                let mut p = MlpPolicy::new(message.policy, self.name.clone(), self.stochastic)
+                let mut p = MlpPolicy::new(policy, self.name.clone(), self.stochastic)
                     .map_err(Refused::Weights)?;
                 p.reset(self.seed);
                 self.policy = Some(p);
             }
         }
-        gate.commit(&crate::messages::Stamp {
-            learner: &learner,
-            version: update.version,
-            env_steps: update.env_steps,
-            last: update.last,
-        });
-        Ok(update)
+        gate.commit(&learner, version);
+        Ok(WeightsUpdate {
+            version,
+            env_steps,
+            last,
+        })
     }
 
     fn version(&self) -> Option<u64> {

@@ -18,9 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde::de::DeserializeOwned;
-use zenoh::Wait as _;
 
-use crate::error::zenoh_error;
 use crate::keys::Keys;
 use crate::messages::{Progress, Stamp, Stamped};
 use crate::trust::Verify;
@@ -53,26 +51,16 @@ pub struct Learners {
 impl Learners {
     pub fn watch(session: &zenoh::Session, keys: &Keys) -> Result<Self> {
         let believed: Arc<Mutex<Believed>> = Arc::default();
-        let prefix = keys.alive("learner", "");
         let set = believed.clone();
-        let subscriber = session
-            .liveliness()
-            .declare_subscriber(keys.alive("learner", "*"))
-            .history(true)
-            .callback(move |sample| {
-                let Some(id) = sample.key_expr().as_str().strip_prefix(&prefix) else {
-                    return;
-                };
-                let mut set = set.lock().unwrap_or_else(|p| p.into_inner());
-                if sample.kind() == zenoh::sample::SampleKind::Put {
-                    set.live.insert(id.to_owned());
-                    set.latest = Some(id.to_owned());
-                } else {
-                    set.live.remove(id);
-                }
-            })
-            .wait()
-            .map_err(zenoh_error("subscribing to the learners' liveliness"))?;
+        let subscriber = crate::inbox::watch_role_with(session, keys, "learner", move |id, up| {
+            let mut set = set.lock().unwrap_or_else(|p| p.into_inner());
+            if up {
+                set.live.insert(id.to_owned());
+                set.latest = Some(id.to_owned());
+            } else {
+                set.live.remove(id);
+            }
+        })?;
         Ok(Self {
             believed,
             _subscriber: Arc::new(subscriber),
@@ -129,7 +117,21 @@ pub struct WeightsGate {
     current: Option<(String, u64)>,
 }
 
+/// How long a starting receiver waits to know the learner's session: it has had the config
+/// from the learner by then, so the token is up and this covers only the liveliness round
+/// trip; a learner that comes up later is believed from then on.
+pub const LEARNER_WAIT: Duration = Duration::from_secs(5);
+
 impl WeightsGate {
+    /// The gate of a receiver on `session`: it watches the run's learners and waits (up to
+    /// [`LEARNER_WAIT`]) to know one, so weights the late-joiner cache hands over as soon as
+    /// the receiver subscribes are not refused as from an unknown session.
+    pub fn watch(session: &zenoh::Session, keys: &Keys, verify: Verify) -> Result<Self> {
+        let learners = Learners::watch(session, keys)?;
+        learners.wait_for_one(LEARNER_WAIT);
+        Ok(Self::new(verify, learners))
+    }
+
     pub fn new(verify: Verify, learners: impl LiveLearners + Send + 'static) -> Self {
         Self {
             verify,
@@ -164,9 +166,9 @@ impl WeightsGate {
         }
     }
 
-    /// Records that weights with `stamp` are now in use.
-    pub fn commit(&mut self, stamp: &Stamp<'_>) {
-        self.current = Some((stamp.learner.to_owned(), stamp.version));
+    /// Records that weights of `version` from session `learner` are now in use.
+    pub fn commit(&mut self, learner: &str, version: u64) {
+        self.current = Some((learner.to_owned(), version));
     }
 
     /// A progress message, believed (its `done` and acknowledgements) only from a live
@@ -199,7 +201,7 @@ mod tests {
 
     fn take(gate: &mut WeightsGate, payload: &[u8]) -> Result<u64, Reject> {
         let message: ModelMessage = gate.open(payload)?;
-        gate.commit(&message.stamp());
+        gate.commit(&message.learner, message.version);
         Ok(message.version)
     }
 

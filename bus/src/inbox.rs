@@ -250,25 +250,38 @@ impl Roster {
     }
 }
 
-/// Watches the liveliness tokens of `role` (`armprior/<run>/alive/<role>/*`); a change that
-/// does not fit the queue (1024) is dropped, so a flood of tokens cannot grow the role.
-pub fn watch_role(session: &zenoh::Session, keys: &Keys, role: &str) -> Result<Roster> {
-    let (tx, rx) = std::sync::mpsc::sync_channel(1024);
+/// Calls `on_change(id, up)` as the liveliness tokens of `role`
+/// (`armprior/<run>/alive/<role>/<id>`) come up (those already up at once) and go away, while
+/// the returned subscriber lives.
+pub fn watch_role_with(
+    session: &zenoh::Session,
+    keys: &Keys,
+    role: &str,
+    on_change: impl Fn(&str, bool) + Send + Sync + 'static,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
     let prefix = keys.alive(role, "");
-    let subscriber = session
+    session
         .liveliness()
         .declare_subscriber(keys.alive(role, "*"))
         .history(true)
         .callback(move |sample| {
             if let Some(id) = sample.key_expr().as_str().strip_prefix(&prefix) {
-                let up = sample.kind() == zenoh::sample::SampleKind::Put;
-                let _ = tx.try_send((id.to_owned(), up));
+                on_change(id, sample.kind() == zenoh::sample::SampleKind::Put);
             }
         })
         .wait()
         .map_err(zenoh_error(format!(
             "subscribing to the {role}s' liveliness"
-        )))?;
+        )))
+}
+
+/// Watches the liveliness tokens of `role`; a change that does not fit the queue (1024) is
+/// dropped, so a flood of tokens cannot grow the role.
+pub fn watch_role(session: &zenoh::Session, keys: &Keys, role: &str) -> Result<Roster> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(1024);
+    let subscriber = watch_role_with(session, keys, role, move |id, up| {
+        let _ = tx.try_send((id.to_owned(), up));
+    })?;
     Ok(Roster {
         rx,
         _subscriber: subscriber,

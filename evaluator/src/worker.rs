@@ -26,10 +26,6 @@ use armprior_common::{Config, RandomPolicy, Validated};
 use crate::error::io_error;
 use crate::{evaluate, grid_targets, Result, Scorecard};
 
-/// How long a starting evaluator waits to know the learner's session (it has answered for
-/// the config by then, so its token is up; this only covers the liveliness round trip).
-const LEARNER_WAIT: Duration = Duration::from_secs(5);
-
 /// The scorecard row name of a trained SAC policy: the same whether the evaluator scores it
 /// during a run or `armprior eval --policy RUN_DIR` scores it later.
 pub fn sac_agent_name(config: &Config) -> String {
@@ -91,10 +87,8 @@ pub fn run(
     stop: &AtomicBool,
 ) -> Result<Option<ScorecardMessage>> {
     let WorkerOptions { out, id, verify } = options;
-    // The gate knows the live learners before the weights' late-joiner cache answers.
-    let learners = bus::Learners::watch(session, keys)?;
-    learners.wait_for_one(LEARNER_WAIT);
-    let mut gate = bus::WeightsGate::new(verify, learners);
+    // Before the weights subscription, whose late-joiner cache answers at once.
+    let mut gate = bus::WeightsGate::watch(session, keys, verify)?;
     let weights = bus::subscribe_weights(session, keys, config.train.algo, 64)?;
     let costs = bus::subscribe(session, &keys.planner_costs(), 16)?;
     let _alive = bus::alive(session, keys, "evaluator", id)?;

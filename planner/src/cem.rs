@@ -23,7 +23,7 @@
 //! Zenoh query round trip of well under a millisecond, so a planning service would not save
 //! latency; it would only move the work, and in-process planning scales with the actors.
 
-use armprior_bus::{self as bus, Agent, ModelMessage, Refused, Stamped as _, WeightsUpdate};
+use armprior_bus::{self as bus, Agent, ModelMessage, Refused, WeightsUpdate};
 use armprior_common::config::EnvConfig;
 use armprior_common::costs::{CostTerms, CostWeights};
 use armprior_common::env::{cost_inputs_from_vectors, standard_normal};
@@ -331,7 +331,7 @@ impl Agent for PlanningAgent {
     ) -> Result<WeightsUpdate, Refused> {
         let message: ModelMessage = gate.open(bytes)?;
         self.load(&message).map_err(Refused::Weights)?;
-        gate.commit(&message.stamp());
+        gate.commit(&message.learner, message.version);
         Ok(WeightsUpdate {
             version: message.version,
             env_steps: message.env_steps,

@@ -158,8 +158,9 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
     let checks = armprior_learner::intake::Checks::new(&config);
 
     let mut links = vec![Link::peers(&format!("tcp/127.0.0.1:{}", args.port))?];
-    let credentials = tempfile::tempdir()?;
-    if args.secure {
+    // Throwaway credentials, removed when the bench ends.
+    let credentials = args.secure.then(tempfile::tempdir).transpose()?;
+    if let Some(credentials) = &credentials {
         bus::secure::init(credentials.path(), &bus::secure::InitOptions::default())?;
         links.push(Link::routed(
             "tcp_router",

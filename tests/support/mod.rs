@@ -53,7 +53,7 @@ pub struct Proc {
 }
 
 impl Proc {
-    pub fn spawn(name: &str, dir: &Path, args: &[&str]) -> Self {
+    pub fn spawn<S: AsRef<std::ffi::OsStr>>(name: &str, dir: &Path, args: &[S]) -> Self {
         let log = dir.join(format!("{name}.log"));
         let child = Command::new(env!("CARGO_BIN_EXE_armprior"))
             .args(args)
@@ -106,6 +106,11 @@ impl Drop for Proc {
     fn drop(&mut self) {
         self.kill();
     }
+}
+
+/// A role's own arguments, then the ones that say where its run is (`--connect ... --run ...`).
+pub fn role_args(own: &[&str], bus: &[&str]) -> Vec<String> {
+    own.iter().chain(bus).map(|s| s.to_string()).collect()
 }
 
 /// Polls `f` until it returns `Some`, failing with `what` after `timeout`.
