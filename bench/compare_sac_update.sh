@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# SAC gradient updates per second: armprior's learner (tch) beside the same update in
-# PyTorch from Python, same networks, batch and thread count, measured in one run.
+# SAC gradient updates per second: armprior's learner (tch), both variants (`sac`, the
+# paper's, and `crossq`), beside the paper's update in PyTorch from Python, same networks,
+# batch and thread count, measured in one run, rounds interleaved; the best of the rounds.
 # Makes its own venv (bench/.venv-torch, torch 2.11.0 from PyPI) on first use.
 #
 #   bench/compare_sac_update.sh [UPDATES] [ROUNDS]
@@ -19,7 +20,8 @@ batch=256 hidden=128 threads=1
 results=$(mktemp)
 trap 'rm -f "$results"' EXIT
 for round in $(seq "$rounds"); do
-    ./target/release/armprior sacbench --updates "$updates" >>"$results"
+    ./target/release/armprior sacbench --updates "$updates" --sac-variant sac >>"$results"
+    ./target/release/armprior sacbench --updates "$updates" --sac-variant crossq >>"$results"
     "$venv/bin/python" bench/sac_update_pytorch.py "$updates" "$batch" "$hidden" "$threads" >>"$results"
     echo "round $round/$rounds done" >&2
 done
@@ -29,9 +31,9 @@ best = {}
 for line in open(sys.argv[1]):
     r = json.loads(line)
     best[r["implementation"]] = max(best.get(r["implementation"], 0.0), r["updates_per_second"])
-ours = best["armprior (tch)"]
-print("| implementation | updates/s | armprior / this |")
+torch = best["pytorch (python)"]
+print("| implementation | updates/s | against PyTorch |")
 print("|---|---:|---:|")
 for name, ups in best.items():
-    print(f"| {name} | {ups:,.0f} | {ours / ups:.2f}x |")
+    print(f"| {name} | {ups:,.0f} | {ups / torch:.2f}x |")
 PY

@@ -8,6 +8,7 @@ pub mod adam;
 pub mod algorithm;
 pub mod checkpoint;
 pub mod curve;
+pub mod flat;
 pub mod intake;
 pub mod role;
 pub mod sac;
@@ -17,6 +18,21 @@ pub use algorithm::{Algorithm, Schedule};
 pub use checkpoint::{read_counters, Counters};
 pub use role::LearnerOptions;
 pub use sac::{Batch, ReplayBuffer, Sac, SacLearner, UpdateStats};
+
+/// Keeps freed memory in the process rather than handing it back to the kernel, for a process
+/// that trains on libtorch. glibc serves every block of 128 KiB or more with its own `mmap`
+/// and unmaps it on free; a 256 x 128 f32 activation is exactly that size, so each SAC update
+/// mapped and faulted in fresh pages for most of its tensors: 11% of the update went to page
+/// faults in `perf`, and raising the thresholds took `sacbench` from 320 to 355 updates/s
+/// (docs/benchmarks.md). The cost is that the heap keeps its high-water mark.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator parameters; any value is valid for these two.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum Error {

@@ -19,6 +19,7 @@ pub mod train;
 use std::path::PathBuf;
 
 use anyhow::Context as _;
+use armprior_common::config::SacVariant;
 use armprior_common::{Algo, Config, ControlMode, CostWeights, Validated};
 
 /// Arguments every command that builds the arm shares: a config file, then overrides.
@@ -37,6 +38,10 @@ pub struct ConfigArgs {
     /// Learning algorithm, overriding the config's `train.algo`.
     #[arg(long, value_name = "sac|planet")]
     pub algo: Option<Algo>,
+    /// Which SAC, overriding the config's `sac.variant`: `sac` (the paper's, with target
+    /// critics) or `crossq`.
+    #[arg(long, value_name = "sac|crossq")]
+    pub sac_variant: Option<SacVariant>,
 }
 
 impl ConfigArgs {
@@ -63,15 +68,22 @@ impl ConfigArgs {
         if let Some(algo) = self.algo {
             config.train.algo = algo;
         }
+        if let Some(variant) = self.sac_variant {
+            config.sac.variant = variant;
+        }
         overrides(&mut config);
         config.validated().context("after command-line overrides")
     }
 }
 
-/// libtorch's intra-op threads for this process (a build without libtorch has none to set).
+/// libtorch's intra-op threads for this process, and an allocator that keeps freed memory
+/// (`armprior_learner::keep_freed_memory`); a build without libtorch has neither to set.
 pub fn set_torch_threads(threads: i32) {
     #[cfg(feature = "torch")]
-    tch::set_num_threads(threads);
+    {
+        tch::set_num_threads(threads);
+        armprior_learner::keep_freed_memory();
+    }
     #[cfg(not(feature = "torch"))]
     let _ = threads;
 }

@@ -20,7 +20,7 @@ pub struct SacbenchArgs {
 
 pub fn run(args: SacbenchArgs) -> anyhow::Result<()> {
     let config = args.config.resolve()?;
-    tch::set_num_threads(config.train.torch_threads);
+    super::set_torch_threads(config.train.torch_threads);
     let mut sac = Sac::new(&config.sac, 0)?;
     let n = config.sac.batch_size;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
@@ -47,9 +47,10 @@ pub fn run(args: SacbenchArgs) -> anyhow::Result<()> {
     }
     let seconds = start.elapsed().as_secs_f64();
     println!(
-        "{{\"implementation\": \"armprior (tch)\", \"batch\": {n}, \"hidden\": {}, \
+        "{{\"implementation\": \"armprior (tch, {})\", \"batch\": {n}, \"hidden\": {}, \
          \"threads\": {}, \"updates\": {}, \"seconds\": {seconds:.4}, \
          \"updates_per_second\": {:.1}}}",
+        config.sac.variant,
         config.sac.hidden,
         config.train.torch_threads,
         args.updates,

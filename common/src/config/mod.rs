@@ -279,6 +279,9 @@ impl Default for EvalConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SacConfig {
+    /// Which SAC: `sac`, the paper's (target critics), or `crossq` (batch-renormalised
+    /// critics, no targets; its own numbers in `[sac.crossq]`). Default `sac`.
+    pub variant: SacVariant,
     /// Hidden units of each of the two layers of every network. Default `128`.
     pub hidden: usize,
     /// Minibatch size. Default `256`.
@@ -324,6 +327,89 @@ pub struct SacConfig {
     /// the baseline reached 16-31% grid success in 100k steps, against 56-94% with `false`
     /// (README, "Training results").
     pub bootstrap_truncated: bool,
+    /// Rate of a Polyak average of the actor's parameters, taken after every actor update;
+    /// when above 0, that average is what actors and evaluators are sent and `policy.json`
+    /// holds, so a single update's jitter does not reach the evaluated policy. `0` sends the
+    /// actor itself, as the paper's SAC does. Default `0`.
+    pub policy_average: f64,
+    /// Adam's (beta1, beta2) for the actor, the critics and the temperature of the `sac`
+    /// variant. Default `[0.9, 0.999]` (PyTorch's, which the paper's SAC used).
+    pub adam_betas: [f64; 2],
+    /// The `crossq` variant's own settings.
+    pub crossq: CrossqConfig,
+}
+
+/// Which SAC the learner trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SacVariant {
+    /// Soft Actor-Critic as the paper trained it (Haarnoja et al., 2018): twin critics with
+    /// Polyak-averaged targets, actor and temperature updated every step.
+    #[default]
+    Sac,
+    /// CrossQ (Bhatt et al., ICLR 2024): no target critics; batch renormalisation before every
+    /// critic layer, current and next state-actions through the critics in one joint pass,
+    /// the actor and temperature updated every `policy_delay` critic updates.
+    Crossq,
+}
+
+impl std::str::FromStr for SacVariant {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "sac" => Ok(Self::Sac),
+            "crossq" => Ok(Self::Crossq),
+            other => Err(Error::Config(format!(
+                "sac.variant {other:?}: expected \"sac\" (the paper's) or \"crossq\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for SacVariant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Sac => "sac",
+            Self::Crossq => "crossq",
+        })
+    }
+}
+
+/// CrossQ's settings (`sac.variant = "crossq"`); defaults are the CrossQ paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CrossqConfig {
+    /// Critic updates per actor and temperature update. Default `3`.
+    pub policy_delay: u64,
+    /// Adam's (beta1, beta2) for every network and the temperature. Default `[0.5, 0.999]`.
+    pub adam_betas: [f64; 2],
+    /// Rate at which the running statistics follow the batch's. Default `0.01`.
+    pub momentum: f64,
+    /// Added to the variance before its square root. Default `0.001`.
+    pub eps: f64,
+    /// Critic updates of plain batch normalisation before renormalisation starts.
+    /// Default `100000`.
+    pub warmup_updates: u64,
+    /// Renormalisation's clamp on the ratio of batch to running standard deviation, r in
+    /// [1/r_max, r_max]. Default `3`.
+    pub r_max: f64,
+    /// Its clamp on the shift of the mean in running standard deviations, d in [-d_max,
+    /// d_max]. Default `5`.
+    pub d_max: f64,
+}
+
+impl Default for CrossqConfig {
+    fn default() -> Self {
+        Self {
+            policy_delay: 3,
+            adam_betas: [0.5, 0.999],
+            momentum: 0.01,
+            eps: 0.001,
+            warmup_updates: 100_000,
+            r_max: 3.0,
+            d_max: 5.0,
+        }
+    }
 }
 
 impl Default for SacConfig {
@@ -345,6 +431,10 @@ impl Default for SacConfig {
             weight_publish_period: 50,
             log_std_bounds: [-5.0, 2.0],
             bootstrap_truncated: false,
+            policy_average: 0.0,
+            adam_betas: [0.9, 0.999],
+            crossq: CrossqConfig::default(),
+            variant: SacVariant::Sac,
         }
     }
 }

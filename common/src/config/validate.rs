@@ -2,8 +2,8 @@
 //! accepted range, the cross-section checks, and [`Validated`], the type that says it was done.
 
 use super::{
-    BusConfig, Config, EnvConfig, EvalConfig, MetricsConfig, PlanetConfig, SacConfig,
-    ScriptedConfig, TrainConfig,
+    BusConfig, Config, CrossqConfig, EnvConfig, EvalConfig, MetricsConfig, PlanetConfig, SacConfig,
+    SacVariant, ScriptedConfig, TrainConfig,
 };
 use crate::{Error, Result};
 
@@ -193,7 +193,53 @@ impl SacConfig {
                 self.log_std_bounds
             )));
         }
+        betas("sac.adam_betas", self.adam_betas)?;
+        if !(0.0..=1.0).contains(&self.policy_average) {
+            return Err(Error::Config(format!(
+                "sac.policy_average = {}: need 0 (off) <= rate <= 1",
+                self.policy_average
+            )));
+        }
+        if self.batch_size < 2 && self.variant == SacVariant::Crossq {
+            return Err(Error::Config(format!(
+                "sac.batch_size = {}: crossq's batch normalisation needs at least 2",
+                self.batch_size
+            )));
+        }
+        self.crossq.validate()
+    }
+}
+
+impl CrossqConfig {
+    pub fn validate(&self) -> Result<()> {
+        at_least_one("sac.crossq.policy_delay", self.policy_delay)?;
+        betas("sac.crossq.adam_betas", self.adam_betas)?;
+        if !(self.momentum > 0.0 && self.momentum <= 1.0) {
+            return Err(Error::Config(format!(
+                "sac.crossq.momentum = {}: need 0 < momentum <= 1",
+                self.momentum
+            )));
+        }
+        positive("sac.crossq.eps", self.eps)?;
+        if !(self.r_max.is_finite() && self.r_max >= 1.0) {
+            return Err(Error::Config(format!(
+                "sac.crossq.r_max = {}: need a finite value >= 1",
+                self.r_max
+            )));
+        }
+        non_negative("sac.crossq.d_max", self.d_max)?;
         Ok(())
+    }
+}
+
+/// Adam's (beta1, beta2), each in [0, 1).
+fn betas(name: &str, b: [f64; 2]) -> Result<()> {
+    if b.iter().all(|v| (0.0..1.0).contains(v)) {
+        Ok(())
+    } else {
+        Err(Error::Config(format!(
+            "{name} = {b:?}: need 0 <= beta < 1 for both"
+        )))
     }
 }
 
@@ -367,6 +413,43 @@ mod tests {
         };
         let err = planet.validate().unwrap_err().to_string();
         assert!(err.contains("planet.candidates = 5"), "{err}");
+    }
+
+    #[test]
+    fn the_sac_variant_switches_are_refused_out_of_range_naming_the_field() {
+        let refused = |toml: &str, what: &str| {
+            let err = Config::from_toml(toml).unwrap_err().to_string();
+            assert!(err.contains(what), "{toml}: {err}");
+        };
+        refused(
+            "[sac]\nvariant = \"crossqq\"\n",
+            "unknown variant `crossqq`",
+        );
+        refused("[sac]\npolicy_average = 1.5\n", "sac.policy_average = 1.5");
+        refused(
+            "[sac]\nadam_betas = [0.9, 1.0]\n",
+            "sac.adam_betas = [0.9, 1.0]",
+        );
+        refused(
+            "[sac.crossq]\npolicy_delay = 0\n",
+            "sac.crossq.policy_delay = 0",
+        );
+        refused("[sac.crossq]\nmomentum = 0.0\n", "sac.crossq.momentum = 0");
+        refused("[sac.crossq]\nr_max = 0.5\n", "sac.crossq.r_max = 0.5");
+        refused("[sac.crossq]\nd_max = -1.0\n", "sac.crossq.d_max = -1");
+        refused("[sac.crossq]\neps = nan\n", "sac.crossq.eps = NaN");
+        refused("[sac.crossq]\nwarmup = 5\n", "unknown field `warmup`");
+        refused(
+            "[sac]\nvariant = \"crossq\"\nbatch_size = 1\n",
+            "crossq's batch normalisation needs at least 2",
+        );
+        let ok = Config::from_toml("[sac]\nvariant = \"crossq\"\npolicy_average = 0.01\n").unwrap();
+        assert_eq!(ok.sac.variant, super::SacVariant::Crossq);
+        let err = "paper"
+            .parse::<super::SacVariant>()
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sac.variant \"paper\""), "{err}");
     }
 
     #[test]
