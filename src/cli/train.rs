@@ -26,7 +26,7 @@ use super::ConfigArgs;
 pub struct TrainArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
-    /// Environment steps over all actors [config: train.steps, default 150000].
+    /// Environment steps over all actors [config: train.steps, default 60000].
     #[arg(long)]
     pub steps: Option<u64>,
     /// Actors (each simulating train.arms_per_actor arms) [config: train.actors, default 4].

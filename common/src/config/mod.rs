@@ -274,13 +274,16 @@ impl Default for EvalConfig {
 }
 
 /// Soft Actor-Critic (Haarnoja et al. 2018, with automatic entropy tuning), as SPEC.md fixes
-/// it: actor and twin critics are 2-layer MLPs with ReLU, a tanh-squashed Gaussian policy,
-/// Polyak-averaged target critics.
+/// it: actor and twin critics are 2-layer MLPs with ReLU, a tanh-squashed Gaussian policy;
+/// `variant` chooses Polyak-averaged target critics (the paper's) or CrossQ's normalised
+/// critics without targets.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SacConfig {
     /// Which SAC: `sac`, the paper's (target critics), or `crossq` (batch-renormalised
-    /// critics, no targets; its own numbers in `[sac.crossq]`). Default `sac`.
+    /// critics, no targets; its own numbers in `[sac.crossq]`). Default `crossq`: on three
+    /// seeds it reached 95% grid success in fewer steps than the paper's SAC and held it to the
+    /// end of the budget (README, "Which SAC"); `--sac-variant sac` trains the paper's.
     pub variant: SacVariant,
     /// Hidden units of each of the two layers of every network. Default `128`.
     pub hidden: usize,
@@ -292,8 +295,10 @@ pub struct SacConfig {
     pub critic_lr: f64,
     /// Adam learning rate of log(alpha). Default `3e-4`.
     pub alpha_lr: f64,
-    /// Initial entropy temperature alpha. Default `0.1`: an episode's task reward sums to 1
-    /// over tens of steps, so alpha = 1 would swamp it with entropy bonus for a long time.
+    /// Initial entropy temperature alpha. Default `0.02`: an episode's task reward sums to 1
+    /// over tens of steps (about 0.03 a step), so alpha = 1 would swamp it with entropy bonus
+    /// for a long time; at 0.1 the bonus (up to 0.3 a step) still outweighed the task for the
+    /// first 8k updates while alpha fell at its learning rate.
     pub initial_alpha: f64,
     /// Target entropy; `None` means -|A| = -3. Default `None`.
     pub target_entropy: Option<f64>,
@@ -310,7 +315,7 @@ pub struct SacConfig {
     /// Replay capacity in transitions. Default `300000`.
     pub replay_capacity: usize,
     /// Transitions collected with uniform random actions before learning starts.
-    /// Default `5000`.
+    /// Default `2000` (27 episodes of at most 75 steps).
     pub learning_starts: u64,
     /// Gradient updates per received transition. Default `1.0`.
     pub update_to_data_ratio: f64,
@@ -345,11 +350,11 @@ pub struct SacConfig {
 pub enum SacVariant {
     /// Soft Actor-Critic as the paper trained it (Haarnoja et al., 2018): twin critics with
     /// Polyak-averaged targets, actor and temperature updated every step.
-    #[default]
     Sac,
     /// CrossQ (Bhatt et al., ICLR 2024): no target critics; batch renormalisation before every
     /// critic layer, current and next state-actions through the critics in one joint pass,
     /// the actor and temperature updated every `policy_delay` critic updates.
+    #[default]
     Crossq,
 }
 
@@ -420,13 +425,13 @@ impl Default for SacConfig {
             actor_lr: 3e-4,
             critic_lr: 3e-4,
             alpha_lr: 3e-4,
-            initial_alpha: 0.1,
+            initial_alpha: 0.02,
             target_entropy: None,
             gamma: 0.98,
             reward_scale: 1.0,
             tau: 0.005,
             replay_capacity: 300_000,
-            learning_starts: 5_000,
+            learning_starts: 2_000,
             update_to_data_ratio: 1.0,
             weight_publish_period: 50,
             log_std_bounds: [-5.0, 2.0],
@@ -434,7 +439,7 @@ impl Default for SacConfig {
             policy_average: 0.0,
             adam_betas: [0.9, 0.999],
             crossq: CrossqConfig::default(),
-            variant: SacVariant::Sac,
+            variant: SacVariant::Crossq,
         }
     }
 }
@@ -570,15 +575,15 @@ impl std::fmt::Display for Algo {
 pub struct TrainConfig {
     /// `sac` or `planet`. Default `sac`.
     pub algo: Algo,
-    /// Environment steps to collect, over all actors. Default `150000` (about 12 minutes
-    /// here on one libtorch thread).
+    /// Environment steps to collect, over all actors. Default `60000` (about 4 minutes here
+    /// on one libtorch thread with the default CrossQ).
     pub steps: u64,
     /// Arms simulated in parallel (each its own environment). Default `4`.
     pub actors: usize,
     /// Seed of the run: networks, replay sampling, the actors' episodes. Default `0`.
     pub seed: u64,
     /// Evaluate the deterministic policy on the grid every this many environment steps.
-    /// Default `10000`.
+    /// Default `5000`.
     pub eval_period: u64,
     /// Write a learning-curve row to metrics.csv every this many environment steps.
     /// Default `1000`.
@@ -638,10 +643,10 @@ impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             algo: Algo::Sac,
-            steps: 150_000,
+            steps: 60_000,
             actors: 4,
             seed: 0,
-            eval_period: 10_000,
+            eval_period: 5_000,
             log_period: 1_000,
             torch_threads: 1,
             arms_per_actor: 1,

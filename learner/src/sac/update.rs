@@ -152,10 +152,13 @@ struct Critics {
 
 impl Critics {
     /// Q of both critics, `[2, n, 1]`, for inputs `x = [obs, action]` of `[n, OBS + A]`.
-    fn forward(p: &FlatParams, x: &Tensor, norm: Option<(&mut [Renorm], NormMode, &Bn)>) -> Tensor {
+    fn forward(
+        p: &FlatParams,
+        x: &Tensor,
+        mut norm: Option<(&mut [Renorm], NormMode, &Bn)>,
+    ) -> Tensor {
         let n = x.size()[0];
         let mut h = x.unsqueeze(0).expand([2, n, CRITIC_IN], false);
-        let mut norm = norm;
         for (i, layer) in ["fc1", "fc2", "out"].into_iter().enumerate() {
             if let Some((stats, mode, bn)) = norm.as_mut() {
                 let scale = p.get(&format!("bn{i}.scale"));
@@ -682,7 +685,10 @@ mod tests {
         let _rng = lock();
         // On a terminal batch the target is the reward, so the first update's critic loss is
         // sum over critics of mean (Q_c(s, a) - r)^2 with the initial parameters.
-        let cfg = SacConfig::default();
+        let cfg = SacConfig {
+            variant: SacVariant::Sac,
+            ..SacConfig::default()
+        };
         let mut sac = Sac::new(&cfg, 4).unwrap();
         let b = batch(16, true, 1);
         let mut want = 0.0;
@@ -707,7 +713,10 @@ mod tests {
     #[test]
     fn targets_follow_the_critics_by_polyak_averaging() {
         let _rng = lock();
-        let cfg = SacConfig::default();
+        let cfg = SacConfig {
+            variant: SacVariant::Sac,
+            ..SacConfig::default()
+        };
         let mut sac = Sac::new(&cfg, 5).unwrap();
         let before = values(sac.critics.target.as_ref().unwrap().flat());
         assert_eq!(before, values(sac.critics.params.flat()));
