@@ -809,6 +809,26 @@ mod tests {
     }
 
     #[test]
+    fn a_checkpoint_from_before_the_flat_networks_is_refused_saying_so() {
+        let _rng = lock();
+        let dir = tempfile::tempdir().unwrap();
+        // The VarStore layout an earlier armprior wrote: `fc1.weight` as [out, in].
+        let w = Tensor::zeros([128, OBS_DIM as i64], (Kind::Float, tch::Device::Cpu));
+        Tensor::write_safetensors(&[("fc1.weight", &w)], dir.path().join("actor.safetensors"))
+            .unwrap();
+        let mut sac = Sac::new(&SacConfig::default(), 12).unwrap();
+        let before = values(sac.actor.params.flat());
+        let err = sac.load(dir.path(), 10).unwrap_err().to_string();
+        assert!(err.contains("before the batched critics"), "{err}");
+        assert_eq!(
+            values(sac.actor.params.flat()),
+            before,
+            "nothing was loaded"
+        );
+        assert_eq!(sac.updates(), 0);
+    }
+
+    #[test]
     fn a_checkpoint_of_each_variant_restores_it_whole() {
         let _rng = lock();
         for variant in [SacVariant::Sac, SacVariant::Crossq] {
