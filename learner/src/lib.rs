@@ -1,9 +1,8 @@
 //! The learner role and what it trains: the generic role loop ([`role`]) with its intake,
 //! scheduling, learning curve and checkpoints, the [`Algorithm`] trait it drives, the libtorch
 //! helpers ([`adam`] for PlaNet's `VarStore`, [`flat`] for SAC's flat networks), and Soft
-//! Actor-Critic ([`sac`]: the paper's and CrossQ). PlaNet's model
-//! trainer (the `planner` crate) is the other algorithm; it uses the role and the helpers, not
-//! SAC.
+//! Actor-Critic ([`sac`]: the paper's and CrossQ). PlaNet's model trainer (the `planner`
+//! crate) is the other algorithm; it uses the role and the helpers, not SAC.
 
 pub mod adam;
 pub mod algorithm;
