@@ -11,6 +11,7 @@ use std::path::Path;
 
 use tch::{Kind, Tensor};
 
+use crate::flat::{copy_named, read_named};
 use crate::{Error, Result};
 
 const BETA1: f64 = 0.9;
@@ -124,35 +125,23 @@ impl Adam {
 
     /// Restores what [`Self::save`] wrote; every moment must match its parameter's shape.
     pub fn load(&mut self, path: &Path) -> Result<()> {
-        let saved: std::collections::HashMap<String, Tensor> =
-            Tensor::read_safetensors(path)?.into_iter().collect();
-        let bad = |why: String| Error::Checkpoint(format!("{}: {why}", path.display()));
+        let saved = read_named(path)?;
         let steps = saved
             .get("steps")
-            .ok_or_else(|| bad("no step count".into()))?;
-        let mut restored = Vec::with_capacity(self.slots.len());
-        for (name, p, _, _) in &self.slots {
-            let get = |suffix: &str| -> Result<Tensor> {
-                let t = saved
-                    .get(&format!("{name}.{suffix}"))
-                    .ok_or_else(|| bad(format!("no {name}.{suffix}")))?;
-                if t.size() != p.size() || t.kind() != Kind::Float {
-                    return Err(bad(format!(
-                        "{name}.{suffix} is {:?} {:?}, the parameter {:?}",
-                        t.kind(),
-                        t.size(),
-                        p.size()
-                    )));
-                }
-                Ok(t.copy())
-            };
-            restored.push((get("m")?, get("v")?));
-        }
-        for ((_, _, m, v), (m2, v2)) in self.slots.iter_mut().zip(restored) {
-            *m = m2;
-            *v = v2;
-        }
-        self.steps = steps.int64_value(&[0]);
+            .ok_or_else(|| Error::Checkpoint(format!("{}: no step count", path.display())))?
+            .int64_value(&[0]);
+        let slots = self
+            .slots
+            .iter()
+            .flat_map(|(name, _, m, v)| {
+                [
+                    (format!("{name}.m"), m.shallow_clone()),
+                    (format!("{name}.v"), v.shallow_clone()),
+                ]
+            })
+            .collect();
+        copy_named(slots, &saved, path)?;
+        self.steps = steps;
         Ok(())
     }
 }

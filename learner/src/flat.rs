@@ -205,8 +205,8 @@ pub fn read_named(path: &Path) -> Result<HashMap<String, Tensor>> {
 }
 
 /// Copies each `saved` tensor into the like-named slot of `slots`, refusing a missing name or
-/// a shape or kind that differs.
-fn copy_named(
+/// a shape or kind that differs (before writing anything). `adam.rs` restores with it too.
+pub(crate) fn copy_named(
     slots: Vec<(String, Tensor)>,
     saved: &HashMap<String, Tensor>,
     path: &Path,
