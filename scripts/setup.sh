@@ -56,13 +56,15 @@ PY
     echo "torch-$TORCH_VERSION" >"$stamp"
 fi
 
-# The Python client test's venv: eclipse-zenoh, the release that speaks zenoh 1.10's protocol.
-ECLIPSE_ZENOH=eclipse-zenoh==1.10.2
+# The Python tests' venv: eclipse-zenoh, the release that speaks zenoh 1.10's protocol, and
+# tensorboard, whose event reader checks the runs' tb/ files.
+PYTHON_TEST_PACKAGES="eclipse-zenoh==1.10.2 tensorboard==2.21.0"
 venv=.deps/venv
-if [[ "$(cat "$venv/armprior-installed" 2>/dev/null)" != "$ECLIPSE_ZENOH" ]]; then
+if [[ "$(cat "$venv/armprior-installed" 2>/dev/null)" != "$PYTHON_TEST_PACKAGES" ]]; then
     python3 -m venv --clear "$venv"
-    "$venv/bin/python" -m pip install --quiet "$ECLIPSE_ZENOH"
-    echo "$ECLIPSE_ZENOH" >"$venv/armprior-installed"
+    # shellcheck disable=SC2086 # one word per package
+    "$venv/bin/python" -m pip install --quiet $PYTHON_TEST_PACKAGES
+    echo "$PYTHON_TEST_PACKAGES" >"$venv/armprior-installed"
 fi
 
 # Download every crate the workspace pins in Cargo.lock, so the build itself is offline.

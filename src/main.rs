@@ -2,6 +2,7 @@
 //! `src/cli/`; this file only parses arguments and dispatches.
 
 mod cli;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 
@@ -33,6 +34,9 @@ enum Command {
     Evaluator(cli::roles::EvaluatorArgs),
     /// A Zenoh router for deployments without zenohd.
     Router(cli::roles::RouterArgs),
+    /// Cost-weight sweeps: many trials (cost x weight x seed) on a local pool or a Docker
+    /// swarm, resumable, with a results table and plots.
+    Sweep(sweep::SweepArgs),
     /// Print a run's live metrics and scorecards.
     Watch(cli::roles::WatchArgs),
     /// Credentials for a secure deployment: `armprior secure init DIR`.
@@ -96,6 +100,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Evaluator(args) => cli::roles::evaluator(args),
         Command::Router(args) => cli::roles::router(args),
         Command::Watch(args) => cli::roles::watch(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Secure(args) => cli::secure::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),

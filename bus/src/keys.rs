@@ -83,6 +83,16 @@ impl Keys {
     }
 }
 
+/// Every run's scorecards, `armprior/*/scorecards/*`: what a sweep collects from its trials.
+pub const EVERY_RUNS_SCORECARDS: &str = "armprior/*/scorecards/*";
+
+/// The live table of sweep `name`, `armprior-sweep/<name>/table`: apart from the runs'
+/// `armprior/<run>/**`, so no run name can collide with it.
+pub fn sweep_table(name: &str) -> Result<String> {
+    chunk("sweep name", name)?;
+    Ok(format!("armprior-sweep/{name}/table"))
+}
+
 /// Checks that `s` can stand as one key chunk (run names, actor ids).
 pub fn chunk(what: &str, s: &str) -> Result<()> {
     let ok = !s.is_empty()
@@ -110,6 +120,8 @@ mod tests {
         }
         let keys = Keys::new("r1").unwrap();
         assert_eq!(keys.transitions("a3"), "armprior/r1/transitions/a3");
+        assert_eq!(sweep_table("s1").unwrap(), "armprior-sweep/s1/table");
+        assert!(sweep_table("a/b").is_err());
         assert_eq!(keys.scorecard(250), "armprior/r1/scorecards/250");
         assert_eq!(keys.weights(Algo::Planet), "armprior/r1/weights/planet");
     }

@@ -49,11 +49,12 @@ pub use inbox::{
     subscribe, subscribe_weights, watch_alive, watch_role, Envelope, Inbox, InboxLimits, Roster,
     Subscription,
 };
-pub use keys::{chunk, Keys};
+pub use keys::{chunk, sweep_table, Keys, EVERY_RUNS_SCORECARDS};
 pub use log::RefusalLog;
 pub use messages::{
     ActorMetrics, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage, NamedTensor,
-    Progress, ScorecardMessage, Stamp, Stamped, TransitionBatch, WeightsMessage,
+    Progress, ScorecardMessage, Stamp, Stamped, SweepTable, SweepTrialStatus, TransitionBatch,
+    WeightsMessage,
 };
 pub use publish::{alive, publisher, put_json, put_json_reliable, Publisher, WeightsPublisher};
 pub use session::{close, fetch_config, serve_config, BusOptions, Mode};

@@ -375,6 +375,34 @@ impl ScorecardMessage {
     }
 }
 
+/// One trial's latest scorecard in a sweep's live table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepTrialStatus {
+    pub id: String,
+    /// Nothing heard from it yet.
+    pub seen: bool,
+    pub policy_version: u64,
+    pub env_steps: u64,
+    pub success_rate: f64,
+    /// Its final policy's scorecard.
+    pub last: bool,
+    /// Each metric's mean over the grid, by name.
+    pub metrics: BTreeMap<String, f64>,
+}
+
+/// A sweep's live table, built from its trials' scorecards as they come in and published on
+/// [`crate::keys::sweep_table`] (`armprior watch --sweep DIR` prints it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepTable {
+    pub schema: u32,
+    pub sweep: String,
+    pub trials: Vec<SweepTrialStatus>,
+    /// Scorecards refused: not a scorecard, or from a run that is none of the sweep's trials.
+    pub rejected: u64,
+    /// The same table as Markdown.
+    pub markdown: String,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

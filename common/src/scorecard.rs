@@ -132,7 +132,7 @@ pub struct Scorecard {
 }
 
 /// Column headings of the Markdown table, the paper's names for each metric.
-const HEADINGS: [&str; 10] = [
+pub const METRIC_HEADINGS: [&str; 10] = [
     "norm. duration (s/m)",
     "dist. to direct path (m)",
     "norm. path length",
@@ -160,11 +160,11 @@ impl Scorecard {
     /// The Markdown table: one row per agent, `[min, max] ~ mean` per metric.
     pub fn to_markdown(&self) -> String {
         let mut out = String::from("| agent | episodes | success |");
-        for h in HEADINGS {
+        for h in METRIC_HEADINGS {
             write!(out, " {h} |").expect("String write");
         }
         out.push_str("\n|---|---:|---:|");
-        out.push_str(&"---|".repeat(HEADINGS.len()));
+        out.push_str(&"---|".repeat(METRIC_HEADINGS.len()));
         out.push('\n');
         for row in &self.rows {
             let success = row

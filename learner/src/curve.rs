@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 
 use armprior_bus::LearnerMetrics;
 
+use crate::tensorboard::EventWriter;
+
 use crate::{Error, Result};
 
 /// The columns before the algorithm's statistics.
@@ -41,6 +43,8 @@ pub fn header(stat_names: &[&str]) -> Vec<String> {
 /// An open `metrics.csv`.
 pub struct CurveWriter {
     writer: csv::Writer<File>,
+    /// The same rows as TensorBoard scalars, in `tb/`.
+    events: EventWriter,
     stat_names: &'static [&'static str],
     path: PathBuf,
 }
@@ -72,6 +76,7 @@ impl CurveWriter {
         writer.flush().map_err(|e| csv_error(&path, e))?;
         Ok(Self {
             writer,
+            events: EventWriter::create(&out.join("tb"))?,
             stat_names,
             path,
         })
@@ -103,7 +108,16 @@ impl CurveWriter {
         self.writer
             .write_record(&row)
             .map_err(|e| csv_error(path, e))?;
-        self.writer.flush().map_err(|e| csv_error(path, e))
+        self.writer.flush().map_err(|e| csv_error(path, e))?;
+        // Every column but the step itself, by its metrics.csv name; empty cells are absent.
+        let header = header(self.stat_names);
+        let scalars: Vec<(&str, f64)> = header
+            .iter()
+            .zip(&row)
+            .skip(1)
+            .filter_map(|(name, cell)| Some((name.as_str(), cell.parse().ok()?)))
+            .collect();
+        self.events.scalars(m.env_steps, &scalars)
     }
 }
 

@@ -13,6 +13,7 @@ pub mod intake;
 pub mod role;
 pub mod sac;
 pub mod schedule;
+pub mod tensorboard;
 
 pub use algorithm::{Algorithm, Schedule};
 pub use checkpoint::{read_counters, Counters};

@@ -317,9 +317,19 @@ pub fn router(args: RouterArgs) -> anyhow::Result<()> {
 
 #[derive(clap::Args, Debug)]
 pub struct WatchArgs {
-    #[command(flatten)]
-    pub bus: BusArgs,
-    /// Exit after the run's last scorecard.
+    /// The router (or zenohd) to connect to, e.g. tcp/127.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT", required_unless_present = "sweep")]
+    pub connect: Option<String>,
+    /// The run's name on the bus.
+    #[arg(long, required_unless_present = "sweep")]
+    pub run: Option<String>,
+    /// A Zenoh config file (JSON5), such as the ROLE.json5 of `armprior secure init`.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Watch the live table of the sweep running in DIR instead of one run.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["connect", "run", "zenoh_config"])]
+    pub sweep: Option<PathBuf>,
+    /// Exit after the run's last scorecard (with --sweep: every trial's).
     #[arg(long)]
     pub until_done: bool,
 }
@@ -327,7 +337,22 @@ pub struct WatchArgs {
 /// Prints the run's live metrics (one line each), its scorecards (as tables), and roles as
 /// they join and leave.
 pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
-    let (session, keys, _) = args.bus.open(&["watch", "operator"])?;
+    if let Some(dir) = &args.sweep {
+        let stop = super::stop::on_signal()?;
+        return crate::sweep::live::watch(dir, args.until_done, &stop);
+    }
+    let bus = BusArgs {
+        connect: args
+            .connect
+            .clone()
+            .expect("clap requires --connect without --sweep"),
+        run: args
+            .run
+            .clone()
+            .expect("clap requires --run without --sweep"),
+        zenoh_config: args.zenoh_config.clone(),
+    };
+    let (session, keys, _) = bus.open(&["watch", "operator"])?;
     let inbox = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
     let cards = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
     // Roles joining (liveliness token declared; history: those already up) and leaving.

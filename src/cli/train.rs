@@ -45,6 +45,10 @@ pub struct TrainArgs {
     /// (`armprior watch`, Python, `z_sub`) can attach and remote actors can join.
     #[arg(long, value_name = "ENDPOINT")]
     pub listen: Vec<String>,
+    /// Also connect to this Zenoh endpoint (a router, or the live table of the sweep that
+    /// started this run), so what the run publishes reaches it.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
     /// Continue the run in DIR from its checkpoint (its config.toml; --steps may extend it).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "config", "control", "costs", "algo", "seed", "actors"])]
     pub resume: Option<PathBuf>,
@@ -111,12 +115,13 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| default_run_name(&config));
     let keys = Keys::new(&run)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let _lock = lock_run_folder(&out)?;
     std::fs::write(out.join("config.toml"), config.to_toml())?;
     super::set_torch_threads(config.train.torch_threads);
     let session = BusOptions {
         mode: Mode::Peer,
         listen: args.listen.clone(),
-        connect: Vec::new(),
+        connect: args.connect.clone(),
         config_file: None,
     }
     .open()?;
@@ -125,6 +130,23 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let result = train(&session, &keys, &config, &out, resume, &stop);
     bus::close(&session);
     result
+}
+
+/// Holds `DIR/.lock` for the life of the run: two processes training into one folder would
+/// interleave their checkpoints and curves. A sweep waits on it before it resumes a trial.
+fn lock_run_folder(out: &Path) -> anyhow::Result<std::fs::File> {
+    let path = out.join(".lock");
+    let file =
+        std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "another armprior process is training into {} (it holds {}); wait for it or stop it",
+            out.display(),
+            path.display()
+        ),
+        Err(e) => Err(anyhow::Error::from(e).context(format!("locking {}", path.display()))),
+    }
 }
 
 fn train(

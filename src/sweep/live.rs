@@ -1,0 +1,319 @@
+//! The sweep's live table. The sweep opens a Zenoh peer session listening on a loopback port;
+//! every local trial connects to it (`armprior train --connect`), so the scorecards each
+//! trial's evaluator publishes (`armprior/<trial>/scorecards/*`) reach it. It keeps each
+//! trial's latest, refuses (and counts) scorecards that do not parse or come from a run that
+//! is not one of its trials, and publishes the table on `armprior-sweep/<name>/table` every
+//! second it changes. `DIR/live.json` says where to connect while the sweep runs.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use armprior_bus::{self as bus, BusOptions, Mode, ScorecardMessage, SweepTable, SweepTrialStatus};
+use armprior_common::METRIC_NAMES;
+use serde::{Deserialize, Serialize};
+
+/// `DIR/live.json`.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct LiveFile {
+    pub endpoint: String,
+    pub key: String,
+}
+
+pub struct Live {
+    endpoint: String,
+    file: PathBuf,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// The sweep's name on the bus: its folder's name, as one key chunk.
+pub fn sweep_name(dir: &Path) -> String {
+    let name = std::fs::canonicalize(dir)
+        .ok()
+        .and_then(|d| d.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "sweep".into());
+    let mut name: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    name.truncate(64);
+    name
+}
+
+impl Live {
+    /// Opens the session and starts collecting the scorecards of the trials in `ids`.
+    pub fn start(dir: &Path, ids: Vec<String>) -> anyhow::Result<Self> {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .context("finding a free loopback port for the live table")?
+            .port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let session = BusOptions {
+            mode: Mode::Peer,
+            listen: vec![endpoint.clone()],
+            connect: Vec::new(),
+            config_file: None,
+        }
+        .open()?;
+        let name = sweep_name(dir);
+        let key = bus::sweep_table(&name)?;
+        let file = dir.join("live.json");
+        std::fs::write(
+            &file,
+            serde_json::to_string_pretty(&LiveFile {
+                endpoint: endpoint.clone(),
+                key: key.clone(),
+            })?,
+        )?;
+        let cards = bus::subscribe(&session, bus::EVERY_RUNS_SCORECARDS, 256)?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let stop = Arc::clone(&stop);
+            std::thread::spawn(move || {
+                let mut table = Table::new(name, ids);
+                let mut published = Instant::now() - Duration::from_secs(10);
+                let mut dirty = true;
+                while !stop.load(Ordering::Relaxed) {
+                    if let Some((key, bytes)) = cards.recv_timeout(Duration::from_millis(200)) {
+                        dirty |= table.take(&key, &bytes);
+                    }
+                    if dirty && published.elapsed() >= Duration::from_secs(1)
+                        || published.elapsed() >= Duration::from_secs(5)
+                    {
+                        bus::put_json(&session, &key, &table.message());
+                        published = Instant::now();
+                        dirty = false;
+                    }
+                }
+                bus::put_json(&session, &key, &table.message());
+                bus::close(&session);
+            })
+        };
+        Ok(Self {
+            endpoint,
+            file,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    pub fn endpoint(&self) -> &str {
+        &self.endpoint
+    }
+
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+        let _ = std::fs::remove_file(&self.file);
+    }
+}
+
+/// The live table's state.
+pub struct Table {
+    name: String,
+    trials: Vec<SweepTrialStatus>,
+    rejected: u64,
+}
+
+impl Table {
+    pub fn new(name: String, ids: Vec<String>) -> Self {
+        Self {
+            name,
+            trials: ids
+                .into_iter()
+                .map(|id| SweepTrialStatus {
+                    id,
+                    seen: false,
+                    policy_version: 0,
+                    env_steps: 0,
+                    success_rate: 0.0,
+                    last: false,
+                    metrics: BTreeMap::new(),
+                })
+                .collect(),
+            rejected: 0,
+        }
+    }
+
+    /// Takes one scorecard off the bus; whether the table changed.
+    pub fn take(&mut self, key: &str, bytes: &[u8]) -> bool {
+        let run = key.split('/').nth(1).unwrap_or_default();
+        let card = ScorecardMessage::from_json(bytes).filter(|c| c.run == run);
+        let (Some(card), Some(trial)) = (card, self.trials.iter_mut().find(|t| t.id == run)) else {
+            self.rejected += 1;
+            tracing::debug!(%key, "refused a scorecard for the live table");
+            return false;
+        };
+        // Decision-time scorecards of an evaluator are not the trial's own.
+        if card.planner_costs != "none" && !card.planner_costs.is_empty() {
+            return false;
+        }
+        if trial.seen && card.env_steps < trial.env_steps {
+            return false;
+        }
+        let row = card
+            .scorecard
+            .rows
+            .iter()
+            .find(|r| r.agent != "human" && r.agent != "random");
+        trial.seen = true;
+        trial.policy_version = card.policy_version;
+        trial.env_steps = card.env_steps;
+        trial.success_rate = card.success_rate;
+        trial.last = card.last;
+        trial.metrics = row
+            .map(|r| {
+                METRIC_NAMES
+                    .iter()
+                    .zip(r.metrics.0)
+                    .filter_map(|(n, s)| Some(((*n).to_owned(), s?.mean)))
+                    .filter(|(_, v)| v.is_finite())
+                    .collect()
+            })
+            .unwrap_or_default();
+        true
+    }
+
+    pub fn message(&self) -> SweepTable {
+        SweepTable {
+            schema: bus::JSON_SCHEMA,
+            sweep: self.name.clone(),
+            trials: self.trials.clone(),
+            rejected: self.rejected,
+            markdown: self.markdown(),
+        }
+    }
+
+    fn markdown(&self) -> String {
+        const SHOWN: [&str; 4] = [
+            "normalised_duration",
+            "distance_to_direct_path",
+            "velocity_peaks",
+            "control_mean",
+        ];
+        let mut md = String::from("| trial | env steps | success | final |");
+        for m in SHOWN {
+            let _ = write!(md, " {m} |");
+        }
+        md.push_str("\n|---|---:|---:|---|");
+        md.push_str(&"---:|".repeat(SHOWN.len()));
+        md.push('\n');
+        for t in &self.trials {
+            if !t.seen {
+                let _ = writeln!(md, "| {} | - | - | |{}", t.id, " - |".repeat(SHOWN.len()));
+                continue;
+            }
+            let _ = write!(
+                md,
+                "| {} | {} | {:.0}% | {} |",
+                t.id,
+                t.env_steps,
+                100.0 * t.success_rate,
+                if t.last { "yes" } else { "" }
+            );
+            for m in SHOWN {
+                match t.metrics.get(m) {
+                    Some(v) => {
+                        let _ = write!(md, " {v:.3} |");
+                    }
+                    None => md.push_str(" - |"),
+                }
+            }
+            md.push('\n');
+        }
+        let _ = writeln!(md, "\n{} scorecards refused", self.rejected);
+        md
+    }
+}
+
+/// `armprior watch --sweep DIR`: prints the sweep's live table each time it changes.
+pub fn watch(dir: &Path, until_done: bool, stop: &AtomicBool) -> anyhow::Result<()> {
+    let path = dir.join("live.json");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "{} not found: is the sweep in {} running? (`armprior sweep --status {1}` shows \
+             a stopped one)",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let live: LiveFile =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    let session = BusOptions::client(&live.endpoint)
+        .open()
+        .with_context(|| format!("is the sweep listening on {}?", live.endpoint))?;
+    let inbox = bus::subscribe(&session, &live.key, 16)?;
+    eprintln!(
+        "watching {} on {} (Ctrl-C to stop)",
+        live.key, live.endpoint
+    );
+    let mut shown = String::new();
+    while !stop.load(Ordering::Relaxed) {
+        let Some((_, bytes)) = inbox.recv_timeout(Duration::from_millis(200)) else {
+            continue;
+        };
+        let Ok(table) = serde_json::from_slice::<SweepTable>(&bytes) else {
+            eprintln!("(a message on {} that is not a sweep table)", live.key);
+            continue;
+        };
+        if table.markdown != shown {
+            println!("{}", table.markdown);
+            shown = table.markdown;
+        }
+        if until_done && table.trials.iter().all(|t| t.last) {
+            break;
+        }
+    }
+    bus::close(&session);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn card(run: &str, steps: u64, success: f64) -> Vec<u8> {
+        serde_json::to_vec(&serde_json::json!({
+            "schema": bus::JSON_SCHEMA, "run": run, "policy_version": steps / 10,
+            "env_steps": steps, "last": false, "planner_costs": "none",
+            "success_rate": success, "scorecard": {"rows": []}
+        }))
+        .unwrap()
+    }
+
+    #[test]
+    fn the_live_table_keeps_each_trials_latest_and_counts_what_it_refuses() {
+        let mut t = Table::new("s".into(), vec!["a".into(), "b".into()]);
+        assert!(t.take("armprior/a/scorecards/10", &card("a", 1000, 0.5)));
+        assert!(t.take("armprior/a/scorecards/20", &card("a", 2000, 0.75)));
+        // An older one arriving late does not overwrite the newer.
+        assert!(!t.take("armprior/a/scorecards/10", &card("a", 1000, 0.5)));
+        // Refused: a run that is not a trial, a card naming another run than its key, a
+        // success rate that is not a rate, bytes that are not a scorecard.
+        assert!(!t.take("armprior/x/scorecards/1", &card("x", 10, 0.1)));
+        assert!(!t.take("armprior/b/scorecards/1", &card("a", 10, 0.1)));
+        assert!(!t.take("armprior/b/scorecards/1", &card("b", 10, 1.5)));
+        assert!(!t.take("armprior/b/scorecards/1", b"\xff not json"));
+        let m = t.message();
+        assert_eq!(m.rejected, 4);
+        assert_eq!(
+            (m.trials[0].env_steps, m.trials[0].success_rate),
+            (2000, 0.75)
+        );
+        assert!(!m.trials[1].seen);
+        assert!(m.markdown.contains("| a | 2000 | 75% |"), "{}", m.markdown);
+    }
+}

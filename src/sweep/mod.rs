@@ -1,0 +1,395 @@
+//! `armprior sweep`: cost-weight sweeps. A sweep is a folder:
+//!
+//! - `sweep.toml`: the resolved spec (axes, base config), fixed when the sweep is made;
+//! - `trials.csv`: each trial's state, attempts, times and last failure ([`ledger`]);
+//! - `runs/<id>/`: each trial's run folder, exactly as `armprior train --out` makes one, with
+//!   `trial.toml` (its config) and `trial.log` (its output);
+//! - `sweep.log`: every start, resume, end and failure, one line each;
+//! - `results.csv`, `table.md`, `plots/`: the results of the finished trials ([`results`]).
+//!
+//! The trials run on a backend ([`local`] child processes, or a Docker [`swarm`] stack) under
+//! the one scheduling loop of [`run`]; while they run, [`live`] collects their scorecards off
+//! the bus into a table any Zenoh client can read.
+
+pub mod ledger;
+pub mod live;
+pub mod local;
+pub mod plots;
+pub mod results;
+pub mod run;
+pub mod spec;
+pub mod swarm;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context as _};
+use armprior_common::config::SacVariant;
+use armprior_common::{Algo, Config, ControlMode};
+use serde::Deserialize;
+
+use crate::cli::ConfigArgs;
+use ledger::{Ledger, State};
+use spec::{parse_list, Backend, SweepSpec, Trial, TrialKind};
+
+#[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:\n  \
+    armprior sweep --costs none,energy,directness --weights 0.01,0.1,0.5 --seeds 1,2,3 --out sweeps/s1\n  \
+    armprior sweep --resume sweeps/s1\n  \
+    armprior sweep --status sweeps/s1")]
+pub struct SweepArgs {
+    /// The cost axis: `none` (the baseline), cost names (each crossed with --weights), or
+    /// fixed mixes such as `energy=0.1+smoothness=0.1` [spec: costs].
+    #[arg(long, value_name = "COST,...")]
+    pub costs: Option<String>,
+    /// The weights each named cost is tried at [spec: weights].
+    #[arg(long, value_name = "W,...", allow_hyphen_values = true)]
+    pub weights: Option<String>,
+    /// The seeds; each trial runs once per seed [spec: seeds].
+    #[arg(long, value_name = "S,...")]
+    pub seeds: Option<String>,
+    /// Learning algorithm of every trial, overriding the base config's `train.algo`.
+    #[arg(long, value_name = "sac|planet")]
+    pub algo: Option<Algo>,
+    /// Control mode, overriding the base config's `env.control`.
+    #[arg(long, value_name = "torque|velocity")]
+    pub control: Option<ControlMode>,
+    /// Which SAC, overriding the base config's `sac.variant`.
+    #[arg(long, value_name = "sac|crossq")]
+    pub sac_variant: Option<SacVariant>,
+    /// The base config (TOML) every trial starts from [spec: config].
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// A spec file (TOML with any of costs, weights, seeds, parallel, backend, retries,
+    /// config); the flags above override it.
+    #[arg(long, value_name = "FILE")]
+    pub spec: Option<PathBuf>,
+    /// Environment steps of each trial, overriding the base config's `train.steps`.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Trials at once [spec: parallel; default: one per core, since a trial's learner is one
+    /// thread].
+    #[arg(long)]
+    pub parallel: Option<usize>,
+    /// Where the trials run [spec: backend; default local].
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
+    /// The swarm backend's image, as deploy/build-image.sh tags it [spec: image; default
+    /// armprior:latest].
+    #[arg(long)]
+    pub image: Option<String>,
+    /// Starts of a failed trial beyond its first [spec: retries; default 1].
+    #[arg(long)]
+    pub retries: Option<u32>,
+    /// The sweep folder.
+    #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "status"])]
+    pub out: Option<PathBuf>,
+    /// Write the sweep folder and list its trials, but run nothing (`--resume DIR` runs it).
+    #[arg(long)]
+    pub plan: bool,
+    /// Continue the sweep in DIR: done trials are kept, interrupted ones continue from their
+    /// checkpoints, failed ones are retried (--parallel and --retries may be given again).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "config", "spec", "steps", "backend", "image", "out", "status"])]
+    pub resume: Option<PathBuf>,
+    /// Print what is done, running and failed (and why) in the sweep in DIR.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "out", "resume", "plan"])]
+    pub status: Option<PathBuf>,
+}
+
+/// A spec file: every field optional, the command line overrides it.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SpecFile {
+    costs: Option<Vec<String>>,
+    weights: Option<Vec<f64>>,
+    seeds: Option<Vec<u64>>,
+    parallel: Option<usize>,
+    backend: Option<Backend>,
+    retries: Option<u32>,
+    image: Option<String>,
+    config: Option<PathBuf>,
+}
+
+pub fn run(args: SweepArgs) -> anyhow::Result<()> {
+    if let Some(dir) = &args.status {
+        return status(dir);
+    }
+    if let Some(dir) = &args.resume {
+        return resume(dir, args.parallel, args.retries);
+    }
+    let out = args.out.clone().expect("clap requires --out here");
+    let spec = resolve(&args)?;
+    let trials = create(&out, &spec)?;
+    eprintln!(
+        "sweep {}: {} trials ({} seeds), {} at a time on the {} backend",
+        out.display(),
+        trials.len(),
+        spec.seeds.len(),
+        spec.parallel,
+        spec.backend
+    );
+    if args.plan {
+        for trial in &trials {
+            println!("{}", trial.id);
+        }
+        eprintln!(
+            "planned; run it with `armprior sweep --resume {}`",
+            out.display()
+        );
+        return Ok(());
+    }
+    execute(&out, &spec, &BTreeMap::new())
+}
+
+/// The spec from the spec file and the flags, validated.
+fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
+    let file: SpecFile = match &args.spec {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            toml::from_str(&text)
+                .with_context(|| format!("{} is not a sweep spec file", path.display()))?
+        }
+        None => SpecFile::default(),
+    };
+    let costs = match &args.costs {
+        Some(s) => parse_list("costs", s)?,
+        None => file.costs.unwrap_or_default(),
+    };
+    let weights = match &args.weights {
+        Some(s) => parse_list("weights", s)?,
+        None => file.weights.unwrap_or_default(),
+    };
+    let seeds = match &args.seeds {
+        Some(s) => parse_list("seeds", s)?,
+        None => file.seeds.unwrap_or_default(),
+    };
+    let parallel = args.parallel.or(file.parallel).unwrap_or_else(cores);
+    let base = ConfigArgs {
+        config: args.config.clone().or(file.config),
+        control: args.control,
+        costs: None,
+        algo: args.algo,
+        sac_variant: args.sac_variant,
+    }
+    .resolve_with(|config| {
+        if let Some(steps) = args.steps {
+            config.train.steps = steps;
+        }
+        // A trial's libtorch threads: the cores shared out between the trials at once.
+        config.train.torch_threads =
+            i32::try_from((cores() / parallel.max(1)).max(1)).expect("a core count fits an i32");
+    })
+    .context("the base config")?;
+    let spec = SweepSpec {
+        costs,
+        weights,
+        seeds,
+        parallel,
+        backend: args.backend.or(file.backend).unwrap_or_default(),
+        retries: args.retries.or(file.retries).unwrap_or(1),
+        image: args
+            .image
+            .clone()
+            .or(file.image)
+            .unwrap_or_else(|| "armprior:latest".into()),
+        base: Config::clone(&base),
+    };
+    spec.validate()?;
+    Ok(spec)
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Makes the sweep folder: `sweep.toml`, `trials.csv` and each trial's `trial.toml`. Refuses
+/// a folder that holds anything already.
+fn create(out: &Path, spec: &SweepSpec) -> anyhow::Result<Vec<Trial>> {
+    if out.join("sweep.toml").exists() {
+        bail!(
+            "{} already holds a sweep: continue it with `armprior sweep --resume {0}`, or give \
+             another --out",
+            out.display()
+        );
+    }
+    if out.read_dir().is_ok_and(|mut d| d.next().is_some()) {
+        bail!(
+            "{} is not empty and holds no sweep; give a new or empty --out",
+            out.display()
+        );
+    }
+    let trials = spec.trials()?;
+    std::fs::create_dir_all(out.join("runs"))
+        .with_context(|| format!("creating {}", out.display()))?;
+    for trial in &trials {
+        let dir = out.join("runs").join(&trial.id);
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::write(dir.join("trial.toml"), trial.config.to_toml())?;
+    }
+    Ledger::create(out, trials.iter().map(|t| t.id.clone()))?;
+    // Last, so a folder with a sweep.toml is a whole sweep.
+    std::fs::write(out.join("sweep.toml"), spec.to_toml())?;
+    Ok(trials)
+}
+
+/// Reads a sweep folder's spec and ledger.
+fn open(dir: &Path) -> anyhow::Result<(SweepSpec, Ledger)> {
+    let path = dir.join("sweep.toml");
+    if !path.is_file() {
+        bail!(
+            "{} holds no sweep (no sweep.toml); start one with `armprior sweep --out {0}`",
+            dir.display()
+        );
+    }
+    let spec = SweepSpec::read(&path)?;
+    spec.validate()
+        .with_context(|| format!("{} no longer validates", path.display()))?;
+    Ok((spec, Ledger::open(dir)?))
+}
+
+fn resume(dir: &Path, parallel: Option<usize>, retries: Option<u32>) -> anyhow::Result<()> {
+    let (mut spec, mut ledger) = open(dir)?;
+    if let Some(p) = parallel {
+        spec.parallel = p;
+    }
+    if let Some(r) = retries {
+        spec.retries = r;
+    }
+    spec.validate()?;
+    let mut before = BTreeMap::new();
+    for record in &mut ledger.records {
+        match record.state {
+            State::Running => {
+                record.state = State::Pending;
+                record.reason = "interrupted: the sweep stopped while it ran".into();
+            }
+            // A failed trial gets its retries again: whatever failed may have been fixed.
+            State::Failed => record.state = State::Pending,
+            State::Pending | State::Done => {}
+        }
+        before.insert(record.id.clone(), record.attempts);
+    }
+    ledger.save()?;
+    eprintln!(
+        "resuming sweep {}: {} done, {} to run",
+        dir.display(),
+        ledger.count(State::Done),
+        ledger.count(State::Pending)
+    );
+    execute(dir, &spec, &before)
+}
+
+/// Runs the sweep's pending trials on its backend, then writes its results.
+fn execute(dir: &Path, spec: &SweepSpec, before: &BTreeMap<String, u32>) -> anyhow::Result<()> {
+    let trials = spec.trials()?;
+    let ledger = Ledger::open(dir)?;
+    let stop = crate::cli::stop::on_signal()?;
+    let live = live::Live::start(dir, trials.iter().map(|t| t.id.clone()).collect())?;
+    let endpoint = live.endpoint().to_owned();
+    let result = match spec.backend {
+        Backend::Local => {
+            let arguments =
+                |trial: &Trial, resume: bool| local_arguments(dir, trial, resume, &endpoint);
+            let mut sweep = run::Sweep {
+                dir,
+                spec,
+                trials,
+                ledger,
+                arguments: &arguments,
+                before: before.clone(),
+            };
+            sweep.run(&mut local::Local::new()?, &stop)
+        }
+        Backend::Swarm => swarm::run(dir, spec, trials, ledger, before, &stop),
+    };
+    live.stop();
+    let ledger = Ledger::open(dir)?;
+    let written = results::write(dir, spec, &ledger)?;
+    let (done, failed) = (ledger.count(State::Done), ledger.count(State::Failed));
+    eprintln!(
+        "{done} of {} trials done, {failed} failed; results of {written} in {}",
+        ledger.records.len(),
+        dir.join("table.md").display()
+    );
+    result?;
+    if failed > 0 {
+        bail!(
+            "{failed} trials failed: see `armprior sweep --status {}`",
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// The `armprior` arguments of a local trial.
+fn local_arguments(dir: &Path, trial: &Trial, resume: bool, endpoint: &str) -> Vec<String> {
+    let run_dir = dir.join("runs").join(&trial.id);
+    let path = |p: &Path| p.display().to_string();
+    let mut args: Vec<String> = match &trial.kind {
+        TrialKind::Train if resume => vec!["train".into(), "--resume".into(), path(&run_dir)],
+        TrialKind::Train => vec![
+            "train".into(),
+            "--config".into(),
+            path(&run_dir.join("trial.toml")),
+            "--out".into(),
+            path(&run_dir),
+        ],
+        TrialKind::Evaluate { model } => {
+            return vec![
+                "eval".into(),
+                "--policy".into(),
+                path(&dir.join("runs").join(model)),
+                "--config".into(),
+                path(&run_dir.join("trial.toml")),
+                "--out".into(),
+                path(&run_dir),
+            ]
+        }
+    };
+    args.extend(["--run".into(), trial.id.clone()]);
+    args.extend(["--connect".into(), endpoint.to_owned()]);
+    args
+}
+
+/// `armprior sweep --status DIR`.
+fn status(dir: &Path) -> anyhow::Result<()> {
+    let (spec, ledger) = open(dir)?;
+    let services = match spec.backend {
+        Backend::Swarm => swarm::service_states(dir, &spec),
+        Backend::Local => BTreeMap::new(),
+    };
+    println!(
+        "sweep {}: {} done, {} running, {} failed, {} pending ({} backend)",
+        dir.display(),
+        ledger.count(State::Done),
+        ledger.count(State::Running),
+        ledger.count(State::Failed),
+        ledger.count(State::Pending),
+        spec.backend
+    );
+    for record in &ledger.records {
+        let run_dir = dir.join("runs").join(&record.id);
+        let progress = run::latest(&run_dir).map_or(String::new(), |(steps, eval)| {
+            format!(
+                " {steps} steps{}",
+                eval.map_or(String::new(), |e| format!(", eval {:.0}%", 100.0 * e))
+            )
+        });
+        let service = services
+            .get(&record.id)
+            .map_or(String::new(), |s| format!(" [swarm: {s}]"));
+        let reason = if record.reason.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", record.reason)
+        };
+        println!(
+            "{:<8} {:<44} attempts {}{progress}{service}{reason}",
+            record.state.name(),
+            record.id,
+            record.attempts
+        );
+    }
+    Ok(())
+}

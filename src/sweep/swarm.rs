@@ -1,0 +1,397 @@
+//! The swarm backend: the sweep becomes a Docker stack (`docker stack deploy`, the compose
+//! file format). Each running trial is one service in replicated-job mode, named
+//! `trial-<index>` (its index in the sweep's trial list, passed explicitly: a task's slot is
+//! not a reliable index), running the `armprior` image on the sweep folder, which is
+//! bind-mounted at `/sweep` (on several nodes that folder must be a shared volume; see
+//! docs/distributed.md). The stack file holds only the trials that should be running, at most
+//! `parallel` of them, and is redeployed with `--prune` whenever that set changes, so the
+//! concurrency limit is the sweep's and Swarm's scheduler places each job. A job's output is
+//! copied into its `trial.log` when it ends; the sweep's own loop ([`super::run`]) reads
+//! `docker stack ps` for the jobs' states and decides done, retried or failed exactly as for
+//! local trials.
+
+use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context as _};
+
+use super::ledger::Ledger;
+use super::run::{Ended, Executor, Launch, Sweep};
+use super::spec::{SweepSpec, Trial, TrialKind};
+
+/// Where the sweep folder is mounted in every trial's container.
+const MOUNT: &str = "/sweep";
+
+/// The stack's name: `armprior-<sweep name>`, in the characters a stack name may hold.
+pub fn stack_name(dir: &Path) -> String {
+    let name: String = super::live::sweep_name(dir)
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .collect();
+    let mut stack = format!("armprior-{}", name.to_ascii_lowercase());
+    stack.truncate(40);
+    stack
+}
+
+fn docker(args: &[&str]) -> anyhow::Result<String> {
+    let out = Command::new("docker")
+        .args(args)
+        .output()
+        .context("running docker (is Docker installed and on PATH?)")?;
+    if !out.status.success() {
+        bail!(
+            "docker {} failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// Refuses to start without an active swarm manager or without the image.
+fn preflight(image: &str) -> anyhow::Result<()> {
+    let state = docker(&[
+        "info",
+        "--format",
+        "{{.Swarm.LocalNodeState}} {{.Swarm.ControlAvailable}}",
+    ])?;
+    if state.trim() != "active true" {
+        bail!(
+            "the swarm backend needs this machine to be a swarm manager (docker reports \
+             {:?}): run `docker swarm init`, or run the sweep on a manager",
+            state.trim()
+        );
+    }
+    if docker(&["image", "inspect", "--format", "{{.Id}}", image]).is_err() {
+        bail!(
+            "image {image} is not on this machine: build it with deploy/build-image.sh (and \
+             load it on every node: docker save {image} | ssh NODE docker load)"
+        );
+    }
+    Ok(())
+}
+
+/// The `armprior` arguments of a trial inside its container.
+fn container_arguments(trial: &Trial, resume: bool) -> Vec<String> {
+    let run_dir = format!("{MOUNT}/runs/{}", trial.id);
+    match &trial.kind {
+        TrialKind::Train if resume => vec![
+            "train".into(),
+            "--resume".into(),
+            run_dir,
+            "--run".into(),
+            trial.id.clone(),
+        ],
+        TrialKind::Train => vec![
+            "train".into(),
+            "--config".into(),
+            format!("{run_dir}/trial.toml"),
+            "--out".into(),
+            run_dir,
+            "--run".into(),
+            trial.id.clone(),
+        ],
+        TrialKind::Evaluate { model } => vec![
+            "eval".into(),
+            "--policy".into(),
+            format!("{MOUNT}/runs/{model}"),
+            "--config".into(),
+            format!("{run_dir}/trial.toml"),
+            "--out".into(),
+            run_dir,
+        ],
+    }
+}
+
+struct Job {
+    service: String,
+    args: Vec<String>,
+    attempt: u32,
+}
+
+struct Swarm {
+    stack: String,
+    image: String,
+    /// The sweep folder, absolute (the bind mount's source).
+    source: PathBuf,
+    stack_file: PathBuf,
+    /// Trial id -> its service while it should run.
+    jobs: BTreeMap<String, Job>,
+    index: BTreeMap<String, usize>,
+    stopping: bool,
+}
+
+impl Swarm {
+    fn compose(&self) -> String {
+        let mut yml = String::from(
+            "# Written by `armprior sweep --backend swarm`: the trials running now, one \
+             replicated job each.\nversion: \"3.9\"\nservices:\n",
+        );
+        let quote = |s: &str| serde_json::to_string(s).expect("a string serialises");
+        for (id, job) in &self.jobs {
+            let args: Vec<String> = job.args.iter().map(|a| quote(a)).collect();
+            yml.push_str(&format!(
+                "  {service}:\n    image: {image}\n    command: [{args}]\n    volumes:\n      \
+                 - type: bind\n        source: {source}\n        target: {MOUNT}\n    \
+                 stop_grace_period: 60s\n    deploy:\n      mode: replicated-job\n      \
+                 replicas: 1\n      restart_policy:\n        condition: none\n      \
+                 labels:\n        armprior.trial: {id}\n        armprior.attempt: \"{attempt}\"\n",
+                service = job.service,
+                image = quote(&self.image),
+                args = args.join(", "),
+                source = quote(&self.source.display().to_string()),
+                id = quote(id),
+                attempt = job.attempt,
+            ));
+        }
+        if self.jobs.is_empty() {
+            yml.push_str("  {}\n");
+        }
+        yml
+    }
+
+    fn deploy(&self) -> anyhow::Result<()> {
+        if self.jobs.is_empty() {
+            return self.remove();
+        }
+        std::fs::write(&self.stack_file, self.compose())?;
+        let file = self.stack_file.display().to_string();
+        docker(&[
+            "stack",
+            "deploy",
+            "--prune",
+            "--detach=true",
+            "-c",
+            &file,
+            &self.stack,
+        ])?;
+        Ok(())
+    }
+
+    fn remove(&self) -> anyhow::Result<()> {
+        let stacks = docker(&["stack", "ls", "--format", "{{.Name}}"])?;
+        if stacks.lines().any(|s| s == self.stack) {
+            docker(&["stack", "rm", &self.stack])?;
+        }
+        Ok(())
+    }
+
+    /// The states of the stack's tasks, by service: the newest task of each.
+    fn states(&self) -> anyhow::Result<BTreeMap<String, (String, String)>> {
+        task_states(&self.stack)
+    }
+}
+
+/// `service -> (current state, error)` of each service's newest task in `stack`.
+fn task_states(stack: &str) -> anyhow::Result<BTreeMap<String, (String, String)>> {
+    let stacks = docker(&["stack", "ls", "--format", "{{.Name}}"])?;
+    if !stacks.lines().any(|s| s == stack) {
+        return Ok(BTreeMap::new());
+    }
+    let out = docker(&[
+        "stack",
+        "ps",
+        stack,
+        "--no-trunc",
+        "--format",
+        "{{.Name}}\t{{.CurrentState}}\t{{.DesiredState}}\t{{.Error}}",
+    ])?;
+    let mut states = BTreeMap::new();
+    // Newest first within a service: the first line seen for a service is its newest task.
+    for line in out.lines() {
+        let mut f = line.split('\t');
+        let (Some(name), Some(current)) = (f.next(), f.next()) else {
+            continue;
+        };
+        let error = f.nth(1).unwrap_or_default();
+        let service = name
+            .strip_prefix(&format!("{stack}_"))
+            .unwrap_or(name)
+            .split('.')
+            .next()
+            .unwrap_or_default()
+            .to_owned();
+        states
+            .entry(service)
+            .or_insert_with(|| (current.to_owned(), error.to_owned()));
+    }
+    Ok(states)
+}
+
+impl Executor for Swarm {
+    fn start(&mut self, launch: &Launch) -> anyhow::Result<()> {
+        let index = self.index[&launch.id];
+        self.jobs.insert(
+            launch.id.clone(),
+            Job {
+                service: format!("trial-{index}"),
+                args: launch.args.clone(),
+                attempt: launch.attempt,
+            },
+        );
+        self.deploy()
+    }
+
+    fn poll(&mut self) -> Vec<(String, Ended)> {
+        let states = match self.states() {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::warn!("reading the stack's state: {e:#}");
+                return Vec::new();
+            }
+        };
+        let mut ended = Vec::new();
+        for (id, job) in &self.jobs {
+            let state = states.get(&job.service);
+            let outcome = match state.map(|(s, e)| (s.split_whitespace().next(), e)) {
+                Some((Some("Complete"), _)) => Ended::Exited,
+                Some((Some("Failed" | "Rejected"), error)) => Ended::Failed(format!(
+                    "swarm task {}: {error}",
+                    state.map_or("", |s| s.0.as_str())
+                )),
+                // Stopped by the sweep's own stop: the container got SIGTERM and checkpointed.
+                Some((Some("Shutdown"), _)) | None if self.stopping => Ended::Exited,
+                _ => continue,
+            };
+            ended.push((id.clone(), outcome));
+        }
+        for (id, outcome) in &mut ended {
+            let job = &self.jobs[id.as_str()];
+            let service = format!("{}_{}", self.stack, job.service);
+            let log = self.source.join("runs").join(id.as_str()).join("trial.log");
+            if let Ok(out) = Command::new("docker")
+                .args(["service", "logs", "--raw", &service])
+                .output()
+            {
+                if let Ok(mut file) = std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&log)
+                {
+                    let _ = writeln!(file, "--- attempt {} on swarm ({service})", job.attempt);
+                    let _ = file.write_all(&out.stdout);
+                    let _ = file.write_all(&out.stderr);
+                }
+                let text = String::from_utf8_lossy(&out.stderr).into_owned()
+                    + &String::from_utf8_lossy(&out.stdout);
+                if let (Ended::Failed(reason), Some(line)) = (
+                    &mut *outcome,
+                    text.lines().rev().find(|l| l.starts_with("error:")),
+                ) {
+                    *reason = format!("{} ({reason})", line.trim());
+                }
+            }
+        }
+        for (id, _) in &ended {
+            self.jobs.remove(id);
+        }
+        if !ended.is_empty() && !self.stopping {
+            if let Err(e) = self.deploy() {
+                tracing::warn!("redeploying the stack: {e:#}");
+            }
+        }
+        ended
+    }
+
+    fn stop_all(&mut self) {
+        self.stopping = true;
+        // Removing the stack sends each container SIGTERM (then SIGKILL after its 60 s
+        // grace): the trials checkpoint, and --resume continues them.
+        if let Err(e) = self.remove() {
+            tracing::warn!("removing the stack: {e:#}");
+        }
+    }
+
+    fn running(&self) -> usize {
+        self.jobs.len()
+    }
+}
+
+/// Runs the sweep's pending trials as a Docker stack.
+pub fn run(
+    dir: &Path,
+    spec: &SweepSpec,
+    trials: Vec<Trial>,
+    ledger: Ledger,
+    before: &BTreeMap<String, u32>,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
+    preflight(&spec.image)?;
+    let source = std::fs::canonicalize(dir)
+        .with_context(|| format!("finding the absolute path of {}", dir.display()))?;
+    let mut swarm = Swarm {
+        stack: stack_name(dir),
+        image: spec.image.clone(),
+        stack_file: source.join("stack.yml"),
+        source,
+        jobs: BTreeMap::new(),
+        index: trials
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (t.id.clone(), i))
+            .collect(),
+        stopping: false,
+    };
+    // A stack left by an earlier run of this sweep (killed before it cleaned up).
+    swarm.remove()?;
+    wait_until_gone(&swarm.stack)?;
+    let arguments = container_arguments;
+    let mut sweep = Sweep {
+        dir,
+        spec,
+        trials,
+        ledger,
+        arguments: &arguments,
+        before: before.clone(),
+    };
+    let result = sweep.run(&mut swarm, stop);
+    swarm.stopping = true;
+    swarm.remove()?;
+    wait_until_gone(&swarm.stack)?;
+    result
+}
+
+/// Waits until no container of `stack` is left, so its trials have saved their checkpoints.
+fn wait_until_gone(stack: &str) -> anyhow::Result<()> {
+    let filter = format!("label=com.docker.stack.namespace={stack}");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while Instant::now() < deadline {
+        let containers = docker(&["ps", "-aq", "--filter", &filter])?;
+        let networks = docker(&["network", "ls", "-q", "--filter", &filter])?;
+        if containers.trim().is_empty() && networks.trim().is_empty() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    bail!("the stack {stack} still has containers 120 s after its removal")
+}
+
+/// `trial id -> state` of the sweep's swarm jobs, for `--status`; empty when Docker or the
+/// stack is not there.
+pub fn service_states(dir: &Path, spec: &SweepSpec) -> BTreeMap<String, String> {
+    let Ok(trials) = spec.trials() else {
+        return BTreeMap::new();
+    };
+    let Ok(states) = task_states(&stack_name(dir)) else {
+        return BTreeMap::new();
+    };
+    trials
+        .iter()
+        .enumerate()
+        .filter_map(|(i, t)| {
+            let (state, error) = states.get(&format!("trial-{i}"))?;
+            Some((
+                t.id.clone(),
+                if error.is_empty() {
+                    state.clone()
+                } else {
+                    format!("{state}: {error}")
+                },
+            ))
+        })
+        .collect()
+}

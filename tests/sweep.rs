@@ -1,0 +1,348 @@
+//! `armprior sweep` on the local backend, run as a user runs it: tiny trials, killed mid-way
+//! and resumed; a trial whose own validation refuses its config, recorded and retried; bad
+//! specs refused before anything runs; the live table read off the bus while it runs.
+
+mod support;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, SystemTime};
+
+use support::{armprior_ok, curve_steps, eventually, write_tiny, Proc};
+
+/// `trials.csv` as (id, state, attempts, reason) rows; none while it does not exist yet.
+fn ledger(dir: &Path) -> Vec<(String, String, u32, String)> {
+    let Ok(mut reader) = csv::Reader::from_path(dir.join("trials.csv")) else {
+        return Vec::new();
+    };
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (
+                r[0].to_owned(),
+                r[1].to_owned(),
+                r[2].parse().unwrap(),
+                r[5].to_owned(),
+            )
+        })
+        .collect()
+}
+
+fn states(dir: &Path) -> Vec<String> {
+    ledger(dir).into_iter().map(|r| r.1).collect()
+}
+
+fn modified(path: &Path) -> SystemTime {
+    std::fs::metadata(path).unwrap().modified().unwrap()
+}
+
+#[test]
+fn a_local_sweep_killed_mid_way_resumes_and_trains_every_trial_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_tiny(tmp.path());
+    let dir = tmp.path().join("sweep");
+    let dir_arg = dir.to_str().unwrap();
+    let mut sweep = Proc::spawn(
+        "sweep",
+        tmp.path(),
+        &[
+            "sweep",
+            "--config",
+            &config,
+            "--costs",
+            "none,energy",
+            "--weights",
+            "0.1",
+            "--seeds",
+            "1,2",
+            "--steps",
+            "3000",
+            "--parallel",
+            "2",
+            "--out",
+            dir_arg,
+        ],
+    );
+    // Kill it (SIGKILL: no chance to clean up) once a trial is done and another has
+    // checkpointed part of the way.
+    let interrupted = eventually(
+        Duration::from_secs(400),
+        "a done and a checkpointed trial",
+        || {
+            let rows = ledger(&dir);
+            rows.iter().any(|r| r.1 == "done").then_some(())?;
+            rows.iter().find_map(|r| {
+                let run = dir.join("runs").join(&r.0);
+                let counters =
+                    std::fs::read_to_string(run.join("checkpoint/counters.json")).ok()?;
+                let v: serde_json::Value = serde_json::from_str(&counters).ok()?;
+                (r.1 == "running" && v["env_steps"].as_u64()? < 3000).then(|| r.0.clone())
+            })
+        },
+    );
+    sweep.kill();
+    let done_before: Vec<String> = ledger(&dir)
+        .into_iter()
+        .filter(|r| r.1 == "done")
+        .map(|r| r.0)
+        .collect();
+    let stamps: Vec<SystemTime> = done_before
+        .iter()
+        .map(|id| modified(&dir.join("runs").join(id).join("scorecard.json")))
+        .collect();
+    // The trials it left running got SIGTERM when it died; the resumed sweep waits for
+    // their checkpoints and continues them.
+    armprior_ok(&["sweep", "--resume", dir_arg]);
+
+    let rows = ledger(&dir);
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    assert!(rows.iter().all(|r| r.1 == "done"), "{rows:?}");
+    let log = std::fs::read_to_string(dir.join("sweep.log")).unwrap();
+    for (id, stamp) in done_before.iter().zip(&stamps) {
+        // A trial done before the kill is not trained again.
+        assert_eq!(
+            modified(&dir.join("runs").join(id).join("scorecard.json")),
+            *stamp,
+            "{id}"
+        );
+    }
+    for r in &rows {
+        let done = log
+            .lines()
+            .filter(|l| l.ends_with(&format!(" {} done", r.0)))
+            .count();
+        assert_eq!(done, 1, "{} done {done} times:\n{log}", r.0);
+    }
+    assert!(
+        log.contains(&format!("{interrupted} resumed from its checkpoint")),
+        "{log}"
+    );
+    // The interrupted trial trained each step once: one strictly increasing curve to 3000.
+    let steps = curve_steps(&dir.join("runs").join(&interrupted));
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    assert_eq!(steps.last(), Some(&3000));
+
+    // The results: a row per trial, Table 1 at w = 0.1, the plots.
+    let results = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    assert_eq!(results.lines().count(), 1 + 4, "{results}");
+    assert!(results
+        .lines()
+        .next()
+        .unwrap()
+        .contains("control_mean_mean"));
+    let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    for row in [
+        "## w = 0.1",
+        "| human |",
+        "| random |",
+        "| baseline | 2 |",
+        "| energy | 2 |",
+    ] {
+        assert!(table.contains(row), "{row:?} missing:\n{table}");
+    }
+    for plot in [
+        "control_mean.svg",
+        "velocity_peaks.svg",
+        "curves-energy.svg",
+        "curves-none.svg",
+    ] {
+        let svg = std::fs::read_to_string(dir.join("plots").join(plot)).unwrap();
+        assert!(svg.contains("<svg") && svg.contains("cost weight") || plot.starts_with("curves"));
+    }
+    let status = armprior_ok(&["sweep", "--status", dir_arg]);
+    assert!(
+        status.contains("4 done, 0 running, 0 failed, 0 pending"),
+        "{status}"
+    );
+}
+
+#[test]
+fn a_trial_its_own_validation_refuses_is_recorded_with_the_reason_and_retried() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_tiny(tmp.path());
+    let dir = tmp.path().join("sweep");
+    let dir_arg = dir.to_str().unwrap();
+    let planned = armprior_ok(&[
+        "sweep",
+        "--plan",
+        "--config",
+        &config,
+        "--costs",
+        "none",
+        "--seeds",
+        "1,2",
+        "--steps",
+        "600",
+        "--parallel",
+        "1",
+        "--retries",
+        "1",
+        "--out",
+        dir_arg,
+    ]);
+    assert_eq!(
+        planned.lines().collect::<Vec<_>>(),
+        ["sac-torque-none-seed1", "sac-torque-none-seed2"]
+    );
+    assert!(states(&dir).iter().all(|s| s == "pending"));
+    // Break the second trial's own config: its `armprior train` refuses it.
+    let trial = dir.join("runs/sac-torque-none-seed2/trial.toml");
+    let good = std::fs::read_to_string(&trial).unwrap();
+    assert!(good.contains("batch_size = 64"));
+    std::fs::write(&trial, good.replace("batch_size = 64", "batch_size = 0")).unwrap();
+
+    let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(["sweep", "--resume", dir_arg])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(stderr.contains("1 trials failed"), "{stderr}");
+    let rows = ledger(&dir);
+    assert_eq!(rows[0].1, "done", "{rows:?}");
+    // Started once and retried once (--retries 1), then left failed with the trial's reason.
+    assert_eq!((rows[1].1.as_str(), rows[1].2), ("failed", 2), "{rows:?}");
+    assert!(rows[1].3.contains("batch_size"), "{rows:?}");
+    let status = armprior_ok(&["sweep", "--status", dir_arg]);
+    assert!(
+        status.contains("failed   sac-torque-none-seed2") && status.contains("batch_size"),
+        "{status}"
+    );
+
+    // Fixed, resumed: the failed trial runs again (and passes); the done one does not.
+    std::fs::write(&trial, good).unwrap();
+    let stamp = modified(&dir.join("runs/sac-torque-none-seed1/scorecard.json"));
+    armprior_ok(&["sweep", "--resume", dir_arg]);
+    let rows = ledger(&dir);
+    assert_eq!((rows[1].1.as_str(), rows[1].2), ("done", 3), "{rows:?}");
+    assert_eq!(rows[0].2, 1, "{rows:?}");
+    assert_eq!(
+        modified(&dir.join("runs/sac-torque-none-seed1/scorecard.json")),
+        stamp
+    );
+}
+
+#[test]
+fn bad_sweep_specs_are_refused_before_anything_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("sweep");
+    let dir_arg = dir.to_str().unwrap();
+    let refused = |args: &[&str], expected: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+            .arg("sweep")
+            .args(args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} ran");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    };
+    let bad_config = tmp.path().join("bad.toml");
+    std::fs::write(&bad_config, "[sac]\nbatch_size = 0\n").unwrap();
+    let bad_config = bad_config.to_str().unwrap();
+    let base = ["--seeds", "1", "--out", dir_arg];
+    let with = |extra: &[&'static str]| -> Vec<String> {
+        extra.iter().chain(&base).map(|s| s.to_string()).collect()
+    };
+    for (args, expected) in [
+        (
+            with(&["--costs", "enrgy", "--weights", "0.1"]),
+            "unknown cost \"enrgy\"",
+        ),
+        (
+            with(&["--costs", "energy", "--weights", "-0.1"]),
+            "weight -0.1",
+        ),
+        (with(&["--costs", "energy"]), "the weight axis is empty"),
+        (
+            with(&["--costs", "", "--weights", "0.1"]),
+            "the cost axis is empty",
+        ),
+    ] {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        refused(&args, expected);
+    }
+    refused(
+        &[
+            "--costs", "none", "--config", bad_config, "--seeds", "1", "--out", dir_arg,
+        ],
+        "batch_size",
+    );
+    assert!(!dir.exists(), "a refused sweep wrote its folder");
+    // A folder that holds another sweep.
+    armprior_ok(&[
+        "sweep", "--plan", "--costs", "none", "--seeds", "1", "--out", dir_arg,
+    ]);
+    let ledger_before = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
+    refused(
+        &["--costs", "none", "--seeds", "2", "--out", dir_arg],
+        "already holds a sweep: continue it with `armprior sweep --resume",
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("trials.csv")).unwrap(),
+        ledger_before
+    );
+    refused(
+        &["--resume", tmp.path().to_str().unwrap()],
+        "holds no sweep",
+    );
+}
+
+#[test]
+fn the_live_table_shows_every_trial_off_the_bus_while_the_sweep_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = write_tiny(tmp.path());
+    let dir = tmp.path().join("live");
+    let dir_arg = dir.to_str().unwrap();
+    let mut sweep = Proc::spawn(
+        "sweep",
+        tmp.path(),
+        &[
+            "sweep",
+            "--config",
+            &config,
+            "--costs",
+            "none",
+            "--seeds",
+            "1,2",
+            "--steps",
+            "1800",
+            "--parallel",
+            "2",
+            "--out",
+            dir_arg,
+        ],
+    );
+    eventually(Duration::from_secs(60), "live.json", || {
+        dir.join("live.json").is_file().then_some(())
+    });
+    let watch = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(["watch", "--sweep", dir_arg, "--until-done"])
+        .output()
+        .unwrap();
+    let printed = String::from_utf8_lossy(&watch.stdout);
+    assert!(
+        watch.status.success(),
+        "{printed}\n{}",
+        String::from_utf8_lossy(&watch.stderr)
+    );
+    // The last table printed: both trials at their final scorecard, at 1800 steps.
+    let last = printed.rsplit("| trial |").next().unwrap();
+    for id in ["sac-torque-none-seed1", "sac-torque-none-seed2"] {
+        let line = last
+            .lines()
+            .find(|l| l.starts_with(&format!("| {id} |")))
+            .unwrap();
+        assert!(
+            line.contains("| 1800 |") && line.contains("| yes |"),
+            "{line}"
+        );
+    }
+    assert!(last.contains("0 scorecards refused"), "{last}");
+    sweep.wait_success(Duration::from_secs(300));
+    assert!(
+        !dir.join("live.json").exists(),
+        "live.json outlived the sweep"
+    );
+}
