@@ -24,6 +24,8 @@ fn docker(args: &[&str]) -> (bool, String) {
 /// Undoes what the test set up, whatever happens to it.
 struct Cleanup {
     left_swarm: bool,
+    /// `swarm init` makes the docker_gwbridge network, and `swarm leave` keeps it.
+    remove_gwbridge: bool,
     image: String,
     stage: std::path::PathBuf,
 }
@@ -36,6 +38,9 @@ impl Drop for Cleanup {
         if self.left_swarm {
             let _ = docker(&["swarm", "leave", "--force"]);
         }
+        if self.remove_gwbridge {
+            let _ = docker(&["network", "rm", "docker_gwbridge"]);
+        }
     }
 }
 
@@ -44,6 +49,7 @@ fn a_sweep_runs_as_a_docker_stack_of_jobs_on_a_single_node_swarm() {
     let (ok, info) = docker(&["info", "--format", "{{.Swarm.LocalNodeState}}"]);
     assert!(ok, "docker info failed (is the daemon running?): {info}");
     let created = info.trim() == "inactive";
+    let (had_gwbridge, _) = docker(&["network", "inspect", "docker_gwbridge"]);
     if created {
         let (ok, out) = docker(&["swarm", "init", "--advertise-addr", "127.0.0.1"]);
         assert!(ok, "docker swarm init: {out}");
@@ -52,6 +58,7 @@ fn a_sweep_runs_as_a_docker_stack_of_jobs_on_a_single_node_swarm() {
     let image = format!("armprior-sweep-test:{}", std::process::id());
     let _cleanup = Cleanup {
         left_swarm: created,
+        remove_gwbridge: created && !had_gwbridge,
         stage: root.join(format!(
             "target/image-rootfs-{}",
             image.replace(|c: char| !c.is_ascii_alphanumeric(), "-")
@@ -120,6 +127,10 @@ fn a_sweep_runs_as_a_docker_stack_of_jobs_on_a_single_node_swarm() {
         !stacks.lines().any(|s| s == "armprior-swarm-sweep"),
         "{stacks}"
     );
+    let (_, left) = docker(&[
+        "ps", "-aq", "--filter", "label=com.docker.stack.namespace=armprior-swarm-sweep",
+    ]);
+    assert!(left.trim().is_empty(), "containers left behind: {left}");
     let status = armprior_ok(&["sweep", "--status", dir_arg]);
     assert!(status.contains("2 done"), "{status}");
 }

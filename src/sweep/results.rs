@@ -227,7 +227,13 @@ fn table_row(agent: &str, rows: &[&Row]) -> String {
             format!("{:.0}% ± {:.0}", 100.0 * m, 100.0 * s)
         }
     };
-    let mut line = format!("| {agent} | {} | {success} |", rows.len());
+    // The human row is the paper's reference, not a run: it has no seeds.
+    let seeds = if agent == "human" {
+        "-".to_owned()
+    } else {
+        rows.len().to_string()
+    };
+    let mut line = format!("| {agent} | {seeds} | {success} |");
     for i in 0..METRIC_NAMES.len() {
         let stats: Vec<Stat> = rows.iter().filter_map(|r| r.metrics.0[i]).collect();
         let _ = write!(line, " {} |", pooled_cell(&stats));

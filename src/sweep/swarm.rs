@@ -355,19 +355,31 @@ pub fn run(
     result
 }
 
-/// Waits until no container of `stack` is left, so its trials have saved their checkpoints.
+/// Waits until no container of `stack` runs, so its trials have saved their checkpoints,
+/// then removes the stopped ones: Docker 20.10 leaves a finished job's container behind when
+/// its service is removed (seen here), and a sweep should leave nothing.
 fn wait_until_gone(stack: &str) -> anyhow::Result<()> {
     let filter = format!("label=com.docker.stack.namespace={stack}");
     let deadline = Instant::now() + Duration::from_secs(120);
-    while Instant::now() < deadline {
-        let containers = docker(&["ps", "-aq", "--filter", &filter])?;
+    loop {
+        let running = docker(&["ps", "-q", "--filter", &filter])?;
         let networks = docker(&["network", "ls", "-q", "--filter", &filter])?;
-        if containers.trim().is_empty() && networks.trim().is_empty() {
-            return Ok(());
+        if running.trim().is_empty() && networks.trim().is_empty() {
+            break;
+        }
+        if Instant::now() > deadline {
+            bail!("the stack {stack} still has running containers 120 s after its removal");
         }
         std::thread::sleep(Duration::from_millis(500));
     }
-    bail!("the stack {stack} still has containers 120 s after its removal")
+    let stopped = docker(&["ps", "-aq", "--filter", &filter])?;
+    let ids: Vec<&str> = stopped.split_whitespace().collect();
+    if !ids.is_empty() {
+        let mut args = vec!["rm"];
+        args.extend(ids);
+        docker(&args)?;
+    }
+    Ok(())
 }
 
 /// `trial id -> state` of the sweep's swarm jobs, for `--status`; empty when Docker or the
