@@ -7,8 +7,9 @@ mod support;
 
 use std::path::Path;
 use std::process::Command;
+use std::time::Duration;
 
-use support::{armprior_ok, write_tiny};
+use support::{armprior_ok, eventually, write_tiny, Proc};
 
 fn docker(args: &[&str]) -> (bool, String) {
     let out = Command::new("docker")
@@ -80,27 +81,44 @@ fn a_sweep_runs_as_a_docker_stack_of_jobs_on_a_single_node_swarm() {
     // The folder's name makes the stack's: armprior-swarm-sweep.
     let dir = tmp.path().join("swarm-sweep");
     let dir_arg = dir.to_str().unwrap();
-    armprior_ok(&[
+    #[rustfmt::skip]
+    let mut sweep = Proc::spawn(
         "sweep",
-        "--backend",
-        "swarm",
-        "--image",
-        &image,
-        "--config",
-        &config,
-        "--costs",
-        "none,energy",
-        "--weights",
-        "0.1",
-        "--seeds",
-        "1",
-        "--steps",
-        "800",
-        "--parallel",
-        "2",
-        "--out",
-        dir_arg,
-    ]);
+        tmp.path(),
+        &[
+            "sweep", "--backend", "swarm", "--image", &image, "--config", &config, "--costs",
+            "none,energy", "--weights", "0.1", "--seeds", "1", "--steps", "3000", "--parallel",
+            "2", "--out", dir_arg,
+        ],
+    );
+    // The live table, through the stack's router, while the jobs run.
+    eventually(Duration::from_secs(120), "live.json", || {
+        dir.join("live.json").is_file().then_some(())
+    });
+    let printed = tmp.path().join("watch.txt");
+    let mut watch = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(["watch", "--sweep", dir_arg, "--until-done"])
+        .stdout(std::fs::File::create(&printed).unwrap())
+        .spawn()
+        .unwrap();
+    sweep.wait_success(Duration::from_secs(400));
+    let watched = eventually(Duration::from_secs(30), "watch to exit", || {
+        watch.try_wait().unwrap()
+    });
+    let _ = watch.kill();
+    let printed = std::fs::read_to_string(&printed).unwrap();
+    assert!(watched.success(), "{printed}");
+    let last = printed.rsplit("| trial |").next().unwrap();
+    for id in ["sac-torque-none-seed1", "sac-torque-energy0.1-seed1"] {
+        let line = last
+            .lines()
+            .find(|l| l.starts_with(&format!("| {id} |")))
+            .unwrap();
+        assert!(
+            line.contains("| 3000 |") && line.contains("| yes |"),
+            "{line}"
+        );
+    }
     let ledger = std::fs::read_to_string(dir.join("trials.csv")).unwrap();
     assert_eq!(
         ledger.lines().filter(|l| l.contains(",done,1,")).count(),
@@ -119,7 +137,7 @@ fn a_sweep_runs_as_a_docker_stack_of_jobs_on_a_single_node_swarm() {
             "{log}"
         );
     }
-    let stack = std::fs::read_to_string(dir.join("stack.yml")).unwrap();
+    let stack = std::fs::read_to_string(dir.join("stack/trial-1.yml")).unwrap();
     assert!(stack.contains("mode: replicated-job"), "{stack}");
     // The stack is gone when the sweep is done.
     let (_, stacks) = docker(&["stack", "ls", "--format", "{{.Name}}"]);
@@ -128,7 +146,10 @@ fn a_sweep_runs_as_a_docker_stack_of_jobs_on_a_single_node_swarm() {
         "{stacks}"
     );
     let (_, left) = docker(&[
-        "ps", "-aq", "--filter", "label=com.docker.stack.namespace=armprior-swarm-sweep",
+        "ps",
+        "-aq",
+        "--filter",
+        "label=com.docker.stack.namespace=armprior-swarm-sweep",
     ]);
     assert!(left.trim().is_empty(), "containers left behind: {left}");
     let status = armprior_ok(&["sweep", "--status", dir_arg]);

@@ -3,7 +3,9 @@
 //! trial's evaluator publishes (`armprior/<trial>/scorecards/*`) reach it. It keeps each
 //! trial's latest, refuses (and counts) scorecards that do not parse or come from a run that
 //! is not one of its trials, and publishes the table on `armprior-sweep/<name>/table` every
-//! second it changes. `DIR/live.json` says where to connect while the sweep runs.
+//! second it changes. `DIR/live.json` says where to connect while the sweep runs. On the
+//! swarm backend the trials connect to a router in the stack instead, and the sweep reads
+//! the table's scorecards through it ([`Live::through_router`]).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -52,7 +54,8 @@ pub fn sweep_name(dir: &Path) -> String {
 }
 
 impl Live {
-    /// Opens the session and starts collecting the scorecards of the trials in `ids`.
+    /// Opens a peer session listening on a free loopback port (local trials connect to it)
+    /// and starts collecting the scorecards of the trials in `ids`.
     pub fn start(dir: &Path, ids: Vec<String>) -> anyhow::Result<Self> {
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .and_then(|l| l.local_addr())
@@ -66,37 +69,53 @@ impl Live {
             config_file: None,
         }
         .open()?;
+        Self::collect(dir, ids, endpoint, Some(session))
+    }
+
+    /// Collects the scorecards from the router at `endpoint` (the swarm stack's, which its
+    /// trials connect to), connecting as a client once it is up.
+    pub fn through_router(dir: &Path, ids: Vec<String>, endpoint: String) -> anyhow::Result<Self> {
+        Self::collect(dir, ids, endpoint, None)
+    }
+
+    fn collect(
+        dir: &Path,
+        ids: Vec<String>,
+        endpoint: String,
+        session: Option<bus::Session>,
+    ) -> anyhow::Result<Self> {
         let name = sweep_name(dir);
         let key = bus::sweep_table(&name)?;
         let file = dir.join("live.json");
-        std::fs::write(
-            &file,
-            serde_json::to_string_pretty(&LiveFile {
-                endpoint: endpoint.clone(),
-                key: key.clone(),
-            })?,
-        )?;
-        let cards = bus::subscribe(&session, bus::EVERY_RUNS_SCORECARDS, 256)?;
+        let live_file = serde_json::to_string_pretty(&LiveFile {
+            endpoint: endpoint.clone(),
+            key: key.clone(),
+        })?;
         let stop = Arc::new(AtomicBool::new(false));
         let thread = {
             let stop = Arc::clone(&stop);
+            let endpoint = endpoint.clone();
+            let written = file.clone();
             std::thread::spawn(move || {
-                let mut table = Table::new(name, ids);
-                let mut published = Instant::now() - Duration::from_secs(10);
-                let mut dirty = true;
-                while !stop.load(Ordering::Relaxed) {
-                    if let Some((key, bytes)) = cards.recv_timeout(Duration::from_millis(200)) {
-                        dirty |= table.take(&key, &bytes);
+                // The router of a swarm stack comes up after the sweep: retry until it does.
+                let session = session.or_else(|| loop {
+                    if stop.load(Ordering::Relaxed) {
+                        return None;
                     }
-                    if dirty && published.elapsed() >= Duration::from_secs(1)
-                        || published.elapsed() >= Duration::from_secs(5)
-                    {
-                        bus::put_json(&session, &key, &table.message());
-                        published = Instant::now();
-                        dirty = false;
+                    match BusOptions::client(&endpoint).open() {
+                        Ok(session) => return Some(session),
+                        Err(_) => std::thread::sleep(Duration::from_secs(1)),
                     }
+                });
+                let Some(session) = session else { return };
+                // Written once there is a session to read the table from, so a watcher that
+                // finds the file can connect.
+                if let Err(e) = std::fs::write(&written, live_file) {
+                    tracing::warn!("writing {}: {e}", written.display());
                 }
-                bus::put_json(&session, &key, &table.message());
+                if let Err(e) = serve(&session, &key, Table::new(name, ids), &stop) {
+                    tracing::warn!("the live table stopped: {e}");
+                }
                 bus::close(&session);
             })
         };
@@ -119,6 +138,33 @@ impl Live {
         }
         let _ = std::fs::remove_file(&self.file);
     }
+}
+
+/// Takes scorecards and publishes the table until `stop`: at most every second while it
+/// changes, at least every 5 s, and once at the end.
+fn serve(
+    session: &bus::Session,
+    key: &str,
+    mut table: Table,
+    stop: &AtomicBool,
+) -> bus::Result<()> {
+    let cards = bus::subscribe(session, bus::EVERY_RUNS_SCORECARDS, 256)?;
+    let mut published = Instant::now() - Duration::from_secs(10);
+    let mut dirty = true;
+    while !stop.load(Ordering::Relaxed) {
+        if let Some((key, bytes)) = cards.recv_timeout(Duration::from_millis(200)) {
+            dirty |= table.take(&key, &bytes);
+        }
+        if dirty && published.elapsed() >= Duration::from_secs(1)
+            || published.elapsed() >= Duration::from_secs(5)
+        {
+            bus::put_json(session, key, &table.message());
+            published = Instant::now();
+            dirty = false;
+        }
+    }
+    bus::put_json(session, key, &table.message());
+    Ok(())
 }
 
 /// The live table's state.

@@ -285,10 +285,11 @@ fn execute(dir: &Path, spec: &SweepSpec, before: &BTreeMap<String, u32>) -> anyh
     let trials = spec.trials()?;
     let ledger = Ledger::open(dir)?;
     let stop = crate::cli::stop::on_signal()?;
-    let live = live::Live::start(dir, trials.iter().map(|t| t.id.clone()).collect())?;
-    let endpoint = live.endpoint().to_owned();
+    let ids: Vec<String> = trials.iter().map(|t| t.id.clone()).collect();
     let result = match spec.backend {
         Backend::Local => {
+            let live = live::Live::start(dir, ids)?;
+            let endpoint = live.endpoint().to_owned();
             let arguments =
                 |trial: &Trial, resume: bool| local_arguments(dir, trial, resume, &endpoint);
             let mut sweep = run::Sweep {
@@ -299,11 +300,12 @@ fn execute(dir: &Path, spec: &SweepSpec, before: &BTreeMap<String, u32>) -> anyh
                 arguments: &arguments,
                 before: before.clone(),
             };
-            sweep.run(&mut local::Local::new()?, &stop)
+            let result = sweep.run(&mut local::Local::new()?, &stop);
+            live.stop();
+            result
         }
         Backend::Swarm => swarm::run(dir, spec, trials, ledger, before, &stop),
     };
-    live.stop();
     let ledger = Ledger::open(dir)?;
     let written = results::write(dir, spec, &ledger)?;
     let (done, failed) = (ledger.count(State::Done), ledger.count(State::Failed));

@@ -3,12 +3,13 @@
 //! `trial-<index>` (its index in the sweep's trial list, passed explicitly: a task's slot is
 //! not a reliable index), running the `armprior` image on the sweep folder, which is
 //! bind-mounted at `/sweep` (on several nodes that folder must be a shared volume; see
-//! docs/distributed.md). The stack file holds only the trials that should be running, at most
-//! `parallel` of them, and is redeployed with `--prune` whenever that set changes, so the
-//! concurrency limit is the sweep's and Swarm's scheduler places each job. A job's output is
-//! copied into its `trial.log` when it ends; the sweep's own loop ([`super::run`]) reads
-//! `docker stack ps` for the jobs' states and decides done, retried or failed exactly as for
-//! local trials.
+//! docs/sweeps.md). Each service has its own compose file in `DIR/stack/`, deployed into the
+//! stack once per attempt, because redeploying a job runs it again; the sweep's loop
+//! ([`super::run`]) admits at most `parallel` at a time, so the concurrency limit is the
+//! sweep's, and Swarm's scheduler places each job on a node. A finished job's output is copied
+//! into its `trial.log` and its service removed. A router in the stack carries the trials'
+//! scorecards to the live table. The jobs' states come from `docker stack ps`; done, retried
+//! or failed is decided exactly as for local trials.
 
 use std::collections::BTreeMap;
 use std::io::Write as _;
@@ -18,6 +19,8 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
+
+use armprior_bus as bus_keys;
 
 use super::ledger::Ledger;
 use super::run::{Ended, Executor, Launch, Sweep};
@@ -35,6 +38,10 @@ pub fn stack_name(dir: &Path) -> String {
     let mut stack = format!("armprior-{}", name.to_ascii_lowercase());
     stack.truncate(40);
     stack
+}
+
+fn quote(s: &str) -> String {
+    serde_json::to_string(s).expect("a string serialises")
 }
 
 fn docker(args: &[&str]) -> anyhow::Result<String> {
@@ -75,8 +82,50 @@ fn preflight(image: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The port of the stack's router inside the stack's network.
+const ROUTER: &str = "tcp/router:7447";
+
+/// The stack's router config: plain TCP, and an access-control list that lets anyone who
+/// reaches the published port put and subscribe to scorecards and the sweep's table, and
+/// nothing else. The trials' transitions and weights stay inside their own processes: no
+/// one can subscribe to them through this router, nor put anything into a trial.
+fn router_config() -> String {
+    let config = serde_json::json!({
+        "mode": "router",
+        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
+        "access_control": {
+            "enabled": true,
+            "default_permission": "deny",
+            "rules": [{
+                "id": "scorecards and the sweep table",
+                "permission": "allow",
+                "flows": ["ingress", "egress"],
+                "messages": ["put", "declare_subscriber"],
+                "key_exprs": [bus_keys::EVERY_RUNS_SCORECARDS, "armprior-sweep/*/table"],
+            }],
+            "subjects": [{ "id": "every tcp link", "link_protocols": ["tcp"] }],
+            "policies": [{
+                "rules": ["scorecards and the sweep table"],
+                "subjects": ["every tcp link"],
+            }],
+        },
+    });
+    format!(
+        "// Written by `armprior sweep --backend swarm`: the stack's router (the live table).\n{}\n",
+        serde_json::to_string_pretty(&config).expect("JSON serialises")
+    )
+}
+
 /// The `armprior` arguments of a trial inside its container.
 fn container_arguments(trial: &Trial, resume: bool) -> Vec<String> {
+    let mut args = trial_arguments(trial, resume);
+    if trial.kind == TrialKind::Train {
+        args.extend(["--connect".into(), ROUTER.into()]);
+    }
+    args
+}
+
+fn trial_arguments(trial: &Trial, resume: bool) -> Vec<String> {
     let run_dir = format!("{MOUNT}/runs/{}", trial.id);
     match &trial.kind {
         TrialKind::Train if resume => vec![
@@ -118,57 +167,67 @@ struct Swarm {
     image: String,
     /// The sweep folder, absolute (the bind mount's source).
     source: PathBuf,
-    stack_file: PathBuf,
+    /// `DIR/stack/`: the stack's compose files, one per service.
+    stack_dir: PathBuf,
     /// Trial id -> its service while it should run.
     jobs: BTreeMap<String, Job>,
+    /// The host port the stack's router is published on (the live table connects there).
+    router_port: u16,
     index: BTreeMap<String, usize>,
     stopping: bool,
 }
 
 impl Swarm {
-    fn compose(&self) -> String {
-        let mut yml = String::from(
-            "# Written by `armprior sweep --backend swarm`: the trials running now, one \
-             replicated job each.\nversion: \"3.9\"\nservices:\n",
-        );
-        let quote = |s: &str| serde_json::to_string(s).expect("a string serialises");
-        for (id, job) in &self.jobs {
-            let args: Vec<String> = job.args.iter().map(|a| quote(a)).collect();
-            yml.push_str(&format!(
-                "  {service}:\n    image: {image}\n    command: [{args}]\n    volumes:\n      \
-                 - type: bind\n        source: {source}\n        target: {MOUNT}\n    \
-                 stop_grace_period: 60s\n    deploy:\n      mode: replicated-job\n      \
-                 replicas: 1\n      restart_policy:\n        condition: none\n      \
-                 labels:\n        armprior.trial: {id}\n        armprior.attempt: \"{attempt}\"\n",
-                service = job.service,
-                image = quote(&self.image),
-                args = args.join(", "),
-                source = quote(&self.source.display().to_string()),
-                id = quote(id),
-                attempt = job.attempt,
-            ));
-        }
-        if self.jobs.is_empty() {
-            yml.push_str("  {}\n");
-        }
-        yml
+    /// The compose file of one trial's job: the stack file `docker stack deploy` adds to
+    /// the stack, leaving its other services as they are.
+    fn trial_compose(&self, id: &str, job: &Job) -> String {
+        let args: Vec<String> = job.args.iter().map(|a| quote(a)).collect();
+        format!(
+            "# Written by `armprior sweep --backend swarm`: trial {id}, attempt {attempt}.\n\
+             version: \"3.9\"\nservices:\n  {service}:\n    image: {image}\n    \
+             command: [{args}]\n    volumes:\n      - type: bind\n        source: {source}\n        \
+             target: {MOUNT}\n    stop_grace_period: 60s\n    deploy:\n      \
+             mode: replicated-job\n      replicas: 1\n      restart_policy:\n        \
+             condition: none\n      labels:\n        armprior.trial: {id_quoted}\n        \
+             armprior.attempt: \"{attempt}\"\n",
+            service = job.service,
+            image = quote(&self.image),
+            args = args.join(", "),
+            source = quote(&self.source.display().to_string()),
+            id_quoted = quote(id),
+            attempt = job.attempt,
+        )
     }
 
-    fn deploy(&self) -> anyhow::Result<()> {
-        if self.jobs.is_empty() {
-            return self.remove();
-        }
-        std::fs::write(&self.stack_file, self.compose())?;
-        let file = self.stack_file.display().to_string();
-        docker(&[
-            "stack",
-            "deploy",
-            "--prune",
-            "--detach=true",
-            "-c",
-            &file,
-            &self.stack,
-        ])?;
+    /// The compose file of the live table's router, on the manager this sweep runs on; the
+    /// trials find it by its service name on the stack's network. `dnsrr`: the name resolves
+    /// to the task's own address. Through the default virtual IP, connections failed here with
+    /// "No route to host" (the VIP's IPVS routing does not work on every host).
+    fn router_compose(&self) -> String {
+        format!(
+            "# Written by `armprior sweep --backend swarm`: the router of the live table.\n\
+             version: \"3.9\"\nservices:\n  router:\n    image: {image}\n    command: \
+             [\"router\", \"--listen\", \"tcp/0.0.0.0:7447\", \"--zenoh-config\", \
+             \"{MOUNT}/live-router.json5\"]\n    volumes:\n      - type: bind\n        \
+             source: {source}\n        target: {MOUNT}\n    ports:\n      - target: 7447\n        \
+             published: {port}\n        protocol: tcp\n        mode: host\n    deploy:\n      \
+             endpoint_mode: dnsrr\n      placement:\n        constraints: [node.role == manager]\n",
+            image = quote(&self.image),
+            source = quote(&self.source.display().to_string()),
+            port = self.router_port,
+        )
+    }
+
+    /// `docker stack deploy` of one compose file into the stack. Without `--prune`, the
+    /// stack's other services are left alone: a redeploy of a replicated job runs it again,
+    /// even unchanged (seen here with Docker 20.10: a new JobIteration, a second task), so
+    /// each service is deployed once per attempt, from its own file.
+    fn deploy(&self, name: &str, compose: &str) -> anyhow::Result<()> {
+        std::fs::create_dir_all(&self.stack_dir)?;
+        let file = self.stack_dir.join(format!("{name}.yml"));
+        std::fs::write(&file, compose)?;
+        let file = file.display().to_string();
+        docker(&["stack", "deploy", "--detach=true", "-c", &file, &self.stack])?;
         Ok(())
     }
 
@@ -225,15 +284,14 @@ fn task_states(stack: &str) -> anyhow::Result<BTreeMap<String, (String, String)>
 impl Executor for Swarm {
     fn start(&mut self, launch: &Launch) -> anyhow::Result<()> {
         let index = self.index[&launch.id];
-        self.jobs.insert(
-            launch.id.clone(),
-            Job {
-                service: format!("trial-{index}"),
-                args: launch.args.clone(),
-                attempt: launch.attempt,
-            },
-        );
-        self.deploy()
+        let job = Job {
+            service: format!("trial-{index}"),
+            args: launch.args.clone(),
+            attempt: launch.attempt,
+        };
+        self.deploy(&job.service, &self.trial_compose(&launch.id, &job))?;
+        self.jobs.insert(launch.id.clone(), job);
+        Ok(())
     }
 
     fn poll(&mut self) -> Vec<(String, Ended)> {
@@ -287,11 +345,13 @@ impl Executor for Swarm {
             }
         }
         for (id, _) in &ended {
-            self.jobs.remove(id);
-        }
-        if !ended.is_empty() && !self.stopping {
-            if let Err(e) = self.deploy() {
-                tracing::warn!("redeploying the stack: {e:#}");
+            if let Some(job) = self.jobs.remove(id) {
+                if !self.stopping {
+                    let service = format!("{}_{}", self.stack, job.service);
+                    if let Err(e) = docker(&["service", "rm", &service]) {
+                        tracing::warn!("removing {service}: {e:#}");
+                    }
+                }
             }
         }
         ended
@@ -326,7 +386,7 @@ pub fn run(
     let mut swarm = Swarm {
         stack: stack_name(dir),
         image: spec.image.clone(),
-        stack_file: source.join("stack.yml"),
+        stack_dir: source.join("stack"),
         source,
         jobs: BTreeMap::new(),
         index: trials
@@ -335,10 +395,37 @@ pub fn run(
             .map(|(i, t)| (t.id.clone(), i))
             .collect(),
         stopping: false,
+        router_port: std::net::TcpListener::bind("0.0.0.0:0")
+            .and_then(|l| l.local_addr())
+            .context("finding a free port for the stack's router")?
+            .port(),
     };
     // A stack left by an earlier run of this sweep (killed before it cleaned up).
     swarm.remove()?;
     wait_until_gone(&swarm.stack)?;
+    std::fs::write(swarm.source.join("live-router.json5"), router_config())?;
+    swarm.deploy("router", &swarm.router_compose())?;
+    // The router first: a trial's peer session that finds no router at its start does not
+    // come back for it (seen here: "Scouting delay elapsed"), and its scorecards would miss
+    // the live table.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while std::net::TcpStream::connect(("127.0.0.1", swarm.router_port)).is_err() {
+        if Instant::now() > deadline {
+            swarm.remove()?;
+            bail!(
+                "the stack's router did not come up on port {} within 120 s: see `docker \
+                 service logs {}_router`",
+                swarm.router_port,
+                swarm.stack
+            );
+        }
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    let live = super::live::Live::through_router(
+        dir,
+        swarm.index.keys().cloned().collect(),
+        format!("tcp/127.0.0.1:{}", swarm.router_port),
+    )?;
     let arguments = container_arguments;
     let mut sweep = Sweep {
         dir,
@@ -349,6 +436,7 @@ pub fn run(
         before: before.clone(),
     };
     let result = sweep.run(&mut swarm, stop);
+    live.stop();
     swarm.stopping = true;
     swarm.remove()?;
     wait_until_gone(&swarm.stack)?;
