@@ -11,42 +11,8 @@ use armprior_common::Algo;
 use support::{free_port, Proc};
 use zenoh::Wait as _;
 
-/// 16-unit model, 4-step horizon of 30 candidates, training after 200 steps at 0.5 model
-/// steps per transition, a 1x2 grid.
-const TINY_PLANET: &str = "\
-[train]
-algo = \"planet\"
-actors = 1
-eval_period = 400
-log_period = 200
-checkpoint_period = 400
-
-[planet]
-deterministic = 16
-stochastic = 4
-hidden = 16
-batch_size = 8
-chunk_length = 10
-learning_starts = 200
-update_to_data_ratio = 0.5
-weight_publish_period = 10
-horizon = 4
-iterations = 2
-candidates = 30
-top_k = 5
-
-[eval]
-rings = 1
-sectors = 2
-
-[bus]
-metrics_period = 0.2
-";
-
 fn write_config(dir: &std::path::Path) -> String {
-    let path = dir.join("planet.toml");
-    std::fs::write(&path, TINY_PLANET).unwrap();
-    path.to_str().unwrap().to_owned()
+    support::write_tiny_planet(dir)
 }
 
 fn counters(run: &std::path::Path) -> serde_json::Value {
@@ -214,7 +180,7 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
     // A SAC-less folder: asking for a PlaNet model that is not there says what is missing.
     let empty = dir.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    std::fs::write(empty.join("config.toml"), TINY_PLANET).unwrap();
+    std::fs::write(empty.join("config.toml"), support::TINY_PLANET).unwrap();
     let output = std::process::Command::new(env!("CARGO_BIN_EXE_armprior"))
         .args(["eval", "--policy", empty.to_str().unwrap()])
         .output()

@@ -346,3 +346,58 @@ fn the_live_table_shows_every_trial_off_the_bus_while_the_sweep_runs() {
         "live.json outlived the sweep"
     );
 }
+
+#[test]
+fn a_planet_sweep_trains_one_model_per_seed_and_prices_each_cost_at_decision_time() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = support::write_tiny_planet(tmp.path());
+    let dir = tmp.path().join("planet");
+    let dir_arg = dir.to_str().unwrap();
+    #[rustfmt::skip]
+    armprior_ok(&[
+        "sweep", "--config", &config, "--costs", "none,energy", "--weights", "0.1,0.5",
+        "--seeds", "1", "--steps", "600", "--parallel", "2", "--out", dir_arg,
+    ]);
+    let rows = ledger(&dir);
+    let ids: Vec<&str> = rows.iter().map(|r| r.0.as_str()).collect();
+    // One model, then the baseline and energy at two weights, each an evaluation of it.
+    assert_eq!(
+        ids,
+        [
+            "planet-torque-model-seed1",
+            "planet-torque-none-seed1",
+            "planet-torque-energy0.1-seed1",
+            "planet-torque-energy0.5-seed1",
+        ]
+    );
+    assert!(rows.iter().all(|r| r.1 == "done"), "{rows:?}");
+    let runs = dir.join("runs");
+    assert!(runs
+        .join("planet-torque-model-seed1/model.safetensors")
+        .is_file());
+    for id in &ids[1..] {
+        let run = runs.join(id);
+        // Scored, not retrained: no learning curve, no checkpoint of its own.
+        assert!(run.join("scorecard.json").is_file(), "{id}");
+        assert!(!run.join("metrics.csv").exists(), "{id} trained");
+        assert!(!run.join("checkpoint").exists(), "{id} trained");
+    }
+    // Every evaluation started after the model was done.
+    let log = std::fs::read_to_string(dir.join("sweep.log")).unwrap();
+    let at = |needle: &str| {
+        log.find(needle)
+            .unwrap_or_else(|| panic!("{needle}: {log}"))
+    };
+    let model_done = at("planet-torque-model-seed1 done");
+    for id in &ids[1..] {
+        assert!(at(&format!("{id} started")) > model_done, "{log}");
+    }
+    let card =
+        std::fs::read_to_string(runs.join("planet-torque-energy0.5-seed1/config.toml")).unwrap();
+    assert!(card.contains("energy = 0.5"), "{card}");
+    let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    assert!(
+        table.contains("## w = 0.5") && table.contains("| energy | 1 |"),
+        "{table}"
+    );
+}

@@ -36,6 +36,44 @@ pub fn write_tiny(dir: &Path) -> String {
     path.to_str().unwrap().to_owned()
 }
 
+/// 16-unit model, 4-step horizon of 30 candidates, training after 200 steps at 0.5 model
+/// steps per transition, a 1x2 grid.
+pub const TINY_PLANET: &str = "\
+[train]
+algo = \"planet\"
+actors = 1
+eval_period = 400
+log_period = 200
+checkpoint_period = 400
+
+[planet]
+deterministic = 16
+stochastic = 4
+hidden = 16
+batch_size = 8
+chunk_length = 10
+learning_starts = 200
+update_to_data_ratio = 0.5
+weight_publish_period = 10
+horizon = 4
+iterations = 2
+candidates = 30
+top_k = 5
+
+[eval]
+rings = 1
+sectors = 2
+
+[bus]
+metrics_period = 0.2
+";
+
+pub fn write_tiny_planet(dir: &Path) -> String {
+    let path = dir.join("planet.toml");
+    std::fs::write(&path, TINY_PLANET).unwrap();
+    path.to_str().unwrap().to_owned()
+}
+
 /// A loopback port nothing listens on right now.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
