@@ -21,6 +21,7 @@ pub mod spec;
 pub mod swarm;
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
@@ -129,9 +130,8 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         spec.backend
     );
     if args.plan {
-        for trial in &trials {
-            println!("{}", trial.id);
-        }
+        let ids: String = trials.iter().map(|t| format!("{}\n", t.id)).collect();
+        print_all(&ids)?;
         eprintln!(
             "planned; run it with `armprior sweep --resume {}`",
             out.display()
@@ -361,8 +361,8 @@ fn status(dir: &Path) -> anyhow::Result<()> {
         Backend::Swarm => swarm::service_states(dir, &spec),
         Backend::Local => BTreeMap::new(),
     };
-    println!(
-        "sweep {}: {} done, {} running, {} failed, {} pending ({} backend)",
+    let mut text = format!(
+        "sweep {}: {} done, {} running, {} failed, {} pending ({} backend)\n",
         dir.display(),
         ledger.count(State::Done),
         ledger.count(State::Running),
@@ -386,12 +386,23 @@ fn status(dir: &Path) -> anyhow::Result<()> {
         } else {
             format!(" ({})", record.reason)
         };
-        println!(
+        let _ = writeln!(
+            text,
             "{:<8} {:<44} attempts {}{progress}{service}{reason}",
             record.state.name(),
             record.id,
             record.attempts
         );
     }
-    Ok(())
+    print_all(&text)
+}
+
+/// Prints to stdout; a reader that stops early (`| head`) ends the output, not the process
+/// with a panic.
+fn print_all(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
 }
