@@ -83,9 +83,10 @@ fn metric_against_weight(
     let (lo, hi) = all_y.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
         (l.min(v), h.max(v))
     });
+    // Room above the data for the legend.
     let (lo, hi) = if lo.is_finite() {
         let pad = ((hi - lo) * 0.1).max(1e-3 * hi.abs().max(1.0));
-        (lo - pad, hi + pad)
+        (lo - pad, hi + 4.0 * pad)
     } else {
         (0.0, 1.0)
     };
@@ -104,10 +105,14 @@ fn metric_against_weight(
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(64)
-            .build_cartesian_2d((x0..x1).log_scale(), lo..hi)
+            .build_cartesian_2d(
+                (x0..x1).log_scale().with_key_points(spec.weights.clone()),
+                lo..hi,
+            )
             .map_err(plot_error)?;
         chart
             .configure_mesh()
+            .light_line_style(TRANSPARENT)
             .x_desc("cost weight w (log scale)")
             .y_desc(METRIC_HEADINGS[i])
             .draw()
@@ -178,6 +183,7 @@ fn learning_curves(cost: &str, trials: &[&Finished]) -> anyhow::Result<String> {
             .map_err(plot_error)?;
         chart
             .configure_mesh()
+            .light_line_style(TRANSPARENT)
             .x_desc("environment steps")
             .y_desc("grid success rate")
             .x_label_formatter(&|x| format!("{x:.0}"))
