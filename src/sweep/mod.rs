@@ -120,6 +120,10 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     }
     let out = args.out.clone().expect("clap requires --out here");
     let spec = resolve(&args)?;
+    if spec.backend == Backend::Swarm && !args.plan {
+        // No swarm or no image: refused before the folder is made.
+        swarm::preflight(&spec.image)?;
+    }
     let trials = create(&out, &spec)?;
     eprintln!(
         "sweep {}: {} trials ({} seeds), {} at a time on the {} backend",

@@ -60,7 +60,7 @@ fn docker(args: &[&str]) -> anyhow::Result<String> {
 }
 
 /// Refuses to start without an active swarm manager or without the image.
-fn preflight(image: &str) -> anyhow::Result<()> {
+pub fn preflight(image: &str) -> anyhow::Result<()> {
     let state = docker(&[
         "info",
         "--format",
