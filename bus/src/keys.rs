@@ -93,6 +93,14 @@ pub fn sweep_table(name: &str) -> Result<String> {
     Ok(format!("armprior-sweep/{name}/table"))
 }
 
+/// A short hash that names what is too long for one key chunk (a long cost mix in a run or
+/// trial name): FNV-1a, stable across builds and platforms (std's hasher is not).
+pub fn name_hash(s: &str) -> u32 {
+    s.bytes().fold(0x811c_9dc5u32, |h, b| {
+        (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
+    })
+}
+
 /// Checks that `s` can stand as one key chunk (run names, actor ids).
 pub fn chunk(what: &str, s: &str) -> Result<()> {
     let ok = !s.is_empty()

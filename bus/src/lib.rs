@@ -49,7 +49,7 @@ pub use inbox::{
     subscribe, subscribe_weights, watch_alive, watch_role, Envelope, Inbox, InboxLimits, Roster,
     Subscription,
 };
-pub use keys::{chunk, sweep_table, Keys, EVERY_RUNS_SCORECARDS};
+pub use keys::{chunk, name_hash, sweep_table, Keys, EVERY_RUNS_SCORECARDS};
 pub use log::RefusalLog;
 pub use messages::{
     ActorMetrics, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage, NamedTensor,

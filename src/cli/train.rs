@@ -69,11 +69,7 @@ pub fn default_run_name(config: &Config) -> String {
     if full.len() <= 64 {
         return full;
     }
-    // FNV-1a: stable across builds and platforms (std's hasher is not).
-    let hash = label.bytes().fold(0x811c_9dc5u32, |h, b| {
-        (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
-    });
-    name(&format!("costs-{hash:08x}"))
+    name(&format!("costs-{:08x}", bus::name_hash(&label)))
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {

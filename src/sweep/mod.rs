@@ -31,7 +31,7 @@ use serde::Deserialize;
 
 use crate::cli::ConfigArgs;
 use ledger::{Ledger, State};
-use spec::{parse_list, Backend, SweepSpec, Trial, TrialKind};
+use spec::{parse_list, Backend, SweepSpec, Trial};
 
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Examples:\n  \
@@ -294,8 +294,9 @@ fn execute(dir: &Path, spec: &SweepSpec, before: &BTreeMap<String, u32>) -> anyh
         Backend::Local => {
             let live = live::Live::start(dir, ids)?;
             let endpoint = live.endpoint().to_owned();
+            let runs = dir.join("runs");
             let arguments =
-                |trial: &Trial, resume: bool| local_arguments(dir, trial, resume, &endpoint);
+                |trial: &Trial, resume: bool| run::trial_arguments(trial, resume, &runs, &endpoint);
             let mut sweep = run::Sweep {
                 dir,
                 spec,
@@ -326,36 +327,6 @@ fn execute(dir: &Path, spec: &SweepSpec, before: &BTreeMap<String, u32>) -> anyh
         );
     }
     Ok(())
-}
-
-/// The `armprior` arguments of a local trial.
-fn local_arguments(dir: &Path, trial: &Trial, resume: bool, endpoint: &str) -> Vec<String> {
-    let run_dir = dir.join("runs").join(&trial.id);
-    let path = |p: &Path| p.display().to_string();
-    let mut args: Vec<String> = match &trial.kind {
-        TrialKind::Train if resume => vec!["train".into(), "--resume".into(), path(&run_dir)],
-        TrialKind::Train => vec![
-            "train".into(),
-            "--config".into(),
-            path(&run_dir.join("trial.toml")),
-            "--out".into(),
-            path(&run_dir),
-        ],
-        TrialKind::Evaluate { model } => {
-            return vec![
-                "eval".into(),
-                "--policy".into(),
-                path(&dir.join("runs").join(model)),
-                "--config".into(),
-                path(&run_dir.join("trial.toml")),
-                "--out".into(),
-                path(&run_dir),
-            ]
-        }
-    };
-    args.extend(["--run".into(), trial.id.clone()]);
-    args.extend(["--connect".into(), endpoint.to_owned()]);
-    args
 }
 
 /// `armprior sweep --status DIR`.

@@ -218,6 +218,37 @@ impl Sweep<'_> {
     }
 }
 
+/// The `armprior` arguments of a trial's start, whichever backend runs it: `runs` is the
+/// sweep's `runs/` folder as the trial sees it, `connect` the endpoint of the live table.
+pub fn trial_arguments(trial: &Trial, resume: bool, runs: &Path, connect: &str) -> Vec<String> {
+    let run_dir = runs.join(&trial.id);
+    let path = |p: &Path| p.display().to_string();
+    let mut args: Vec<String> = match &trial.kind {
+        TrialKind::Train if resume => vec!["train".into(), "--resume".into(), path(&run_dir)],
+        TrialKind::Train => vec![
+            "train".into(),
+            "--config".into(),
+            path(&run_dir.join("trial.toml")),
+            "--out".into(),
+            path(&run_dir),
+        ],
+        TrialKind::Evaluate { model } => {
+            return vec![
+                "eval".into(),
+                "--policy".into(),
+                path(&runs.join(model)),
+                "--config".into(),
+                path(&run_dir.join("trial.toml")),
+                "--out".into(),
+                path(&run_dir),
+            ]
+        }
+    };
+    args.extend(["--run".into(), trial.id.clone()]);
+    args.extend(["--connect".into(), connect.to_owned()]);
+    args
+}
+
 /// Whether a trial's run folder holds a checkpoint to continue from.
 pub fn has_checkpoint(run_dir: &Path) -> bool {
     run_dir.join("checkpoint").join("counters.json").is_file()

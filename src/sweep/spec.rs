@@ -222,11 +222,7 @@ fn trial_id(full: &str) -> String {
     if full.len() <= 64 {
         return full.to_owned();
     }
-    // FNV-1a: stable across builds and platforms (std's hasher is not).
-    let hash = full.bytes().fold(0x811c_9dc5u32, |h, b| {
-        (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
-    });
-    format!("{}-{hash:08x}", &full[..55])
+    format!("{}-{:08x}", &full[..55], armprior_bus::name_hash(full))
 }
 
 fn duplicates<T: PartialEq + fmt::Display>(axis: &str, values: &[T]) -> anyhow::Result<()> {

@@ -24,7 +24,7 @@ use armprior_bus as bus_keys;
 
 use super::ledger::Ledger;
 use super::run::{Ended, Executor, Launch, Sweep};
-use super::spec::{SweepSpec, Trial, TrialKind};
+use super::spec::{SweepSpec, Trial};
 
 /// Where the sweep folder is mounted in every trial's container.
 const MOUNT: &str = "/sweep";
@@ -118,42 +118,7 @@ fn router_config() -> String {
 
 /// The `armprior` arguments of a trial inside its container.
 fn container_arguments(trial: &Trial, resume: bool) -> Vec<String> {
-    let mut args = trial_arguments(trial, resume);
-    if trial.kind == TrialKind::Train {
-        args.extend(["--connect".into(), ROUTER.into()]);
-    }
-    args
-}
-
-fn trial_arguments(trial: &Trial, resume: bool) -> Vec<String> {
-    let run_dir = format!("{MOUNT}/runs/{}", trial.id);
-    match &trial.kind {
-        TrialKind::Train if resume => vec![
-            "train".into(),
-            "--resume".into(),
-            run_dir,
-            "--run".into(),
-            trial.id.clone(),
-        ],
-        TrialKind::Train => vec![
-            "train".into(),
-            "--config".into(),
-            format!("{run_dir}/trial.toml"),
-            "--out".into(),
-            run_dir,
-            "--run".into(),
-            trial.id.clone(),
-        ],
-        TrialKind::Evaluate { model } => vec![
-            "eval".into(),
-            "--policy".into(),
-            format!("{MOUNT}/runs/{model}"),
-            "--config".into(),
-            format!("{run_dir}/trial.toml"),
-            "--out".into(),
-            run_dir,
-        ],
-    }
+    super::run::trial_arguments(trial, resume, &Path::new(MOUNT).join("runs"), ROUTER)
 }
 
 struct Job {
