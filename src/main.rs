@@ -2,6 +2,7 @@
 //! `src/cli/`; this file only parses arguments and dispatches.
 
 mod cli;
+mod reproduce;
 mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -37,6 +38,10 @@ enum Command {
     /// Cost-weight sweeps: many trials (cost x weight x seed) on a local pool or a Docker
     /// swarm, resumable, with a results table and plots.
     Sweep(sweep::SweepArgs),
+    /// The paper's experiments (SAC and PlaNet, every cost at three weights, over seeds) as
+    /// two sweeps, and a report: both Table 1s, the weight tables, Fig. 1b and 1c, and each
+    /// claim tested with its interval.
+    Reproduce(reproduce::ReproduceArgs),
     /// Print a run's live metrics and scorecards.
     Watch(cli::roles::WatchArgs),
     /// Credentials for a secure deployment: `armprior secure init DIR`.
@@ -101,6 +106,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Router(args) => cli::roles::router(args),
         Command::Watch(args) => cli::roles::watch(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Reproduce(args) => reproduce::run(args),
         Command::Secure(args) => cli::secure::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),

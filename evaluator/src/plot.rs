@@ -2,7 +2,8 @@
 //! needed): the end-effector paths over the arm's workspace, like the paper's Fig. 1b (the
 //! target region, the arm at its home pose, each grid target, filled when reached, and the
 //! path the hand took toward it); the hand's speed profiles, one panel per agent, where a bell
-//! shape or a jagged trace shows what the smoothness metrics count; and a training run's
+//! shape or a jagged trace shows what the smoothness metrics count; each joint's velocity, like
+//! the paper's Fig. 1c; and a training run's
 //! learning curve, success rates and return on axes of their own.
 
 use armprior_common::config::EnvConfig;
@@ -229,6 +230,83 @@ pub fn speed_profiles_svg(evaluations: &[&Evaluation], title: &str) -> Result<St
     Ok(svg)
 }
 
+/// Joint `joint`'s velocity (rad/s) against time (s), from the joint-velocity column.
+fn joint_velocity(e: &Episode, joint: usize) -> Vec<(f64, f64)> {
+    let qdot = e.trajectory.joint_velocity.as_deref().unwrap_or(&[]);
+    e.trajectory
+        .time
+        .iter()
+        .zip(qdot)
+        .filter_map(|(&t, q)| Some((t, *q.get(joint)?)))
+        .collect()
+}
+
+/// Joint velocities of every episode, like the paper's Fig. 1c: one row of panels per
+/// evaluation and one column per joint, all on shared axes, so a jagged trace against a
+/// smooth one shows what the joint-variation metric counts.
+pub fn joint_velocities_svg(evaluations: &[&Evaluation], title: &str) -> Result<String> {
+    let joints = evaluations
+        .iter()
+        .flat_map(|ev| &ev.episodes)
+        .filter_map(|e| e.trajectory.joint_velocity.as_ref()?.first().map(Vec::len))
+        .max()
+        .unwrap_or(0);
+    if joints == 0 {
+        return Err(Error::Plot(
+            "no episode recorded joint velocities to plot".into(),
+        ));
+    }
+    let points = || {
+        evaluations.iter().flat_map(|ev| {
+            ev.episodes
+                .iter()
+                .flat_map(move |e| (0..joints).flat_map(move |j| joint_velocity(e, j)))
+        })
+    };
+    let t_max = points().map(|(t, _)| t).fold(1e-3, f64::max);
+    let q_max = points().map(|(_, q)| q.abs()).fold(1e-3, f64::max) * 1.05;
+    let (rows, cols) = (evaluations.len().max(1), joints);
+    let mut svg = String::new();
+    {
+        let size = (40 + 300 * cols as u32, 30 + 240 * rows as u32);
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let root = root.titled(title, ("sans-serif", 16)).map_err(plot_error)?;
+        let areas = root.split_evenly((rows, cols));
+        for (k, evaluation) in evaluations.iter().enumerate() {
+            for joint in 0..cols {
+                let mut chart = ChartBuilder::on(&areas[k * cols + joint])
+                    .caption(
+                        format!("{}: joint {}", evaluation.agent, joint + 1),
+                        ("sans-serif", 13),
+                    )
+                    .margin(8)
+                    .x_label_area_size(36)
+                    .y_label_area_size(48)
+                    .build_cartesian_2d(0.0..t_max, -q_max..q_max)
+                    .map_err(plot_error)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("t (s)")
+                    .y_desc("joint velocity (rad/s)")
+                    .x_labels(5)
+                    .y_labels(5)
+                    .light_line_style(WHITE.mix(0.0))
+                    .draw()
+                    .map_err(plot_error)?;
+                let style = colour(k).mix(0.5).stroke_width(1);
+                for episode in &evaluation.episodes {
+                    chart
+                        .draw_series(LineSeries::new(joint_velocity(episode, joint), style))
+                        .map_err(plot_error)?;
+                }
+            }
+        }
+        root.present().map_err(plot_error)?;
+    }
+    Ok(svg)
+}
+
 /// (x, y) points of one line.
 type Series = [(f64, f64)];
 
@@ -370,6 +448,28 @@ mod tests {
         let mut bare = evaluation;
         bare.episodes[0].trajectory.velocity = None;
         speed_profiles_svg(&[&bare], "speeds").unwrap();
+    }
+
+    #[test]
+    fn joint_velocity_panels_are_one_per_agent_and_joint() {
+        let mut evaluation = evaluation();
+        for episode in &mut evaluation.episodes {
+            episode.trajectory.joint_velocity = Some(vec![vec![0.0, 0.0, 0.0]; 3]);
+        }
+        let mut smooth = evaluation.clone();
+        smooth.agent = "continuity".into();
+        let svg = joint_velocities_svg(&[&evaluation, &smooth], "joints").unwrap();
+        assert!(svg.contains("joint velocity (rad/s)") && svg.contains("t (s)"));
+        // Two agents x three joints, each panel captioned with both.
+        for agent in ["scripted &lt;torque&gt;", "continuity"] {
+            for joint in 1..=3 {
+                assert!(svg.contains(&format!("{agent}: joint {joint}")), "{svg}");
+            }
+        }
+        // No joint-velocity column anywhere: an error that says so, not an empty figure.
+        let bare = super::tests::evaluation();
+        let err = joint_velocities_svg(&[&bare], "joints").unwrap_err();
+        assert!(err.to_string().contains("joint velocities"), "{err}");
     }
 
     #[test]

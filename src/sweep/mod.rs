@@ -142,7 +142,8 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    execute(&out, &spec, &BTreeMap::new())
+    let stop = crate::cli::stop::on_signal()?;
+    execute(&out, &spec, &BTreeMap::new(), &stop)
 }
 
 /// The spec from the spec file and the flags, validated.
@@ -203,13 +204,13 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
     Ok(spec)
 }
 
-fn cores() -> usize {
+pub(crate) fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// Makes the sweep folder: `sweep.toml`, `trials.csv` and each trial's `trial.toml`. Refuses
 /// a folder that holds anything already.
-fn create(out: &Path, spec: &SweepSpec) -> anyhow::Result<Vec<Trial>> {
+pub(crate) fn create(out: &Path, spec: &SweepSpec) -> anyhow::Result<Vec<Trial>> {
     if out.join("sweep.toml").exists() {
         bail!(
             "{} already holds a sweep: continue it with `armprior sweep --resume {0}`, or give \
@@ -238,7 +239,7 @@ fn create(out: &Path, spec: &SweepSpec) -> anyhow::Result<Vec<Trial>> {
 }
 
 /// Reads a sweep folder's spec and ledger.
-fn open(dir: &Path) -> anyhow::Result<(SweepSpec, Ledger)> {
+pub(crate) fn open(dir: &Path) -> anyhow::Result<(SweepSpec, Ledger)> {
     let path = dir.join("sweep.toml");
     if !path.is_file() {
         bail!(
@@ -253,6 +254,18 @@ fn open(dir: &Path) -> anyhow::Result<(SweepSpec, Ledger)> {
 }
 
 fn resume(dir: &Path, parallel: Option<usize>, retries: Option<u32>) -> anyhow::Result<()> {
+    let (spec, before) = prepare_resume(dir, parallel, retries)?;
+    let stop = crate::cli::stop::on_signal()?;
+    execute(dir, &spec, &before, &stop)
+}
+
+/// Readies the sweep in `dir` to continue: interrupted and failed trials become pending again.
+/// Returns its spec (with `parallel` and `retries` as given) and each trial's attempts so far.
+pub(crate) fn prepare_resume(
+    dir: &Path,
+    parallel: Option<usize>,
+    retries: Option<u32>,
+) -> anyhow::Result<(SweepSpec, BTreeMap<String, u32>)> {
     let (mut spec, mut ledger) = open(dir)?;
     if let Some(p) = parallel {
         spec.parallel = p;
@@ -281,14 +294,19 @@ fn resume(dir: &Path, parallel: Option<usize>, retries: Option<u32>) -> anyhow::
         ledger.count(State::Done),
         ledger.count(State::Pending)
     );
-    execute(dir, &spec, &before)
+    Ok((spec, before))
 }
 
-/// Runs the sweep's pending trials on its backend, then writes its results.
-fn execute(dir: &Path, spec: &SweepSpec, before: &BTreeMap<String, u32>) -> anyhow::Result<()> {
+/// Runs the sweep's pending trials on its backend until they end or `stop` is set, then
+/// writes its results.
+pub(crate) fn execute(
+    dir: &Path,
+    spec: &SweepSpec,
+    before: &BTreeMap<String, u32>,
+    stop: &std::sync::atomic::AtomicBool,
+) -> anyhow::Result<()> {
     let trials = spec.trials()?;
     let ledger = Ledger::open(dir)?;
-    let stop = crate::cli::stop::on_signal()?;
     let ids: Vec<String> = trials.iter().map(|t| t.id.clone()).collect();
     let result = match spec.backend {
         Backend::Local => {
@@ -305,11 +323,11 @@ fn execute(dir: &Path, spec: &SweepSpec, before: &BTreeMap<String, u32>) -> anyh
                 arguments: &arguments,
                 before: before.clone(),
             };
-            let result = sweep.run(&mut local::Local::new()?, &stop);
+            let result = sweep.run(&mut local::Local::new()?, stop);
             live.stop();
             result
         }
-        Backend::Swarm => swarm::run(dir, spec, trials, ledger, before, &stop),
+        Backend::Swarm => swarm::run(dir, spec, trials, ledger, before, stop),
     };
     let ledger = Ledger::open(dir)?;
     let written = results::write(dir, spec, &ledger)?;

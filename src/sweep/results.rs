@@ -217,7 +217,7 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
 }
 
 /// One Markdown row: the agent, its seeds, success (mean +- std) and each metric.
-fn table_row(agent: &str, rows: &[&Row]) -> String {
+pub(crate) fn table_row(agent: &str, rows: &[&Row]) -> String {
     let successes: Vec<f64> = rows.iter().filter_map(|r| r.success_rate).collect();
     let success = match successes.len() {
         0 => "-".to_owned(),
@@ -241,6 +241,17 @@ fn table_row(agent: &str, rows: &[&Row]) -> String {
     line + "\n"
 }
 
+/// The header of [`table_row`]'s table: agent, seeds, success and each metric.
+pub(crate) fn table_header() -> String {
+    let mut h = "| agent | seeds | success |".to_owned();
+    let mut rule = "|---|---:|---:|".to_owned();
+    for heading in METRIC_HEADINGS {
+        let _ = write!(h, " {heading} |");
+        rule.push_str("---|");
+    }
+    format!("{h}\n{rule}\n")
+}
+
 /// `table.md`: per weight, Table 1's rows (human, random, baseline, each cost at that weight).
 pub fn table(spec: &SweepSpec, finished: &[Finished]) -> String {
     let mut md = format!(
@@ -255,15 +266,7 @@ pub fn table(spec: &SweepSpec, finished: &[Finished]) -> String {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let header = {
-        let mut h = "| agent | seeds | success |".to_owned();
-        let mut rule = "|---|---:|---:|".to_owned();
-        for heading in METRIC_HEADINGS {
-            let _ = write!(h, " {heading} |");
-            rule.push_str("---|");
-        }
-        format!("{h}\n{rule}\n")
-    };
+    let header = table_header();
     let human = Row::human();
     let random: Vec<&Row> = finished
         .iter()

@@ -1,0 +1,115 @@
+//! The paper's two figures of movements, redrawn from the first seed's trained policies,
+//! evaluated again on their grid (their own `config.toml`, episode seeds from 0): Fig. 1b, the
+//! hand's paths of the energy agent (blue) over the baseline's (grey), and Fig. 1c, the joint
+//! velocities of the baseline against the continuity agent.
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
+use armprior_common::Config;
+use armprior_evaluator::plot::{joint_velocities_svg, trajectories_svg};
+use armprior_evaluator::{evaluate, grid_targets, Evaluation};
+
+use super::TABLE_WEIGHT;
+use crate::sweep::spec::{SweepSpec, Trial};
+
+/// One figure: where it went, or why it could not be drawn.
+pub struct Figure {
+    pub title: &'static str,
+    pub file: &'static str,
+    pub drawn: Result<String, String>,
+}
+
+/// Draws both figures into `DIR/figures/` from the model-free sweep in `free_dir`.
+pub fn write(dir: &Path, free_dir: &Path, spec: &SweepSpec) -> anyhow::Result<Vec<Figure>> {
+    let out = dir.join("figures");
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let trials = spec.trials()?;
+    let seed = spec.seeds.first().copied().unwrap_or(0);
+    let pick = |cost: &str, weight: Option<f64>| {
+        trials
+            .iter()
+            .find(|t| t.cost == cost && t.weight == weight && t.seed == seed)
+    };
+    let baseline = pick("none", None);
+    let mut figures = Vec::new();
+    for (title, file, cost, draw) in [
+        (
+            "Fig. 1b: end-effector paths, energy agent (blue) against the baseline (grey)",
+            "fig1b-paths.svg",
+            "energy",
+            Draw::Paths,
+        ),
+        (
+            "Fig. 1c: joint velocities, baseline against the continuity agent",
+            "fig1c-joint-velocities.svg",
+            "continuity",
+            Draw::Joints,
+        ),
+    ] {
+        let drawn = match (baseline, pick(cost, Some(TABLE_WEIGHT))) {
+            (Some(baseline), Some(agent)) => {
+                figure(free_dir, &out.join(file), baseline, agent, seed, draw)
+                    .map_err(|e| format!("{e:#}"))
+            }
+            _ => Err(format!(
+                "the sweep has no seed-{seed} baseline and {cost} trials"
+            )),
+        };
+        figures.push(Figure { title, file, drawn });
+    }
+    Ok(figures)
+}
+
+#[derive(Clone, Copy)]
+enum Draw {
+    Paths,
+    Joints,
+}
+
+fn figure(
+    free_dir: &Path,
+    path: &Path,
+    baseline: &Trial,
+    agent: &Trial,
+    seed: u64,
+    draw: Draw,
+) -> anyhow::Result<String> {
+    let label = format!("{} (w = {TABLE_WEIGHT}, seed {seed})", agent.cost);
+    let (config, agent_eval) = replay(free_dir, agent, &label)?;
+    let (_, baseline_eval) = replay(free_dir, baseline, &format!("baseline (seed {seed})"))?;
+    let svg = match draw {
+        Draw::Paths => trajectories_svg(
+            &config.env,
+            &[&agent_eval, &baseline_eval],
+            "hand paths toward each grid target",
+        )?,
+        Draw::Joints => joint_velocities_svg(
+            &[&baseline_eval, &agent_eval],
+            "joint velocities toward each grid target",
+        )?,
+    };
+    std::fs::write(path, svg).with_context(|| format!("writing {}", path.display()))?;
+    Ok(format!("{} and {}", baseline.id, agent.id))
+}
+
+/// The trained policy of `trial` on its grid, as `armprior eval --policy RUN` runs it.
+fn replay(free_dir: &Path, trial: &Trial, label: &str) -> anyhow::Result<(Config, Evaluation)> {
+    let run = free_dir.join("runs").join(&trial.id);
+    if !run.join("policy.json").is_file() {
+        anyhow::bail!("{} has no policy.json: is it trained?", run.display());
+    }
+    let config = Config::read(&run.join("config.toml"))?;
+    let path = run.join("policy.json");
+    let weights: PolicyWeights = serde_json::from_str(
+        &std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", path.display()))?;
+    let mut policy = MlpPolicy::new(weights, label, false)?;
+    let (targets, _) = grid_targets(&config.env, &config.eval);
+    Ok((
+        config.clone(),
+        evaluate(&config, &mut policy, &targets, 0, |_| {})?,
+    ))
+}
