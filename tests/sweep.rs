@@ -401,3 +401,34 @@ fn a_planet_sweep_trains_one_model_per_seed_and_prices_each_cost_at_decision_tim
         "{table}"
     );
 }
+
+#[test]
+fn planet_models_train_before_any_evaluation_takes_a_slot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = support::write_tiny_planet(tmp.path());
+    let dir = tmp.path().join("planet");
+    #[rustfmt::skip]
+    armprior_ok(&[
+        "sweep", "--config", &config, "--costs", "none", "--seeds", "1,2", "--steps", "400",
+        "--parallel", "1", "--out", dir.to_str().unwrap(),
+    ]);
+    // In seed order the trials are model 1, its evaluation, model 2, its evaluation; one at a
+    // time, the second model starts before the first evaluation, so that with more slots
+    // every model trains beside another instead of alone at the end.
+    let log = std::fs::read_to_string(dir.join("sweep.log")).unwrap();
+    let started: Vec<&str> = log
+        .lines()
+        .filter_map(|l| l.strip_suffix(" started (attempt 1)"))
+        .map(|l| l.rsplit(' ').next().unwrap())
+        .collect();
+    assert_eq!(
+        started,
+        [
+            "planet-torque-model-seed1",
+            "planet-torque-model-seed2",
+            "planet-torque-none-seed1",
+            "planet-torque-none-seed2",
+        ],
+        "{log}"
+    );
+}

@@ -267,14 +267,14 @@ pub fn claims(settings: &Bootstrap, free: &Trials, based: &Trials) -> Vec<Line> 
     // measures."
     for cost in COST_NAMES {
         let (mut improved, mut not, mut skipped) = (Vec::new(), Vec::new(), Vec::new());
-        for m in 0..METRIC_NAMES.len() {
+        for (m, heading) in METRIC_HEADINGS.iter().enumerate() {
             let groups = aligned(&[&free.metric("none", None, m), &free.metric(cost, w, m)]);
             match interval(settings, &groups, diff) {
-                Some(iv) if iv.hi < 0.0 => improved.push(METRIC_HEADINGS[m]),
-                Some(iv) => not.push(format!("{} {}", METRIC_HEADINGS[m], iv.text())),
+                Some(iv) if iv.hi < 0.0 => improved.push(*heading),
+                Some(iv) => not.push(format!("{heading} {}", iv.text())),
                 // A metric that fewer than two seeds of both agents have (velocity peaks of
                 // an agent that never moved, say).
-                None => skipped.push(METRIC_HEADINGS[m]),
+                None => skipped.push(*heading),
             }
         }
         let compared = improved.len() + not.len();
@@ -533,7 +533,11 @@ mod tests {
         // Every seed 1 lower: any resample's difference of means is exactly -1.
         let groups = vec![vec![3.0, 5.0, 4.0], vec![2.0, 4.0, 3.0]];
         let iv = interval(&settings(), &groups, |m| m[1] - m[0]).unwrap();
-        assert_eq!((iv.estimate, iv.lo, iv.hi, iv.seeds), (-1.0, -1.0, -1.0, 3));
+        // Up to the rounding of a mean of thirds.
+        for bound in [iv.estimate, iv.lo, iv.hi] {
+            assert!((bound + 1.0).abs() < 1e-12, "{iv:?}");
+        }
+        assert_eq!(iv.seeds, 3);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use armprior_common::config::SacVariant;
 use armprior_common::scorecard::Row;
-use armprior_common::{Algo, COST_NAMES};
+use armprior_common::COST_NAMES;
 use time::format_description::well_known::Rfc3339;
 use time::OffsetDateTime;
 
@@ -182,7 +182,6 @@ fn settings(md: &mut String, spec: &ReproduceSpec, free: &SweepSpec, based: &Swe
         spec.bootstrap.resamples,
         100.0 * spec.bootstrap.confidence,
     );
-    debug_assert_eq!(based.base.train.algo, Algo::Planet);
 }
 
 /// How many trials are done, and which are not.

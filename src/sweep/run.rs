@@ -95,11 +95,23 @@ impl Sweep<'_> {
         Ok(())
     }
 
-    /// The first pending trial whose model (for a decision-time trial) is trained; a trial
-    /// whose model failed for good fails with it.
+    /// The first pending training trial, else the first pending decision-time trial whose
+    /// model is trained; a trial whose model failed for good fails with it. Models go first
+    /// so that every core trains one while there are models left, and the evaluations fill
+    /// the slots after: in seed order, a third seed's model waited behind the first two
+    /// seeds' evaluations and then trained alone.
     fn next_ready(&mut self) -> Option<Trial> {
+        let pending =
+            |ledger: &Ledger, id: &str| ledger.get(id).map(|r| r.state) == Some(State::Pending);
+        if let Some(trial) = self
+            .trials
+            .iter()
+            .find(|t| t.kind == TrialKind::Train && pending(&self.ledger, &t.id))
+        {
+            return Some(trial.clone());
+        }
         for trial in &self.trials {
-            if self.ledger.get(&trial.id).map(|r| r.state) != Some(State::Pending) {
+            if !pending(&self.ledger, &trial.id) {
                 continue;
             }
             match &trial.kind {
