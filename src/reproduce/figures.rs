@@ -1,7 +1,7 @@
 //! The paper's two figures of movements, redrawn from the first seed's trained policies,
 //! evaluated again on their grid (their own `config.toml`, episode seeds from 0): Fig. 1b, the
 //! hand's paths of the energy agent (blue) over the baseline's (grey), and Fig. 1c, the joint
-//! velocities of the baseline against the continuity agent.
+//! velocities of the continuity agent (blue) against the baseline's (grey).
 
 use std::path::Path;
 
@@ -42,7 +42,7 @@ pub fn write(dir: &Path, free_dir: &Path, spec: &SweepSpec) -> anyhow::Result<Ve
             Draw::Paths,
         ),
         (
-            "Fig. 1c: joint velocities, baseline against the continuity agent",
+            "Fig. 1c: joint velocities, continuity agent (blue) against the baseline (grey)",
             "fig1c-joint-velocities.svg",
             "continuity",
             Draw::Joints,
@@ -86,7 +86,7 @@ fn figure(
             "hand paths toward each grid target",
         )?,
         Draw::Joints => joint_velocities_svg(
-            &[&baseline_eval, &agent_eval],
+            &[&agent_eval, &baseline_eval],
             "joint velocities toward each grid target",
         )?,
     };

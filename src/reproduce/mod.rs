@@ -49,7 +49,7 @@ const MODEL_BASED: &str = "model-based";
 
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Examples:\n  \
-    armprior reproduce --out repro/paper             # 3 seeds, about 5 hours here\n  \
+    armprior reproduce --out repro/paper             # 3 seeds, about 3 hours here\n  \
     armprior reproduce --quick --seeds 2 --out /tmp/q  # the whole pipeline in minutes\n  \
     armprior reproduce --resume repro/paper\n  \
     armprior reproduce --report repro/paper          # rewrite report.md from what is done")]
