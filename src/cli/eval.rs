@@ -70,6 +70,21 @@ pub fn planet_agent(
     Ok(agent)
 }
 
+/// The trained SAC policy of run folder `run` (its `policy.json`), acting deterministically.
+pub fn sac_policy(run: &Path, name: impl Into<String>) -> anyhow::Result<MlpPolicy> {
+    let path = run.join("policy.json");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "reading {} (is {} a training run?)",
+            path.display(),
+            run.display()
+        )
+    })?;
+    let weights: PolicyWeights =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    Ok(MlpPolicy::new(weights, name, false)?)
+}
+
 fn is_reference(name: &str) -> bool {
     matches!(name, "random" | "scripted")
 }
@@ -95,19 +110,10 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
                 "evaluating the PlaNet run {run}"
             )));
         }
-        run if Path::new(run).is_dir() => {
-            let path = Path::new(run).join("policy.json");
-            let text = std::fs::read_to_string(&path).with_context(|| {
-                format!("reading {} (is {run} a training run?)", path.display())
-            })?;
-            let weights: PolicyWeights = serde_json::from_str(&text)
-                .with_context(|| format!("parsing {}", path.display()))?;
-            Box::new(MlpPolicy::new(
-                weights,
-                armprior_evaluator::sac_agent_name(config),
-                false,
-            )?)
-        }
+        run if Path::new(run).is_dir() => Box::new(sac_policy(
+            Path::new(run),
+            armprior_evaluator::sac_agent_name(config),
+        )?),
         other => bail!(
             "unknown --policy {other:?}: expected random, scripted or a training run's folder"
         ),

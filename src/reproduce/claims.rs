@@ -252,16 +252,13 @@ pub fn claims(settings: &Bootstrap, free: &Trials, based: &Trials) -> Vec<Line> 
 
     // "Some agents outperformed others on their corresponding metrics" and, first,
     // each cost lowers the metric it is about.
-    for cost in COST_NAMES {
-        let m = own_metric(cost).expect("every cost has its metric");
-        lines.push(compare(
-            settings,
-            "every cost agent improves its own metric over the baseline (w = 0.1)",
-            format!("model-free {cost}: {}", METRIC_HEADINGS[m]),
-            &free.metric("none", None, m),
-            &free.metric(cost, w, m),
-        ));
-    }
+    own_metric_lines(
+        &mut lines,
+        settings,
+        "every cost agent improves its own metric over the baseline (w = 0.1)",
+        "model-free",
+        free,
+    );
 
     // "All agents trained with additive costs improve over the baseline on all performance
     // measures."
@@ -369,16 +366,13 @@ pub fn claims(settings: &Bootstrap, free: &Trials, based: &Trials) -> Vec<Line> 
     // Section 3.3: "every cost added in the planner shows improvement over the baseline on
     // the metrics related to the cost it is optimising", and "the effects of the costs are
     // less pronounced than with model-free integration".
-    for cost in COST_NAMES {
-        let m = own_metric(cost).expect("every cost has its metric");
-        lines.push(compare(
-            settings,
-            "decision-time costs improve their own metric over the planning baseline (w = 0.1)",
-            format!("model-based {cost}: {}", METRIC_HEADINGS[m]),
-            &based.metric("none", None, m),
-            &based.metric(cost, w, m),
-        ));
-    }
+    own_metric_lines(
+        &mut lines,
+        settings,
+        "decision-time costs improve their own metric over the planning baseline (w = 0.1)",
+        "model-based",
+        based,
+    );
     for cost in COST_NAMES {
         let m = own_metric(cost).expect("every cost has its metric");
         let series = [
@@ -482,6 +476,26 @@ pub fn claims(settings: &Bootstrap, free: &Trials, based: &Trials) -> Vec<Line> 
         },
     });
     lines
+}
+
+/// Per cost at the table's weight: the cost lowers its own metric against the baseline.
+fn own_metric_lines(
+    lines: &mut Vec<Line>,
+    settings: &Bootstrap,
+    claim: &'static str,
+    part: &str,
+    trials: &Trials,
+) {
+    for cost in COST_NAMES {
+        let m = own_metric(cost).expect("every cost has its metric");
+        lines.push(compare(
+            settings,
+            claim,
+            format!("{part} {cost}: {}", METRIC_HEADINGS[m]),
+            &trials.metric("none", None, m),
+            &trials.metric(cost, Some(TABLE_WEIGHT), m),
+        ));
+    }
 }
 
 /// "`agent` is lower than `baseline`": holds when the whole interval of agent - baseline is

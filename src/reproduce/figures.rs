@@ -6,7 +6,6 @@
 use std::path::Path;
 
 use anyhow::Context as _;
-use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
 use armprior_common::Config;
 use armprior_evaluator::plot::{joint_velocities_svg, trajectories_svg};
 use armprior_evaluator::{evaluate, grid_targets, Evaluation};
@@ -97,16 +96,8 @@ fn figure(
 /// The trained policy of `trial` on its grid, as `armprior eval --policy RUN` runs it.
 fn replay(free_dir: &Path, trial: &Trial, label: &str) -> anyhow::Result<(Config, Evaluation)> {
     let run = free_dir.join("runs").join(&trial.id);
-    if !run.join("policy.json").is_file() {
-        anyhow::bail!("{} has no policy.json: is it trained?", run.display());
-    }
+    let mut policy = crate::cli::eval::sac_policy(&run, label)?;
     let config = Config::read(&run.join("config.toml"))?;
-    let path = run.join("policy.json");
-    let weights: PolicyWeights = serde_json::from_str(
-        &std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?,
-    )
-    .with_context(|| format!("parsing {}", path.display()))?;
-    let mut policy = MlpPolicy::new(weights, label, false)?;
     let (targets, _) = grid_targets(&config.env, &config.eval);
     Ok((
         config.clone(),

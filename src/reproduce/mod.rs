@@ -282,8 +282,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
         bootstrap,
     };
     let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
-    let threads = i32::try_from((crate::sweep::cores() / parallel.max(1)).max(1))
-        .expect("a core count fits an i32");
+    let threads = crate::sweep::trial_threads(parallel);
     let preset = |quick: &str, full: Option<&str>, what: &str| -> anyhow::Result<Config> {
         let text = if args.quick { Some(quick) } else { full };
         Ok(match text {
@@ -326,7 +325,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
             image: args
                 .image
                 .clone()
-                .unwrap_or_else(|| "armprior:latest".into()),
+                .unwrap_or_else(crate::sweep::spec::default_image),
             base,
         }
     });

@@ -14,7 +14,7 @@ use time::OffsetDateTime;
 
 use super::claims::{claims, Trials, Verdict};
 use super::{figures, sweeps, ReproduceSpec, MODEL_BASED, MODEL_FREE, PAPER_WEIGHTS, TABLE_WEIGHT};
-use crate::sweep::ledger::{Ledger, State};
+use crate::sweep::ledger::{Ledger, Record, State};
 use crate::sweep::results::{finished, mean_std, table_header, table_row, Finished};
 use crate::sweep::spec::{SweepSpec, TrialKind};
 
@@ -218,9 +218,8 @@ fn parse(t: &str) -> Option<OffsetDateTime> {
     OffsetDateTime::parse(t, &Rfc3339).ok()
 }
 
-/// Minutes from the first start to the last end of `ids`' records.
-fn span(ledger: &Ledger, pick: impl Fn(&str) -> bool) -> Option<f64> {
-    let records = ledger.records.iter().filter(|r| pick(&r.id));
+/// Minutes from the first start to the last end of `records`.
+fn span<'a>(records: impl Iterator<Item = &'a Record> + Clone) -> Option<f64> {
     let starts = records.clone().filter_map(|r| parse(&r.started));
     let ends = records.filter_map(|r| parse(&r.ended));
     let (first, last) = (starts.min()?, ends.max()?);
@@ -269,8 +268,13 @@ fn timing(
             format!("{m:.0} ± {s:.0}")
         };
         let ids: Vec<&str> = trials.iter().map(|f| f.trial.id.as_str()).collect();
-        let span =
-            span(ledger, |id| ids.contains(&id)).map_or("-".to_owned(), |m| format!("{m:.1}"));
+        let span = span(
+            ledger
+                .records
+                .iter()
+                .filter(|r| ids.contains(&r.id.as_str())),
+        )
+        .map_or("-".to_owned(), |m| format!("{m:.1}"));
         let _ = writeln!(
             md,
             "| {name} | {} | {:.1} | {per} | {span} |",
@@ -278,28 +282,8 @@ fn timing(
             sum / 60.0
         );
     }
-    let whole = [free_ledger, based_ledger]
-        .iter()
-        .flat_map(|l| &l.records)
-        .fold(
-            (None, None),
-            |(first, last): (Option<OffsetDateTime>, Option<OffsetDateTime>), r| {
-                (
-                    match (first, parse(&r.started)) {
-                        (Some(a), Some(b)) => Some(a.min(b)),
-                        (a, b) => a.or(b),
-                    },
-                    match (last, parse(&r.ended)) {
-                        (Some(a), Some(b)) => Some(a.max(b)),
-                        (a, b) => a.or(b),
-                    },
-                )
-            },
-        );
-    let whole = match whole {
-        (Some(a), Some(b)) => format!("{:.1}", (b - a).as_seconds_f64() / 60.0),
-        _ => "-".into(),
-    };
+    let whole = span(free_ledger.records.iter().chain(&based_ledger.records))
+        .map_or("-".to_owned(), |m| format!("{m:.1}"));
     let _ = writeln!(
         md,
         "| all | {} | {:.1} | | {whole} |",

@@ -181,9 +181,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         if let Some(steps) = args.steps {
             config.train.steps = steps;
         }
-        // A trial's libtorch threads: the cores shared out between the trials at once.
-        config.train.torch_threads =
-            i32::try_from((cores() / parallel.max(1)).max(1)).expect("a core count fits an i32");
+        config.train.torch_threads = trial_threads(parallel);
     })
     .context("the base config")?;
     let spec = SweepSpec {
@@ -197,11 +195,16 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
             .image
             .clone()
             .or(file.image)
-            .unwrap_or_else(|| "armprior:latest".into()),
+            .unwrap_or_else(spec::default_image),
         base: Config::clone(&base),
     };
     spec.validate()?;
     Ok(spec)
+}
+
+/// A trial's libtorch threads: the cores shared out between the `parallel` trials at once.
+pub(crate) fn trial_threads(parallel: usize) -> i32 {
+    i32::try_from((cores() / parallel.max(1)).max(1)).expect("a core count fits an i32")
 }
 
 pub(crate) fn cores() -> usize {

@@ -52,7 +52,7 @@ pub struct SweepSpec {
     pub base: Config,
 }
 
-fn default_image() -> String {
+pub(crate) fn default_image() -> String {
     "armprior:latest".into()
 }
 
