@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The decision-time cost table of one trained PlaNet model: `armprior eval --policy RUN` with
 # no costs and with each of the five costs alone at each weight, two evaluations at a time,
-# then one Markdown row per setting (means over the grid) in the README's column order.
+# then one Markdown row per setting (means over the grid) in the README's column order. Each
+# evaluation runs on one thread (--workers 1), two side by side.
 #
-#   bench/planet_costs.sh RUN_DIR OUT_DIR [WEIGHTS] [-- extra eval flags, e.g. --candidates 200]
+#   bench/planet_costs.sh RUN_DIR OUT_DIR [WEIGHTS] [-- extra eval flags, e.g. --planner cem]
+#   COSTS="duration energy" bench/planet_costs.sh ...   # only these costs (default all five)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run=$1
@@ -11,18 +13,18 @@ out=$2
 weights=${3:-0.1 0.5}
 shift 3 || shift $#
 [[ ${1:-} == -- ]] && shift
-cargo build --quiet --bin armprior
-bin=./target/debug/armprior
+cargo build --release --quiet --bin armprior
+bin=./target/release/armprior
 mkdir -p "$out"
 settings=(none)
 for w in $weights; do
-    for cost in duration energy directness smoothness continuity; do
+    for cost in ${COSTS:-duration energy directness smoothness continuity}; do
         settings+=("$cost=$w")
     done
 done
 # A setting whose scorecard is already there is kept, so an interrupted table resumes.
 printf '%s\n' "${settings[@]}" | xargs -P 2 -I{} sh -c \
-    "[ -f '$out/{}/scorecard.json' ] || { $bin eval --policy '$run' --costs '{}' --out '$out/{}' $* >'$out/{}.log' 2>&1 && echo 'done {}' >&2; }"
+    "[ -f '$out/{}/scorecard.json' ] || { $bin eval --policy '$run' --costs '{}' --out '$out/{}' --workers 1 $* >'$out/{}.log' 2>&1 && echo 'done {}' >&2; }"
 python3 - "$out" "${settings[@]}" <<'PY'
 import json, sys
 out, settings = sys.argv[1], sys.argv[2:]

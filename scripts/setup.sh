@@ -1,8 +1,25 @@
 #!/usr/bin/env bash
 # Installs what armprior's build and tests need on a fresh machine. Safe to run again.
 # The Rust toolchain's crates, libtorch (for the learners) and the Python test client's venv.
+#   --cuda   also the CUDA libraries libtorch loads on an NVIDIA GPU (about 3 GB from the same
+#            PyPI wheels; off by default, so a CPU machine downloads nothing extra)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+cuda=false
+for arg in "$@"; do
+    case $arg in
+        --cuda) cuda=true ;;
+        -h | --help)
+            sed -n '2,5p' "$0" | sed 's/^# \{0,1\}//'
+            exit 0
+            ;;
+        *)
+            echo "error: unknown option $arg (the one option is --cuda)" >&2
+            exit 2
+            ;;
+    esac
+done
 
 if ! command -v cargo >/dev/null 2>&1; then
     echo "error: cargo not found. Install Rust 1.88 or newer (https://rustup.rs), then rerun." >&2
@@ -54,6 +71,50 @@ PY
     find .deps/unpack/nvidia -name '*.so*' -exec mv {} "$libtorch/lib/" \;
     rm -rf .deps/unpack "$wheels"
     echo "torch-$TORCH_VERSION" >"$stamp"
+fi
+
+# The CUDA libraries (--cuda): every nvidia-* wheel the torch wheel pins, resolved from its
+# metadata by pip's dry run (no wheel is fetched for it), then downloaded and their shared
+# libraries put beside libtorch's. libtorch_cuda.so then loads, which armprior does at run
+# time when train.device is cuda or auto (learner/src/device.rs).
+PLATFORMS=()
+for glibc in 17 18 24 25 26 27 28; do PLATFORMS+=(--platform "manylinux_2_${glibc}_x86_64"); done
+PLATFORMS+=(--platform manylinux2014_x86_64 --platform manylinux2010_x86_64 --platform manylinux1_x86_64)
+cuda_stamp="$libtorch/armprior-cuda-installed"
+if $cuda && [[ "$(cat "$cuda_stamp" 2>/dev/null)" != "torch-$TORCH_VERSION" ]]; then
+    report=.deps/cuda-report.json
+    python3 -m pip install --quiet --dry-run --ignore-installed --only-binary=:all: \
+        "${PLATFORMS[@]}" --python-version 3.11 --implementation cp --target .deps/none \
+        --report "$report" "torch==$TORCH_VERSION"
+    mapfile -t pins < <(python3 - "$report" <<'PY'
+import json, sys
+for item in json.load(open(sys.argv[1]))["install"]:
+    name = item["metadata"]["name"]
+    if name.startswith("nvidia-"):
+        print(f"{name}=={item['metadata']['version']}")
+PY
+)
+    if [[ ${#pins[@]} -eq 0 ]]; then
+        echo "error: pip's report for torch==$TORCH_VERSION names no nvidia-* wheels" >&2
+        exit 1
+    fi
+    wheels=.deps/cuda-wheels
+    mkdir -p "$wheels"
+    python3 -m pip download --quiet --no-deps --only-binary=:all: "${PLATFORMS[@]}" \
+        --python-version 3.11 --implementation cp -d "$wheels" "${pins[@]}"
+    python3 - "$wheels" "$libtorch/lib" <<'PY'
+import pathlib, shutil, sys, zipfile
+wheels, lib = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
+for wheel in wheels.glob("*.whl"):
+    with zipfile.ZipFile(wheel) as z:
+        for name in z.namelist():
+            if name.startswith("nvidia/") and ".so" in pathlib.Path(name).name:
+                with z.open(name) as src, open(lib / pathlib.Path(name).name, "wb") as dst:
+                    shutil.copyfileobj(src, dst)
+PY
+    rm -rf "$wheels" "$report" .deps/none
+    echo "torch-$TORCH_VERSION" >"$cuda_stamp"
+    echo "CUDA libraries installed into $libtorch/lib (${#pins[@]} wheels)."
 fi
 
 # The Python tests' venv: eclipse-zenoh, the release that speaks zenoh 1.10's protocol, and

@@ -177,6 +177,91 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
     let resolved = std::fs::read_to_string(out.join("config.toml")).unwrap();
     assert!(resolved.contains("candidates = 40"), "{resolved}");
 
+    // The paper's planner is one flag away, and the scorecard's config says it planned so.
+    let paper = dir.path().join("paper");
+    let mut eval = Proc::spawn(
+        "eval-paper",
+        dir.path(),
+        &[
+            "eval",
+            "--policy",
+            run,
+            "--planner",
+            "paper",
+            "--out",
+            paper.to_str().unwrap(),
+        ],
+    );
+    eval.wait_success(Duration::from_secs(240));
+    let resolved = std::fs::read_to_string(paper.join("config.toml")).unwrap();
+    for line in [
+        "planner = \"cem\"",
+        "iterations = 10",
+        "candidates = 1000",
+        "top_k = 100",
+        "init_std = 1.0",
+        "discount = 1.0",
+        "imagined_termination = false",
+    ] {
+        assert!(resolved.contains(line), "{line} not in {resolved}");
+    }
+
+    // planbench side by side on the trained model. Model steps per action by hand, horizon 4:
+    // the paper's 10 x 1000 sequences of 4, 40000; iCEM (2 iterations, 30 candidates, top 5, decay 1.25,
+    // elite fraction 0.3) scores 30 fresh and 2 shifted elites, then round(30 / 1.25) = 24
+    // fresh, the 2 carried elites and the mean: 59 sequences, 236 steps (the timed actions
+    // after the first plan warm).
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args([
+            "planbench",
+            "--policy",
+            run,
+            "--planners",
+            "paper,icem",
+            "--actions",
+            "2",
+            "--horizons",
+            "4",
+            "--train-steps",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let row = |name: &str| -> Vec<String> {
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} | ")))
+            .unwrap_or_else(|| panic!("no {name} row in {stdout}"));
+        line.split('|').map(|c| c.trim().to_owned()).collect()
+    };
+    assert_eq!(row("paper")[3..5], ["10000", "40000"]);
+    assert_eq!(row("icem")[3..5], ["59", "236"]);
+    // The grid table (the tiny config's 2 targets) has both planners too.
+    assert!(stdout.contains("Grid evaluation of"), "{stdout}");
+    let grid_rows = stdout
+        .lines()
+        .filter(|l| l.starts_with("| paper |") || l.starts_with("| icem |"))
+        .count();
+    assert_eq!(grid_rows, 4, "{stdout}");
+
+    // A device that does not exist is refused naming the choices.
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(["eval", "--policy", run, "--device", "tpu"])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("expected \"cpu\", \"cuda\" or \"auto\""),
+        "{stderr}"
+    );
+
     // A SAC-less folder: asking for a PlaNet model that is not there says what is missing.
     let empty = dir.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();

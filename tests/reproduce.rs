@@ -117,7 +117,8 @@ fn a_quick_reproduction_writes_a_report_with_every_section() {
             "two seeds of every trial, so every case is tested: {line}"
         );
     }
-    // The duration cost is the same for every plan, so the planner picks the same actions:
+    // Under the paper's objective (the quick preset's) the duration cost is the same for every
+    // plan, so the planner picks the same actions:
     // the same scores on both seeds, and every interval of a difference of 0 holds 0.
     let duration = claims
         .iter()

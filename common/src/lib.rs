@@ -23,7 +23,7 @@ pub mod sparc;
 pub mod trajectory;
 pub mod transition;
 
-pub use config::{Algo, Config, ControlMode, PlanetConfig, Validated};
+pub use config::{Algo, Config, ControlMode, DeviceChoice, PlanetConfig, PlannerKind, Validated};
 pub use costs::{CostTerms, CostWeights, COST_NAMES};
 pub use env::{Observation, ReachEnv, Step, ACTION_DIM, OBS_DIM};
 pub use error::{Error, Result};

@@ -16,6 +16,8 @@ pub enum Error {
     Bus(#[from] armprior_bus::Error),
     #[error("plotting: {0}")]
     Plot(String),
+    #[error("evaluation: {0}")]
+    Evaluation(String),
     #[error("scorecard JSON: {0}")]
     Json(#[from] serde_json::Error),
 }

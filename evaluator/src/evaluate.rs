@@ -102,3 +102,87 @@ pub fn evaluate(
         episodes,
     })
 }
+
+/// [`evaluate`] with the targets split into contiguous shares, one per policy in `policies`,
+/// each share on its own thread. Episode i still uses seed `seed + i` and every policy is
+/// reset per episode, so the result is the one sequential evaluation with `policies[0]`
+/// would give (the policies must be equal: copies of one trained agent). `on_episode` is
+/// called from the worker threads, one at a time.
+pub fn evaluate_split(
+    config: &Config,
+    policies: &mut [Box<dyn Policy + Send>],
+    targets: &[Vec2],
+    seed: u64,
+    on_episode: impl FnMut(&Episode) + Send,
+) -> Result<Evaluation> {
+    let Some(first) = policies.first() else {
+        return Err(crate::Error::Evaluation(
+            "an evaluation needs at least one policy".into(),
+        ));
+    };
+    let agent = first.name();
+    let share = targets.len().div_ceil(policies.len()).max(1);
+    let on_episode = std::sync::Mutex::new(on_episode);
+    let parts: Vec<Result<Evaluation>> = std::thread::scope(|scope| {
+        let workers: Vec<_> = policies
+            .iter_mut()
+            .zip(targets.chunks(share))
+            .enumerate()
+            .map(|(w, (policy, chunk))| {
+                let on_episode = &on_episode;
+                let start = seed.wrapping_add((w * share) as u64);
+                scope.spawn(move || {
+                    evaluate(config, policy.as_mut(), chunk, start, |episode| {
+                        // A poisoned lock only means another worker's progress display
+                        // panicked; the episodes are still good.
+                        let mut callback = on_episode.lock().unwrap_or_else(|e| e.into_inner());
+                        (*callback)(episode);
+                    })
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .map(|worker| {
+                worker.join().unwrap_or_else(|_| {
+                    Err(crate::Error::Evaluation(
+                        "an evaluation worker panicked".into(),
+                    ))
+                })
+            })
+            .collect()
+    });
+    let mut episodes = Vec::with_capacity(targets.len());
+    for part in parts {
+        episodes.extend(part?.episodes);
+    }
+    Ok(Evaluation { agent, episodes })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armprior_common::RandomPolicy;
+
+    #[test]
+    fn a_split_evaluation_gives_the_episodes_of_the_sequential_one() {
+        // The random policy reseeds from each episode's seed, so an episode's actions depend
+        // only on its index: three workers over 10 targets (shares of 4, 4, 2) must give the
+        // very episodes, in order, of one sequential run.
+        let config = Config::default();
+        let (targets, _) = crate::grid_targets(&config.env, &config.eval);
+        let targets = &targets[..10];
+        let sequential = evaluate(&config, &mut RandomPolicy::new(0), targets, 5, |_| {}).unwrap();
+        let mut policies: Vec<Box<dyn Policy + Send>> = (0..3)
+            .map(|_| Box::new(RandomPolicy::new(0)) as Box<dyn Policy + Send>)
+            .collect();
+        let mut calls = 0;
+        let split = evaluate_split(&config, &mut policies, targets, 5, |_| calls += 1).unwrap();
+        assert_eq!(calls, 10);
+        assert_eq!(split.agent, "random");
+        let key = |e: &Episode| (e.target, e.success, e.steps, e.episode_return, e.metrics);
+        let a: Vec<_> = sequential.episodes.iter().map(key).collect();
+        let b: Vec<_> = split.episodes.iter().map(key).collect();
+        assert_eq!(a, b);
+    }
+}

@@ -13,6 +13,6 @@ pub use armprior_bus::ScorecardMessage;
 /// The scorecard tables live in the pure core, so the bus's scorecard message can carry them.
 pub use armprior_common::scorecard::{self, MetricTable, Row, Scorecard, Stat};
 pub use error::{Error, Result};
-pub use evaluate::{evaluate, Episode, Evaluation};
+pub use evaluate::{evaluate, evaluate_split, Episode, Evaluation};
 pub use grid::{grid_targets, GridSpec};
 pub use worker::sac_agent_name;

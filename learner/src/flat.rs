@@ -64,16 +64,16 @@ pub struct FlatParams {
 }
 
 impl FlatParams {
-    /// Allocates and initialises the parameters from libtorch's global generator (seed it
-    /// with `tch::manual_seed` first for a reproducible start).
-    pub fn new(specs: Vec<ParamSpec>) -> Self {
+    /// Allocates the parameters on `device` and initialises them from libtorch's global
+    /// generator (seed it with `tch::manual_seed` first for a reproducible start).
+    pub fn new(specs: Vec<ParamSpec>, device: tch::Device) -> Self {
         let mut offsets = Vec::with_capacity(specs.len());
         let mut total = 0;
         for s in &specs {
             offsets.push(total);
             total += s.numel();
         }
-        let flat = Tensor::zeros([total], (Kind::Float, tch::Device::Cpu));
+        let flat = Tensor::zeros([total], (Kind::Float, device));
         let views = specs
             .iter()
             .zip(&offsets)
@@ -364,7 +364,7 @@ mod tests {
     #[test]
     fn params_are_views_of_one_buffer() {
         tch::manual_seed(0);
-        let p = FlatParams::new(specs());
+        let p = FlatParams::new(specs(), tch::Device::Cpu);
         assert_eq!(p.numel(), 8);
         assert_eq!(Vec::<f32>::try_from(p.get("b")).unwrap(), vec![0.5, 0.5]);
         let w = Vec::<f32>::try_from(p.get("w").reshape([-1])).unwrap();
@@ -380,7 +380,7 @@ mod tests {
         // Each element of a flat step must equal ScalarAdam (the formula in plain f64) on
         // that element alone, over several steps with changing gradients.
         tch::manual_seed(1);
-        let mut p = FlatParams::new(specs());
+        let mut p = FlatParams::new(specs(), tch::Device::Cpu);
         let cfg = AdamConfig {
             lr: 0.01,
             beta1: 0.5,
@@ -420,7 +420,7 @@ mod tests {
     #[test]
     fn adam_state_round_trips_and_refuses_a_wrong_shape() {
         tch::manual_seed(2);
-        let mut p = FlatParams::new(specs());
+        let mut p = FlatParams::new(specs(), tch::Device::Cpu);
         let cfg = AdamConfig {
             lr: 0.1,
             beta1: 0.9,
@@ -440,7 +440,10 @@ mod tests {
         assert!(restored.m.allclose(&adam.m, 0.0, 0.0, false));
         assert!(restored.v.allclose(&adam.v, 0.0, 0.0, false));
 
-        let other = FlatParams::new(vec![ParamSpec::new("w", &[2, 3], Init::Const(0.0))]);
+        let other = FlatParams::new(
+            vec![ParamSpec::new("w", &[2, 3], Init::Const(0.0))],
+            tch::Device::Cpu,
+        );
         let mut wrong = FlatAdam::new(&other, cfg);
         let err = wrong.load(&other, &path).unwrap_err().to_string();
         assert!(err.contains("w.m") && err.contains("[2, 3]"), "{err}");

@@ -8,6 +8,7 @@ pub mod adam;
 pub mod algorithm;
 pub mod checkpoint;
 pub mod curve;
+pub mod device;
 pub mod flat;
 pub mod intake;
 pub mod role;

@@ -42,14 +42,17 @@ fn planner_error(e: crate::Error) -> Error {
 
 impl Algorithm for PlanetLearner {
     fn create(config: &Config) -> Result<Self> {
+        let device = armprior_learner::device::resolve(config.train.device)?;
         Ok(Self {
-            trainer: ModelTrainer::new(&config.planet, config.train.seed),
+            trainer: ModelTrainer::new(&config.planet, config.train.seed, device),
             replay: SequenceReplay::new(config.planet.replay_capacity),
         })
     }
 
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
-        let mut trainer = ModelTrainer::new(&config.planet, config.train.seed ^ counters.updates);
+        let device = armprior_learner::device::resolve(config.train.device)?;
+        let mut trainer =
+            ModelTrainer::new(&config.planet, config.train.seed ^ counters.updates, device);
         trainer.load(dir, counters.updates).map_err(planner_error)?;
         let path = dir.join("sequences.bin");
         let replay = SequenceReplay::load(&path, config.planet.replay_capacity)

@@ -1,17 +1,20 @@
 //! PlaNet with decision-time costs: the recurrent state-space model ([`model`]), the sequence
 //! replay that keeps episode boundaries ([`replay`]), the model trainer ([`trainer`]), the
-//! CEM planner that adds the human-prior costs at decision time ([`cem`]), and the model
-//! trainer's place in the learner role ([`algorithm`]).
+//! search over action sequences (iCEM and the paper's CEM, [`search`]), the planning agent
+//! that runs it on the model and adds the human-prior costs at decision time ([`agent`]),
+//! and the model trainer's place in the learner role ([`algorithm`]).
 
+pub mod agent;
 pub mod algorithm;
-pub mod cem;
 pub mod model;
 pub mod replay;
+pub mod search;
 pub mod trainer;
 
-pub use cem::{CemSettings, PlanningAgent};
+pub use agent::PlanningAgent;
 pub use model::{Rssm, Sizes};
 pub use replay::SequenceReplay;
+pub use search::PlannerSettings;
 pub use trainer::{ModelTrainer, TrainStats};
 
 #[derive(Debug, thiserror::Error)]

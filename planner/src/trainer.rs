@@ -48,6 +48,7 @@ impl TrainStats {
 /// The world model with its optimiser.
 pub struct ModelTrainer {
     cfg: PlanetConfig,
+    device: Device,
     vs: nn::VarStore,
     model: Rssm,
     adam: Adam,
@@ -55,14 +56,15 @@ pub struct ModelTrainer {
 }
 
 impl ModelTrainer {
-    /// A fresh model initialised from `seed` (libtorch's global generator).
-    pub fn new(cfg: &PlanetConfig, seed: u64) -> Self {
+    /// A fresh model on `device` initialised from `seed` (libtorch's global generator).
+    pub fn new(cfg: &PlanetConfig, seed: u64, device: Device) -> Self {
         tch::manual_seed(seed as i64);
-        let vs = nn::VarStore::new(Device::Cpu);
+        let vs = nn::VarStore::new(device);
         let model = Rssm::new(&vs.root(), Sizes::new(cfg));
         let adam = Adam::new(&vs, cfg.lr).with_eps(cfg.adam_eps);
         Self {
             cfg: cfg.clone(),
+            device,
             vs,
             model,
             adam,
@@ -82,17 +84,20 @@ impl ModelTrainer {
     /// The loss of a batch of chunks and its parts (with gradients attached to the loss).
     pub fn loss(&self, chunks: &Chunks) -> (Tensor, TrainStats) {
         let (t, b) = (chunks.frames as i64, chunks.batch as i64);
-        let obs = Tensor::from_slice(&chunks.obs).view([t, b, OBS_DIM as i64]);
-        let actions = Tensor::from_slice(&chunks.actions).view([t, b, ACTION_DIM as i64]);
-        let rewards = Tensor::from_slice(&chunks.rewards).view([t, b]);
-        let mask = Tensor::from_slice(&chunks.mask).view([t, b]);
-        let reward_mask = Tensor::from_slice(&chunks.reward_mask).view([t, b]);
+        let device = self.device;
+        let put =
+            |data: &[f32], shape: &[i64]| Tensor::from_slice(data).view(shape).to_device(device);
+        let obs = put(&chunks.obs, &[t, b, OBS_DIM as i64]);
+        let actions = put(&chunks.actions, &[t, b, ACTION_DIM as i64]);
+        let rewards = put(&chunks.rewards, &[t, b]);
+        let mask = put(&chunks.mask, &[t, b]);
+        let reward_mask = put(&chunks.reward_mask, &[t, b]);
         let m = &self.model;
         let sizes = m.sizes;
 
         let embedded = m.encode(&obs);
-        let mut h = Tensor::zeros([b, sizes.deterministic], (Kind::Float, Device::Cpu));
-        let mut z = Tensor::zeros([b, sizes.stochastic], (Kind::Float, Device::Cpu));
+        let mut h = Tensor::zeros([b, sizes.deterministic], (Kind::Float, device));
+        let mut z = Tensor::zeros([b, sizes.stochastic], (Kind::Float, device));
         let mut features = Vec::with_capacity(t as usize);
         let mut kls = Vec::with_capacity(t as usize);
         for k in 0..t {
@@ -193,7 +198,11 @@ pub fn export_tensors(vs: &nn::VarStore) -> Vec<NamedTensor> {
     vars.into_iter()
         .map(|(name, t)| {
             let shape = t.size().iter().map(|&d| d as u32).collect();
-            let flat = t.detach().to_kind(Kind::Float).flatten(0, -1);
+            let flat = t
+                .detach()
+                .to_kind(Kind::Float)
+                .flatten(0, -1)
+                .to_device(Device::Cpu);
             let data = Vec::<f32>::try_from(&flat).expect("a float tensor converts");
             NamedTensor { name, shape, data }
         })
@@ -233,7 +242,8 @@ pub fn import_tensors(vs: &nn::VarStore, tensors: &[NamedTensor]) -> Result<()> 
                 t.name
             )));
         }
-        checked.push((var, Tensor::from_slice(&t.data).view(shape.as_slice())));
+        let value = Tensor::from_slice(&t.data).view(shape.as_slice());
+        checked.push((var, value.to_device(var.device())));
     }
     tch::no_grad(|| {
         for (var, value) in checked {
@@ -293,7 +303,7 @@ mod tests {
     #[test]
     fn training_lowers_the_loss_on_a_toy_system() {
         let replay = toy_replay();
-        let mut trainer = ModelTrainer::new(&small(), 0);
+        let mut trainer = ModelTrainer::new(&small(), 0, Device::Cpu);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let fixed = replay.sample(16, 10, &mut rng);
         let before = trainer.loss(&fixed).1;
@@ -314,9 +324,9 @@ mod tests {
 
     #[test]
     fn export_import_round_trips_and_refuses_bad_tensors() {
-        let trainer = ModelTrainer::new(&small(), 1);
+        let trainer = ModelTrainer::new(&small(), 1, Device::Cpu);
         let message = trainer.export("test", 10, false);
-        let other = ModelTrainer::new(&small(), 2);
+        let other = ModelTrainer::new(&small(), 2, Device::Cpu);
         import_tensors(&other.vs, &message.tensors).unwrap();
         assert_eq!(export_tensors(&other.vs), message.tensors);
 
@@ -328,7 +338,7 @@ mod tests {
         missing.pop();
         let mut renamed = message.tensors.clone();
         renamed[2].name = "nope".into();
-        let fresh = ModelTrainer::new(&small(), 3);
+        let fresh = ModelTrainer::new(&small(), 3, Device::Cpu);
         let before = export_tensors(&fresh.vs);
         for bad in [nan, shape, missing, renamed] {
             assert!(import_tensors(&fresh.vs, &bad).is_err());
@@ -340,14 +350,14 @@ mod tests {
     #[test]
     fn checkpoint_restores_model_and_optimiser() {
         let replay = toy_replay();
-        let mut a = ModelTrainer::new(&small(), 4);
+        let mut a = ModelTrainer::new(&small(), 4, Device::Cpu);
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         for _ in 0..5 {
             a.train_step(&replay, &mut rng);
         }
         let dir = tempfile::tempdir().unwrap();
         a.save(dir.path()).unwrap();
-        let mut b = ModelTrainer::new(&small(), 5);
+        let mut b = ModelTrainer::new(&small(), 5, Device::Cpu);
         b.load(dir.path(), a.steps()).unwrap();
         assert_eq!(export_tensors(&a.vs), export_tensors(&b.vs));
         // Saved again, the restored trainer writes the same parameters and Adam moments.

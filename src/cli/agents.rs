@@ -46,6 +46,7 @@ fn planning_agent(config: &Config, explore: bool) -> anyhow::Result<Box<dyn Agen
         &config.env,
         config.costs,
         explore,
+        armprior_learner::device::resolve(config.train.device)?,
     )));
     #[cfg(not(feature = "torch"))]
     {

@@ -11,7 +11,7 @@ use armprior_bus::ArmPolicy;
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
 use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
-use armprior_evaluator::{evaluate, grid_targets, Evaluation, GridSpec, Scorecard};
+use armprior_evaluator::{evaluate_split, grid_targets, Evaluation, GridSpec, Scorecard};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::ConfigArgs;
@@ -34,16 +34,19 @@ pub struct EvalArgs {
     /// Output folder [default: runs/eval-POLICY-CONTROL].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Threads the targets are split over [config: eval.workers, default 2].
+    #[arg(long)]
+    pub workers: Option<usize>,
     /// PlaNet: imagined steps per candidate [config: planet.horizon, default 12].
     #[arg(long)]
     pub horizon: Option<usize>,
-    /// PlaNet: CEM iterations per action [config: planet.iterations, default 10].
+    /// PlaNet: search iterations per action [config: planet.iterations, default 3].
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// PlaNet: CEM candidates per iteration [config: planet.candidates, default 1000].
+    /// PlaNet: candidates of the first iteration [config: planet.candidates, default 32].
     #[arg(long)]
     pub candidates: Option<usize>,
-    /// PlaNet: CEM elite size [config: planet.top_k, default 100].
+    /// PlaNet: elite size [config: planet.top_k, default 4].
     #[arg(long)]
     pub top_k: Option<usize>,
 }
@@ -65,7 +68,8 @@ pub fn planet_agent(
         );
     }
     let version = armprior_learner::read_counters(run).map_or(0, |c| c.updates);
-    let mut agent = PlanningAgent::new(&config.planet, &config.env, config.costs, false);
+    let device = armprior_learner::device::resolve(config.train.device)?;
+    let mut agent = PlanningAgent::new(&config.planet, &config.env, config.costs, false, device);
     agent.load_file(&path, version)?;
     Ok(agent)
 }
@@ -89,7 +93,7 @@ fn is_reference(name: &str) -> bool {
     matches!(name, "random" | "scripted")
 }
 
-fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
+fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn Policy + Send>> {
     Ok(match name {
         "random" => Box::new(RandomPolicy::new(seed)),
         "scripted" => Box::new(ScriptedPolicy::new(
@@ -132,6 +136,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         if let Some(grid) = grid {
             grid.apply(&mut config.eval);
         }
+        config.eval.workers = args.workers.unwrap_or(config.eval.workers);
         let p = &mut config.planet;
         p.horizon = args.horizon.unwrap_or(p.horizon);
         p.iterations = args.iterations.unwrap_or(p.iterations);
@@ -141,7 +146,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     // libtorch would otherwise take every core, and two evaluations side by side then spin
     // against each other (OpenMP busy-waits): 5x slower here.
     super::set_torch_threads(config.train.torch_threads);
-    let mut policy = make_policy(&args.policy, &config, args.seed)?;
+    // One copy of the policy per worker; each scores a share of the targets.
+    let mut policies = (0..config.eval.workers)
+        .map(|_| make_policy(&args.policy, &config, args.seed))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let (targets, skipped) = grid_targets(&config.env, &config.eval);
     if skipped > 0 {
         eprintln!("note: skipped {skipped} grid target(s) within 2 d_target of the home position");
@@ -157,9 +165,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     });
 
     // The evaluated policy, and the random reference row beside it.
-    let mut evaluations = vec![run_one(&config, policy.as_mut(), &targets, args.seed)?];
+    let mut evaluations = vec![run_one(&config, &mut policies, &targets, args.seed)?];
     if args.policy != "random" {
-        let mut random = RandomPolicy::new(args.seed);
+        let mut random: Vec<Box<dyn Policy + Send>> = (0..config.eval.workers)
+            .map(|_| Box::new(RandomPolicy::new(args.seed)) as Box<dyn Policy + Send>)
+            .collect();
         evaluations.push(run_one(&config, &mut random, &targets, args.seed)?);
     }
     let card = Scorecard::with_human(evaluations.iter().map(Evaluation::row));
@@ -171,7 +181,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
 
 fn run_one(
     config: &Config,
-    policy: &mut dyn Policy,
+    policies: &mut [Box<dyn Policy + Send>],
     targets: &[[f64; 2]],
     seed: u64,
 ) -> anyhow::Result<Evaluation> {
@@ -181,9 +191,9 @@ fn run_one(
             .expect("a valid template")
             .progress_chars("=> "),
     );
-    bar.set_prefix(policy.name());
+    bar.set_prefix(policies.first().map_or_else(String::new, |p| p.name()));
     let mut reached = 0;
-    let evaluation = evaluate(config, policy, targets, seed, |episode| {
+    let evaluation = evaluate_split(config, policies, targets, seed, |episode| {
         reached += usize::from(episode.success);
         bar.set_message(format!("{reached} reached"));
         bar.inc(1);

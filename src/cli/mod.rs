@@ -20,7 +20,9 @@ use std::path::PathBuf;
 
 use anyhow::Context as _;
 use armprior_common::config::SacVariant;
-use armprior_common::{Algo, Config, ControlMode, CostWeights, Validated};
+use armprior_common::{
+    Algo, Config, ControlMode, CostWeights, DeviceChoice, PlannerKind, Validated,
+};
 
 /// Arguments every command that builds the arm shares: a config file, then overrides.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -42,6 +44,45 @@ pub struct ConfigArgs {
     /// critics) or `crossq`.
     #[arg(long, value_name = "sac|crossq")]
     pub sac_variant: Option<SacVariant>,
+    /// PlaNet's planner, overriding the config's `planet.planner`: `icem`, `cem` (plain CEM at
+    /// the config's numbers) or `paper` (the paper's CEM: 10 iterations of 1000 candidates,
+    /// top 100, from N(0, 1), horizon 12).
+    #[arg(long, value_name = "icem|cem|paper")]
+    pub planner: Option<PlannerChoice>,
+    /// Where libtorch computes, overriding the config's `train.device`: `cpu`, `cuda` or
+    /// `auto` (the GPU when libtorch can use one).
+    #[arg(long, value_name = "cpu|cuda|auto")]
+    pub device: Option<DeviceChoice>,
+}
+
+/// The `--planner` choices: a planner kind, or the paper's whole CEM setting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlannerChoice {
+    Kind(PlannerKind),
+    Paper,
+}
+
+impl std::str::FromStr for PlannerChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "icem" => Ok(Self::Kind(PlannerKind::Icem)),
+            "cem" => Ok(Self::Kind(PlannerKind::Cem)),
+            "paper" => Ok(Self::Paper),
+            other => Err(format!(
+                "planner {other:?}: expected \"icem\", \"cem\" or \"paper\""
+            )),
+        }
+    }
+}
+
+impl PlannerChoice {
+    pub fn apply(self, planet: &mut armprior_common::PlanetConfig) {
+        match self {
+            Self::Kind(kind) => planet.planner = kind,
+            Self::Paper => planet.use_paper_planner(),
+        }
+    }
 }
 
 impl ConfigArgs {
@@ -55,9 +96,10 @@ impl ConfigArgs {
         &self,
         overrides: impl FnOnce(&mut Config),
     ) -> anyhow::Result<Validated<Config>> {
+        // PlaNet's budget defaults differ from SAC's, so --algo is known before the file is read.
         let mut config = match &self.config {
-            Some(path) => Config::read(path)?,
-            None => Config::default(),
+            Some(path) => Config::read_for(path, self.algo)?,
+            None => Config::defaults_for(self.algo.unwrap_or_default()),
         };
         if let Some(control) = self.control {
             config.env.control = control;
@@ -70,6 +112,12 @@ impl ConfigArgs {
         }
         if let Some(variant) = self.sac_variant {
             config.sac.variant = variant;
+        }
+        if let Some(planner) = self.planner {
+            planner.apply(&mut config.planet);
+        }
+        if let Some(device) = self.device {
+            config.train.device = device;
         }
         overrides(&mut config);
         config.validated().context("after command-line overrides")

@@ -1,10 +1,14 @@
-//! `armprior planbench`: what PlaNet costs on this machine, in one run.
-//! - milliseconds per action of the CEM planner at the default settings and at the cheaper
-//!   collection setting (with and without decision-time costs);
-//! - planning time against the horizon;
-//! - the planner's achieved FLOP/s (multiply-adds counted from the layer shapes, x2) against
-//!   this machine's matrix-multiply peak, measured here with libtorch's own GEMM on the same
+//! `armprior planbench`: what PlaNet's planners cost on this machine, side by side, in one run.
+//! - per planner (`--planners`, by name: the paper's CEM, the README's old cheap CEM, iCEM at
+//!   the config's settings and variants of it): sequences and imagined model steps per
+//!   action, milliseconds per action without and with the five decision-time costs, and the
+//!   achieved GFLOP/s (multiply-adds counted from the layer shapes, x2) against this
+//!   machine's matrix-multiply peak, measured here with libtorch's own GEMM on the same
 //!   number of threads;
+//! - with `--policy RUN`, each planner's 32-target grid evaluation of that trained model:
+//!   success, velocity peaks, SPARC, control mean and its wall time on `eval.workers`
+//!   threads;
+//! - planning time against the horizon, at the config's planner;
 //! - model training steps per second (one JSON line per setting with `--json`, read by
 //!   `bench/compare_planet_train.sh`, which times the same step in PyTorch).
 //!
@@ -14,10 +18,11 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use armprior_bus::Agent;
-use armprior_common::{CostWeights, ReachEnv};
-use armprior_planner::cem::CemSettings;
-use armprior_planner::{ModelTrainer, PlanningAgent, SequenceReplay};
+use anyhow::bail;
+use armprior_bus::{Agent, ArmPolicy};
+use armprior_common::{Config, CostWeights, PlanetConfig, PlannerKind, Policy, ReachEnv};
+use armprior_evaluator::{evaluate_split, grid_targets};
+use armprior_planner::{ModelTrainer, PlannerSettings, PlanningAgent, SequenceReplay};
 use rand::{Rng, SeedableRng};
 use tch::{Device, Kind, Tensor};
 
@@ -27,14 +32,27 @@ use super::ConfigArgs;
 pub struct PlanbenchArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
-    /// A trained PlaNet run folder to plan with [default: a fresh model].
+    /// A trained PlaNet run folder to plan with (and evaluate each planner on the grid)
+    /// [default: a fresh model, timings only].
     #[arg(long, value_name = "DIR")]
     pub policy: Option<PathBuf>,
+    /// The planners to compare, by name: paper (CEM 10 x 1000, top 100, std 1, the plain
+    /// sum of rewards to the horizon), cheap-cem (the same at 3 x 100, top 10: the README's
+    /// setting before iCEM), icem (the config's planner settings with planet.planner = icem),
+    /// icem-white (noise_beta 0), icem-cold (no warm start), icem-mean (the final mean's
+    /// action, not the best sequence's), icem-2x (twice the candidates), icem-paper-objective
+    /// (no discount, no imagined termination).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "paper,cheap-cem,icem,icem-white,icem-cold,icem-mean,icem-2x,icem-paper-objective"
+    )]
+    pub planners: Vec<String>,
     /// Timed actions per setting (best of these is reported).
     #[arg(long, default_value_t = 5)]
     pub actions: usize,
-    /// Horizons of the planning-time sweep (at the cheap setting's other values).
-    #[arg(long, value_delimiter = ',', default_value = "3,6,12,24")]
+    /// Horizons of the planning-time sweep (at the config's planner otherwise).
+    #[arg(long, value_delimiter = ',', default_value = "12,24,48")]
     pub horizons: Vec<usize>,
     /// Only time model training steps, as one JSON line (for the PyTorch comparison).
     #[arg(long)]
@@ -44,15 +62,44 @@ pub struct PlanbenchArgs {
     pub train_steps: usize,
 }
 
-/// The cheaper CEM setting the README's PlaNet runs collect data with: a fifth of the
-/// candidates and elite, half the iterations.
-pub fn cheap(cem: CemSettings) -> CemSettings {
-    CemSettings {
-        horizon: cem.horizon,
-        iterations: (cem.iterations / 2).max(1),
-        candidates: (cem.candidates / 5).max(1),
-        top_k: (cem.top_k / 5).max(1),
+/// The planner named `name`, from the config's `[planet]` (see `--planners`).
+pub fn named_planner(name: &str, base: &PlanetConfig) -> anyhow::Result<PlanetConfig> {
+    let mut p = base.clone();
+    let icem = |p: &mut PlanetConfig| p.planner = PlannerKind::Icem;
+    match name {
+        "paper" => p.use_paper_planner(),
+        "cheap-cem" => {
+            p.use_paper_planner();
+            (p.iterations, p.candidates, p.top_k) = (3, 100, 10);
+        }
+        "icem" => icem(&mut p),
+        "icem-white" => {
+            icem(&mut p);
+            p.noise_beta = 0.0;
+        }
+        "icem-cold" => {
+            icem(&mut p);
+            p.warm_start = false;
+        }
+        "icem-mean" => {
+            icem(&mut p);
+            p.keep_best = false;
+        }
+        "icem-2x" => {
+            icem(&mut p);
+            p.candidates *= 2;
+        }
+        "icem-paper-objective" => {
+            icem(&mut p);
+            (p.discount, p.imagined_termination) = (1.0, false);
+        }
+        other => bail!(
+            "unknown planner {other:?} in --planners: expected paper, cheap-cem, icem, \
+             icem-white, icem-cold, icem-mean, icem-2x or icem-paper-objective"
+        ),
     }
+    p.validate()?;
+    Ok(p)
 }
 
 /// Best seconds per call of `f` over `n` calls, after one warm-up call.
@@ -78,26 +125,32 @@ fn matmul_gflops(n: i64) -> f64 {
 }
 
 pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
-    let config = args.config.resolve()?;
+    // A trained run brings its own config (its model's sizes), as `armprior eval` does.
+    let mut config_args = args.config.clone();
+    if let (None, Some(run)) = (&config_args.config, &args.policy) {
+        let run_config = run.join("config.toml");
+        if run_config.is_file() {
+            config_args.config = Some(run_config);
+        }
+    }
+    let config = config_args.resolve()?;
     tch::set_num_threads(config.train.torch_threads);
     if args.train_only {
         return train_steps(&config, args.train_steps);
     }
-    let mut agent = match &args.policy {
-        Some(dir) => super::eval::planet_agent(dir, &config)?,
-        None => {
-            let mut agent = PlanningAgent::new(&config.planet, &config.env, config.costs, false);
-            let fresh = ModelTrainer::new(&config.planet, 0).export("planbench", 0, false);
-            agent.load(&fresh)?;
-            agent
-        }
-    };
+    let planners = args
+        .planners
+        .iter()
+        .map(|name| Ok((name.as_str(), named_planner(name, &config.planet)?)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut agent = agent(&args, &config)?;
     let mut env = ReachEnv::new(config.env.clone(), CostWeights::default());
     let (obs, _) = env.reset(1);
-    agent.reset(0, 1);
-    let time_action = |agent: &mut PlanningAgent, cem: CemSettings, costs: CostWeights| {
-        agent.set_cem(cem);
+    // Timed over a few consecutive actions of one episode, so iCEM's warm start is in play.
+    let time_action = |agent: &mut PlanningAgent, planet: &PlanetConfig, costs: CostWeights| {
+        agent.set_settings(PlannerSettings::new(planet));
         agent.set_cost_weights(costs);
+        agent.reset(0, 1);
         best_of(args.actions, || {
             agent.plan(0, &obs);
         })
@@ -108,54 +161,123 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
         .fold(0.0, f64::max);
     let all_costs =
         CostWeights::parse("duration=0.1,energy=0.1,directness=0.1,smoothness=0.1,continuity=0.1")?;
-    let default = CemSettings::new(&config.planet);
     println!(
         "libtorch float32 matrix-multiply peak (best of n = 256, 512, 1024), {} thread(s): \
          {peak:.1} GFLOP/s\n",
         config.train.torch_threads
     );
-    println!("| CEM setting | costs | ms / action | imagined steps / action | GFLOP/s | % of matmul peak |");
-    println!("|---|---|---:|---:|---:|---:|");
-    for (label, cem) in [("default", default), ("cheap", cheap(default))] {
-        for (costs_label, costs) in [
-            ("none", CostWeights::default()),
-            ("all five at 0.1", all_costs),
-        ] {
-            let seconds = time_action(&mut agent, cem, costs);
-            let stats = agent.last_stats();
-            let macs = agent.model().planning_macs_per_step(stats.decoded) as f64;
-            let gflops = 2.0 * macs * stats.imagined_steps as f64 / seconds / 1e9;
-            println!(
-                "| {label}: horizon {}, {} iterations, {} candidates, top {} | {costs_label} | {:.1} | {} | {gflops:.1} | {:.0}% |",
-                cem.horizon,
-                cem.iterations,
-                cem.candidates,
-                cem.top_k,
-                1e3 * seconds,
-                stats.imagined_steps,
-                100.0 * gflops / peak
-            );
-        }
+    println!(
+        "| planner | settings | sequences / action | model steps / action | of the paper's | \
+         ms / action, no costs | ms / action, five costs | GFLOP/s | % of matmul peak |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|");
+    let paper_steps = {
+        let mut p = config.planet.clone();
+        p.use_paper_planner();
+        p.iterations * p.candidates * p.horizon
+    };
+    for (name, planet) in &planners {
+        let plain = time_action(&mut agent, planet, CostWeights::default());
+        let stats = agent.last_stats();
+        let costly = time_action(&mut agent, planet, all_costs);
+        let macs = agent.model().planning_macs_per_step(stats.decoded) as f64;
+        let gflops = 2.0 * macs * stats.imagined_steps as f64 / plain / 1e9;
+        println!(
+            "| {name} | {} | {} | {} | {:.1}% | {:.1} | {:.1} | {gflops:.1} | {:.0}% |",
+            planet.planner_label(),
+            stats.imagined_steps / planet.horizon as u64,
+            stats.imagined_steps,
+            100.0 * stats.imagined_steps as f64 / paper_steps as f64,
+            1e3 * plain,
+            1e3 * costly,
+            100.0 * gflops / peak
+        );
     }
-    println!("\nPlanning time against horizon (cheap setting otherwise, costs none / all five):\n");
+    if let Some(run) = &args.policy {
+        grid_table(run, &config, &planners)?;
+    }
+    println!(
+        "\nPlanning time against horizon ({}):\n",
+        config.planet.planner_label()
+    );
     println!("| horizon | ms / action, no costs | ms / action, five costs |");
     println!("|---:|---:|---:|");
     for &horizon in &args.horizons {
-        let cem = CemSettings {
+        let planet = PlanetConfig {
             horizon,
-            ..cheap(default)
+            ..config.planet.clone()
         };
-        let plain = time_action(&mut agent, cem, CostWeights::default());
-        let costly = time_action(&mut agent, cem, all_costs);
+        planet.validate()?;
+        let plain = time_action(&mut agent, &planet, CostWeights::default());
+        let costly = time_action(&mut agent, &planet, all_costs);
         println!("| {horizon} | {:.1} | {:.1} |", 1e3 * plain, 1e3 * costly);
     }
     println!();
     train_steps(&config, args.train_steps)
 }
 
+/// The trained model of `--policy`, or a fresh one.
+fn agent(args: &PlanbenchArgs, config: &Config) -> anyhow::Result<PlanningAgent> {
+    Ok(match &args.policy {
+        Some(dir) => super::eval::planet_agent(dir, config)?,
+        None => {
+            let device = armprior_learner::device::resolve(config.train.device)?;
+            let mut agent =
+                PlanningAgent::new(&config.planet, &config.env, config.costs, false, device);
+            let fresh = ModelTrainer::new(&config.planet, 0, device).export("planbench", 0, false);
+            agent.load(&fresh)?;
+            agent
+        }
+    })
+}
+
+/// Each planner's grid evaluation of the trained model in `run`, without costs.
+fn grid_table(
+    run: &std::path::Path,
+    config: &Config,
+    planners: &[(&str, PlanetConfig)],
+) -> anyhow::Result<()> {
+    let (targets, _) = grid_targets(&config.env, &config.eval);
+    println!(
+        "\nGrid evaluation of {} ({} targets, no costs, {} worker(s)):\n",
+        run.display(),
+        targets.len(),
+        config.eval.workers
+    );
+    println!("| planner | success | velocity peaks | SPARC | control mean | wall s |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for (name, planet) in planners {
+        let mut cfg = config.clone();
+        cfg.planet = planet.clone();
+        cfg.costs = CostWeights::default();
+        let mut policies = (0..cfg.eval.workers)
+            .map(|_| {
+                let agent = super::eval::planet_agent(run, &cfg)?;
+                Ok(Box::new(ArmPolicy {
+                    agent: Box::new(agent),
+                    arm: 0,
+                }) as Box<dyn Policy + Send>)
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let start = Instant::now();
+        let evaluation = evaluate_split(&cfg, &mut policies, &targets, 0, |_| {})?;
+        let seconds = start.elapsed().as_secs_f64();
+        let row = evaluation.row();
+        let mean = |metric: &str| row.metrics.get(metric).map_or(f64::NAN, |s| s.mean);
+        println!(
+            "| {name} | {:.0}% | {:.2} | {:.2} | {:.3} | {seconds:.1} |",
+            100.0 * evaluation.success_rate(),
+            mean("velocity_peaks"),
+            mean("spectral_arc_length"),
+            mean("control_mean"),
+        );
+    }
+    Ok(())
+}
+
 /// Times model training steps on sequences of random-action episodes of the real arm and
 /// prints one JSON line.
-fn train_steps(config: &armprior_common::Config, steps: usize) -> anyhow::Result<()> {
+fn train_steps(config: &Config, steps: usize) -> anyhow::Result<()> {
     let p = &config.planet;
     let mut replay = SequenceReplay::new(p.replay_capacity);
     let mut env = ReachEnv::new(config.env.clone(), CostWeights::default());
@@ -180,7 +302,8 @@ fn train_steps(config: &armprior_common::Config, steps: usize) -> anyhow::Result
             }
         }
     }
-    let mut trainer = ModelTrainer::new(p, 0);
+    let device = armprior_learner::device::resolve(config.train.device)?;
+    let mut trainer = ModelTrainer::new(p, 0, device);
     let chunks = replay.sample(p.batch_size, p.chunk_length, &mut rng);
     for _ in 0..3 {
         trainer.train_on(&chunks);

@@ -21,7 +21,8 @@ pub struct SacbenchArgs {
 pub fn run(args: SacbenchArgs) -> anyhow::Result<()> {
     let config = args.config.resolve()?;
     super::set_torch_threads(config.train.torch_threads);
-    let mut sac = Sac::new(&config.sac, 0)?;
+    let device = armprior_learner::device::resolve(config.train.device)?;
+    let mut sac = Sac::new(&config.sac, 0, device)?;
     let n = config.sac.batch_size;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let mut uniform = |len: usize, lo: f32, hi: f32| -> Vec<f32> {

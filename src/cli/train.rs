@@ -26,10 +26,11 @@ use super::ConfigArgs;
 pub struct TrainArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
-    /// Environment steps over all actors [config: train.steps, default 60000].
+    /// Environment steps over all actors [config: train.steps, default 60000; PlaNet 15000].
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Actors (each simulating train.arms_per_actor arms) [config: train.actors, default 4].
+    /// Actors (each simulating train.arms_per_actor arms) [config: train.actors, default 4;
+    /// PlaNet 1].
     #[arg(long)]
     pub actors: Option<usize>,
     /// Seed of the run [config: train.seed, default 0].

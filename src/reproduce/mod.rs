@@ -36,11 +36,6 @@ pub const PAPER_WEIGHTS: [f64; 3] = [0.01, 0.1, 0.5];
 /// The weight of the paper's Table 1.
 pub const TABLE_WEIGHT: f64 = 0.1;
 
-/// The model-based sweep's base config: the README's PlaNet run (docs/results/planet.toml,
-/// read in at build time so that the documented run and the reproduction cannot drift apart):
-/// 15k steps, one model step per environment step, 25-step chunks, and a CEM of 3 x 100
-/// candidates (39 ms an action here; the paper's 10 x 1000 takes 1.9 s).
-const PLANET_PRESET: &str = include_str!("../../docs/results/planet.toml");
 const QUICK_SAC: &str = include_str!("quick-sac.toml");
 const QUICK_PLANET: &str = include_str!("quick-planet.toml");
 
@@ -67,10 +62,15 @@ pub struct ReproduceArgs {
     /// Environment steps of each SAC trial [default: train.steps, 60000; quick 1200].
     #[arg(long)]
     pub sac_steps: Option<u64>,
-    /// Environment steps of each PlaNet model [default: 15000, docs/results/planet.toml;
+    /// Environment steps of each PlaNet model [default: train.steps for PlaNet, 15000;
     /// quick 600].
     #[arg(long)]
     pub planet_steps: Option<u64>,
+    /// The planner of the model-based experiments, in training and at decision time
+    /// [default: planet.planner, icem]; `paper` plans as the paper did (CEM, 10 iterations of
+    /// 1000 candidates, top 100: about 2 s an action on one core here).
+    #[arg(long, value_name = "icem|cem|paper")]
+    pub planner: Option<crate::cli::PlannerChoice>,
     /// Trials at once [default: one per core].
     #[arg(long)]
     pub parallel: Option<usize>,
@@ -93,10 +93,10 @@ pub struct ReproduceArgs {
     #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "report"])]
     pub out: Option<PathBuf>,
     /// Continue the reproduction in DIR (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "backend", "image", "resamples", "confidence", "out", "report"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "backend", "image", "resamples", "confidence", "out", "report"])]
     pub resume: Option<PathBuf>,
     /// Rewrite DIR/report.md (and its figures) from the trials done so far; runs nothing.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "parallel", "backend", "image", "retries", "resamples", "confidence", "out"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "parallel", "backend", "image", "retries", "resamples", "confidence", "out"])]
     pub report: Option<PathBuf>,
 }
 
@@ -283,18 +283,17 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
     };
     let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
     let threads = crate::sweep::trial_threads(parallel);
-    let preset = |quick: &str, full: Option<&str>, what: &str| -> anyhow::Result<Config> {
-        let text = if args.quick { Some(quick) } else { full };
-        Ok(match text {
-            Some(text) => {
-                let config =
-                    Config::from_toml(text).with_context(|| format!("the {what} preset"))?;
-                Config::clone(&config)
-            }
-            None => Config::default(),
+    // Full size, each sweep's base is its algorithm's defaults (PlaNet: 15k steps planned
+    // with iCEM, README "PlaNet results"); --quick swaps in the tiny presets.
+    let preset = |quick: &str, algo: Algo, what: &str| -> anyhow::Result<Config> {
+        Ok(if args.quick {
+            let config = Config::from_toml(quick).with_context(|| format!("the {what} preset"))?;
+            Config::clone(&config)
+        } else {
+            Config::defaults_for(algo)
         })
     };
-    let mut model_free = preset(QUICK_SAC, None, "model-free")?;
+    let mut model_free = preset(QUICK_SAC, Algo::Sac, "model-free")?;
     model_free.train.algo = Algo::Sac;
     if let Some(variant) = args.sac_variant {
         model_free.sac.variant = variant;
@@ -302,10 +301,13 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
     if let Some(steps) = args.sac_steps {
         model_free.train.steps = steps;
     }
-    let mut model_based = preset(QUICK_PLANET, Some(PLANET_PRESET), "model-based")?;
+    let mut model_based = preset(QUICK_PLANET, Algo::Planet, "model-based")?;
     model_based.train.algo = Algo::Planet;
     if let Some(steps) = args.planet_steps {
         model_based.train.steps = steps;
+    }
+    if let Some(planner) = args.planner {
+        planner.apply(&mut model_based.planet);
     }
     let costs: Vec<String> = std::iter::once("none")
         .chain(COST_NAMES)
@@ -315,6 +317,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
         // The paper's task: torque control, and nothing in the reward but the trial's cost.
         base.env.control = ControlMode::Torque;
         base.train.torch_threads = threads;
+        base.eval.workers = threads as usize;
         SweepSpec {
             costs: costs.clone(),
             weights: PAPER_WEIGHTS.to_vec(),

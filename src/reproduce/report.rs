@@ -163,9 +163,8 @@ fn settings(md: &mut String, spec: &ReproduceSpec, free: &SweepSpec, based: &Swe
          - Seeds {} (each experiment once per seed), torque control, the weights {:?}.\n\
          - Model-free: {variant}, {} environment steps per agent, scored on the {} grid.\n\
          - Model-based: PlaNet, one model per seed trained for {} environment steps on the task \
-         reward; it plans with CEM, {} iterations of {} candidates (top {}), horizon {}, on the \
-         {} grid. The paper planned with 10 iterations of 1000, which costs 1.9 s an action \
-         here (`armprior planbench`).\n\
+         reward; it plans with {}, in training and on the {} grid. The paper planned with \
+         CEM, 10 iterations of 1000 (`--planner paper`; `armprior planbench` times both).\n\
          - Claims: percentile bootstrap over seeds, {} resamples, {:.0}% intervals.\n\
          - The sweeps: `{MODEL_FREE}/` and `{MODEL_BASED}/` (`armprior sweep --status` on \
          either; each has its own `table.md`, `results.csv` and plots).\n",
@@ -174,10 +173,7 @@ fn settings(md: &mut String, spec: &ReproduceSpec, free: &SweepSpec, based: &Swe
         free.base.train.steps,
         grid(free),
         based.base.train.steps,
-        p.iterations,
-        p.candidates,
-        p.top_k,
-        p.horizon,
+        p.planner_label(),
         grid(based),
         spec.bootstrap.resamples,
         100.0 * spec.bootstrap.confidence,

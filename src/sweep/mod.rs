@@ -58,6 +58,10 @@ pub struct SweepArgs {
     /// Which SAC, overriding the base config's `sac.variant`.
     #[arg(long, value_name = "sac|crossq")]
     pub sac_variant: Option<SacVariant>,
+    /// PlaNet's planner, overriding the base config's `planet.planner` (`paper`: the paper's
+    /// CEM, 10 x 1000).
+    #[arg(long, value_name = "icem|cem|paper")]
+    pub planner: Option<crate::cli::PlannerChoice>,
     /// The base config (TOML) every trial starts from [spec: config].
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -90,7 +94,7 @@ pub struct SweepArgs {
     pub plan: bool,
     /// Continue the sweep in DIR: done trials are kept, interrupted ones continue from their
     /// checkpoints, failed ones are retried (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "config", "spec", "steps", "backend", "image", "out", "status"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "planner", "config", "spec", "steps", "backend", "image", "out", "status"])]
     pub resume: Option<PathBuf>,
     /// Print what is done, running and failed (and why) in the sweep in DIR.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "out", "resume", "plan"])]
@@ -176,12 +180,15 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         costs: None,
         algo: args.algo,
         sac_variant: args.sac_variant,
+        planner: args.planner,
+        device: None,
     }
     .resolve_with(|config| {
         if let Some(steps) = args.steps {
             config.train.steps = steps;
         }
         config.train.torch_threads = trial_threads(parallel);
+        config.eval.workers = trial_threads(parallel) as usize;
     })
     .context("the base config")?;
     let spec = SweepSpec {

@@ -261,6 +261,10 @@ pub struct EvalConfig {
     pub sectors: u32,
     /// Explicit targets `[[x, y], ...]` (m); when non-empty they replace the polar grid.
     pub targets: Vec<[f64; 2]>,
+    /// Threads `armprior eval` splits the targets over, each with its own copy of the policy
+    /// (the episodes are the same for any number). Default `2`, the cores of the machines
+    /// this project is measured on; a sweep gives each trial its share of the cores.
+    pub workers: usize,
 }
 
 impl Default for EvalConfig {
@@ -269,6 +273,7 @@ impl Default for EvalConfig {
             rings: 4,
             sectors: 8,
             targets: Vec::new(),
+            workers: 2,
         }
     }
 }
@@ -488,14 +493,58 @@ pub struct PlanetConfig {
     pub replay_capacity: usize,
     /// Model weights are published every this many training steps. Default `50`.
     pub weight_publish_period: u64,
-    /// CEM: imagined steps per candidate. Default `12`.
+    /// The planner: `icem` (the default, Pinneri et al., CoRL 2020: coloured sampling noise,
+    /// a warm start from the previous step's plan, elites kept across iterations, a population
+    /// that shrinks per iteration, and the best sequence found so far taken) or `cem` (plain
+    /// CEM as the paper planned: white noise from N(0, init_std) every step, the final mean's
+    /// first action taken; it reads only horizon, iterations, candidates, top_k and
+    /// init_std). `--planner paper` sets the paper's CEM: 10 iterations of 1000, top 100,
+    /// init_std 1.
+    pub planner: PlannerKind,
+    /// Imagined steps per candidate action sequence. Default `12` (the paper's).
     pub horizon: usize,
-    /// CEM: refinement iterations per action. Default `10`.
+    /// Refinement iterations per action. Default `3` (the paper's CEM: 10).
     pub iterations: usize,
-    /// CEM: candidate action sequences per iteration. Default `1000`.
+    /// Candidate action sequences of the first iteration (iCEM: each later iteration draws
+    /// `population_decay` times fewer, at least `2 top_k`). Default `32` (the paper's CEM:
+    /// 1000).
     pub candidates: usize,
-    /// CEM: best candidates the next iteration's Gaussian is refitted to. Default `100`.
+    /// The elite: the best candidates the sampling distribution is refitted to. Default `4`
+    /// (the paper's CEM: 100).
     pub top_k: usize,
+    /// Standard deviation of the sampling distribution at the start of every action's
+    /// planning, in units of the action range [-1, 1]. Default `0.5` (the paper's CEM: 1).
+    pub init_std: f64,
+    /// iCEM: exponent beta of the sampling noise's power spectrum 1/f^beta along the horizon:
+    /// 0 is white noise, larger values draw smoother sequences. Default `2.0`, in [0, 5].
+    pub noise_beta: f64,
+    /// iCEM: each iteration draws this many times fewer candidates than the one before.
+    /// Default `1.25`, at least 1.
+    pub population_decay: f64,
+    /// iCEM: the fraction of the elite carried into the next iteration, and (shifted one step
+    /// in time) into the next action's first iteration. Default `0.3`, in [0, 1].
+    pub elite_fraction: f64,
+    /// iCEM: the sampling distribution moves this fraction of the way less toward the elite's
+    /// mean and standard deviation each iteration (0: all the way). Default `0.1`, in [0, 1).
+    pub momentum: f64,
+    /// iCEM: start each action's mean from the previous action's, shifted one step in time
+    /// (the new last step at 0). Default `true`.
+    pub warm_start: bool,
+    /// iCEM: take the first action of the best sequence scored in any iteration, not of the
+    /// final mean. Default `true`.
+    pub keep_best: bool,
+    /// Imagined step k's reward and costs count discount^k in a plan's score. Default `0.97`
+    /// (the paper: 1): among plans that reach the target within the horizon, the sooner
+    /// one scores higher.
+    pub discount: f64,
+    /// An imagined rollout ends, as the real episode does, at the first step whose decoded
+    /// hand is within `env.target_tolerance` of the target: later steps add neither reward
+    /// nor cost. Default `true` (the paper: `false`). Without it the telescoping task reward
+    /// of a plan depends only on where the hand is at the horizon's end, so every path that
+    /// ends there scores the same and the one taken is noise; it also makes decision-time
+    /// costs of time (duration) differ between plans. The observation decoder then runs for
+    /// every plan (about a fifth more planning time).
+    pub imagined_termination: bool,
     /// Standard deviation of the Gaussian noise added to the planned action while collecting
     /// data (not while evaluating). Default `0.3`.
     pub exploration_noise: f64,
@@ -512,20 +561,109 @@ impl Default for PlanetConfig {
             kl_scale: 1.0,
             reward_scale: 10.0,
             batch_size: 50,
-            chunk_length: 50,
+            chunk_length: 25,
             lr: 1e-3,
             adam_eps: 1e-4,
             grad_clip: 1000.0,
             learning_starts: 2_000,
-            update_to_data_ratio: 0.1,
+            update_to_data_ratio: 0.5,
             replay_capacity: 500_000,
             weight_publish_period: 50,
+            planner: PlannerKind::Icem,
             horizon: 12,
-            iterations: 10,
-            candidates: 1000,
-            top_k: 100,
+            iterations: 3,
+            candidates: 32,
+            top_k: 4,
+            init_std: 0.5,
+            noise_beta: 2.0,
+            population_decay: 1.25,
+            elite_fraction: 0.3,
+            momentum: 0.1,
+            warm_start: true,
+            keep_best: true,
+            discount: 0.97,
+            imagined_termination: true,
             exploration_noise: 0.3,
         }
+    }
+}
+
+/// Which planner PlaNet plans with (see [`PlanetConfig::planner`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerKind {
+    /// The improved cross-entropy method (Pinneri et al., 2020).
+    #[default]
+    Icem,
+    /// The plain cross-entropy method, as the paper planned.
+    Cem,
+}
+
+impl PlanetConfig {
+    /// The planner in one line, for tables, reports and logs: `iCEM 3 x 32 (top 4, beta 2,
+    /// decay 1.25, keep 0.3, momentum 0.1), horizon 12`, or `CEM 10 x 1000 (top 100, std 1),
+    /// horizon 12`.
+    pub fn planner_label(&self) -> String {
+        match self.planner {
+            PlannerKind::Cem => format!(
+                "CEM {} x {} (top {}, std {}), horizon {}{}",
+                self.iterations,
+                self.candidates,
+                self.top_k,
+                self.init_std,
+                self.horizon,
+                self.objective_label()
+            ),
+            PlannerKind::Icem => format!(
+                "iCEM {} x {} (top {}, std {}, beta {}, decay {}, keep {}, momentum {}{}{}), \
+                 horizon {}{}",
+                self.iterations,
+                self.candidates,
+                self.top_k,
+                self.init_std,
+                self.noise_beta,
+                self.population_decay,
+                self.elite_fraction,
+                self.momentum,
+                if self.warm_start {
+                    ""
+                } else {
+                    ", no warm start"
+                },
+                if self.keep_best { "" } else { ", mean taken" },
+                self.horizon,
+                self.objective_label()
+            ),
+        }
+    }
+
+    /// How plans are scored, where it differs from the paper's plain sum to the horizon.
+    fn objective_label(&self) -> String {
+        let mut parts = Vec::new();
+        if self.discount != 1.0 {
+            parts.push(format!("discount {}", self.discount));
+        }
+        if self.imagined_termination {
+            parts.push("ends at the target".to_owned());
+        }
+        if parts.is_empty() {
+            String::new()
+        } else {
+            format!(", {}", parts.join(", "))
+        }
+    }
+
+    /// The paper's planner: CEM, 10 iterations of 1000 candidates refitted to the best 100,
+    /// from N(0, 1), over 12 steps (what `--planner paper` sets).
+    pub fn use_paper_planner(&mut self) {
+        self.planner = PlannerKind::Cem;
+        self.horizon = 12;
+        self.iterations = 10;
+        self.candidates = 1000;
+        self.top_k = 100;
+        self.init_std = 1.0;
+        self.discount = 1.0;
+        self.imagined_termination = false;
     }
 }
 
@@ -569,6 +707,53 @@ impl std::fmt::Display for Algo {
     }
 }
 
+/// Where libtorch computes (see [`TrainConfig::device`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceChoice {
+    Cpu,
+    Cuda,
+    #[default]
+    Auto,
+}
+
+impl std::str::FromStr for DeviceChoice {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "cpu" => Ok(Self::Cpu),
+            "cuda" => Ok(Self::Cuda),
+            "auto" => Ok(Self::Auto),
+            other => Err(Error::Config(format!(
+                "device {other:?}: expected \"cpu\", \"cuda\" or \"auto\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for DeviceChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Cpu => "cpu",
+            Self::Cuda => "cuda",
+            Self::Auto => "auto",
+        })
+    }
+}
+
+impl std::str::FromStr for PlannerKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "icem" => Ok(Self::Icem),
+            "cem" => Ok(Self::Cem),
+            other => Err(Error::Config(format!(
+                "planner {other:?}: expected \"icem\" or \"cem\""
+            ))),
+        }
+    }
+}
+
 /// A training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -590,6 +775,11 @@ pub struct TrainConfig {
     pub log_period: u64,
     /// Intra-op threads of libtorch. Default `1`: on two shared cores one thread was fastest.
     pub torch_threads: i32,
+    /// Where libtorch runs the SAC learner, PlaNet's model trainer and its planner: `cpu`,
+    /// `cuda` (the first GPU; an error when libtorch cannot use one) or `auto` (the GPU when
+    /// libtorch can use one, else the CPU). Default `auto`. The CUDA libraries libtorch
+    /// loads come with `./scripts/setup.sh --cuda`; without them `auto` is the CPU.
+    pub device: DeviceChoice,
     /// Arms each actor process simulates side by side. Default `1`.
     pub arms_per_actor: usize,
     /// The learner checkpoints (networks, optimisers, counters, replay) every this many
@@ -649,6 +839,7 @@ impl Default for TrainConfig {
             eval_period: 5_000,
             log_period: 1_000,
             torch_threads: 1,
+            device: DeviceChoice::Auto,
             arms_per_actor: 1,
             checkpoint_period: 20_000,
             memory_limit_mb: 16_384,
@@ -656,11 +847,66 @@ impl Default for TrainConfig {
     }
 }
 
+impl TrainConfig {
+    /// The defaults of a run of `algo`. SAC's are [`TrainConfig::default`]; PlaNet's budget is
+    /// its own, because each of its environment steps is planned and each is followed by a
+    /// model training step: 15000 steps (within 15 minutes on 2 cores here, README "PlaNet
+    /// results"), one actor (the model trainer, not collection, sets the pace), an
+    /// evaluation and a checkpoint every 5000.
+    pub fn defaults_for(algo: Algo) -> Self {
+        match algo {
+            Algo::Sac => Self::default(),
+            Algo::Planet => Self {
+                algo,
+                steps: 15_000,
+                actors: 1,
+                eval_period: 5_000,
+                checkpoint_period: 5_000,
+                ..Self::default()
+            },
+        }
+    }
+}
+
+/// The `[train]` fields whose default depends on the algorithm ([`TrainConfig::defaults_for`]).
+const ALGO_DEFAULTS: [&str; 4] = ["steps", "actors", "eval_period", "checkpoint_period"];
+
 impl Config {
+    /// The defaults of a run of `algo` (only `[train]`'s budget differs).
+    pub fn defaults_for(algo: Algo) -> Self {
+        Self {
+            train: TrainConfig::defaults_for(algo),
+            ..Self::default()
+        }
+    }
+
     /// Parse a TOML document and validate it.
     pub fn from_toml(text: &str) -> Result<Validated<Self>> {
-        let config: Self = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
-        config.validated()
+        Self::parse(text, None)?.validated()
+    }
+
+    /// Parses a TOML document, not yet validated. The `[train]` fields whose default depends
+    /// on the algorithm, where the document leaves them out, take the defaults of `algo`
+    /// (a command line's `--algo`) or else of the document's own `train.algo`.
+    pub fn parse(text: &str, algo: Option<Algo>) -> Result<Self> {
+        let mut config: Self = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        let algo = algo.unwrap_or(config.train.algo);
+        let table: toml::Table = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        let given = table.get("train").and_then(toml::Value::as_table);
+        let defaults = TrainConfig::defaults_for(algo);
+        for name in ALGO_DEFAULTS {
+            if given.is_some_and(|t| t.contains_key(name)) {
+                continue;
+            }
+            let t = &mut config.train;
+            match name {
+                "steps" => t.steps = defaults.steps,
+                "actors" => t.actors = defaults.actors,
+                "eval_period" => t.eval_period = defaults.eval_period,
+                _ => t.checkpoint_period = defaults.checkpoint_period,
+            }
+        }
+        Ok(config)
     }
 
     /// Read, parse and validate a TOML file.
@@ -673,11 +919,16 @@ impl Config {
     /// Read and parse a TOML file, not yet validated: for callers that override fields
     /// first and then validate once.
     pub fn read(path: &std::path::Path) -> Result<Self> {
+        Self::read_for(path, None)
+    }
+
+    /// [`Config::read`] with the algorithm-dependent defaults of `algo` ([`Config::parse`]).
+    pub fn read_for(path: &std::path::Path, algo: Option<Algo>) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
             path: path.display().to_string(),
             source,
         })?;
-        toml::from_str(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
+        Self::parse(&text, algo).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
     }
 
     /// The fully resolved configuration as TOML, for the run folder.
@@ -693,6 +944,24 @@ mod tests {
     #[test]
     fn defaults_validate() {
         Config::default().validated().unwrap();
+    }
+
+    #[test]
+    fn a_planet_run_takes_planet_budget_defaults_unless_the_file_sets_them() {
+        // By the document's algo, and by a command line's --algo over a SAC document.
+        let c = Config::parse("[train]\nalgo = \"planet\"\nactors = 3\n", None).unwrap();
+        assert_eq!((c.train.steps, c.train.actors), (15_000, 3));
+        assert_eq!(
+            (c.train.eval_period, c.train.checkpoint_period),
+            (5_000, 5_000)
+        );
+        let c = Config::parse("[train]\nsteps = 900\n", Some(Algo::Planet)).unwrap();
+        assert_eq!((c.train.steps, c.train.actors), (900, 1));
+        // SAC keeps its own; a fully written run folder's config is read back as written.
+        let sac = Config::parse("", None).unwrap();
+        assert_eq!(sac.train, TrainConfig::default());
+        let planet = Config::defaults_for(Algo::Planet);
+        assert_eq!(Config::parse(&planet.to_toml(), None).unwrap(), planet);
     }
 
     #[test]

@@ -150,6 +150,13 @@ impl EvalConfig {
         for (i, t) in self.targets.iter().enumerate() {
             finite(&format!("eval.targets[{i}]"), t)?;
         }
+        at_least_one("eval.workers", self.workers as u64)?;
+        if self.workers > MAX_THREADS {
+            return Err(Error::Config(format!(
+                "eval.workers = {}: at most {MAX_THREADS}",
+                self.workers
+            )));
+        }
         Ok(())
     }
 }
@@ -260,15 +267,36 @@ impl PlanetConfig {
         positive("planet.update_to_data_ratio", self.update_to_data_ratio)?;
         at_least_one("planet.replay_capacity", self.replay_capacity as u64)?;
         at_least_one("planet.weight_publish_period", self.weight_publish_period)?;
-        at_least_one("planet.horizon", self.horizon as u64)?;
-        at_least_one("planet.iterations", self.iterations as u64)?;
-        at_least_one("planet.top_k", self.top_k as u64)?;
+        // Upper bounds keep a typo from asking for hours per action or an allocation that
+        // fails: the paper's planner is 12 x 10 x 1000.
+        for (name, n, most) in [
+            ("planet.horizon", self.horizon, 1_000),
+            ("planet.iterations", self.iterations, 100),
+            ("planet.candidates", self.candidates, 100_000),
+            ("planet.top_k", self.top_k, 100_000),
+        ] {
+            at_least_one(name, n as u64)?;
+            if n > most {
+                return Err(Error::Config(format!("{name} = {n}: at most {most}")));
+            }
+        }
         if self.candidates < self.top_k {
             return Err(Error::Config(format!(
                 "planet.candidates = {} is below planet.top_k = {}",
                 self.candidates, self.top_k
             )));
         }
+        positive("planet.init_std", self.init_std)?;
+        in_range("planet.noise_beta", self.noise_beta, 0.0, 5.0)?;
+        in_range("planet.population_decay", self.population_decay, 1.0, 100.0)?;
+        in_range("planet.elite_fraction", self.elite_fraction, 0.0, 1.0)?;
+        if !(0.0..1.0).contains(&self.momentum) {
+            return Err(Error::Config(format!(
+                "planet.momentum = {}: need 0 <= momentum < 1",
+                self.momentum
+            )));
+        }
+        in_range("planet.discount", self.discount, 0.0, 1.0)?;
         non_negative("planet.exploration_noise", self.exploration_noise)
     }
 }
@@ -356,6 +384,17 @@ fn fraction(name: &str, x: f64) -> Result<()> {
     }
 }
 
+/// `lo <= x <= hi`, finite.
+fn in_range(name: &str, x: f64, lo: f64, hi: f64) -> Result<()> {
+    if x.is_finite() && (lo..=hi).contains(&x) {
+        Ok(())
+    } else {
+        Err(Error::Config(format!(
+            "{name} = {x}: need {lo} <= {name} <= {hi}"
+        )))
+    }
+}
+
 fn positive_all(name: &str, xs: &[f64]) -> Result<()> {
     xs.iter()
         .enumerate()
@@ -413,6 +452,43 @@ mod tests {
         };
         let err = planet.validate().unwrap_err().to_string();
         assert!(err.contains("planet.candidates = 5"), "{err}");
+    }
+
+    #[test]
+    fn the_planner_settings_are_refused_out_of_range_naming_the_field() {
+        let refused = |toml: &str, what: &str| {
+            let err = Config::from_toml(toml).unwrap_err().to_string();
+            assert!(err.contains(what), "{toml}: {err}");
+        };
+        refused("[planet]\nplanner = \"mppi\"\n", "unknown variant `mppi`");
+        refused("[planet]\nnoise_beta = -0.5\n", "planet.noise_beta = -0.5");
+        refused("[planet]\nnoise_beta = nan\n", "planet.noise_beta = NaN");
+        refused(
+            "[planet]\npopulation_decay = 0.9\n",
+            "planet.population_decay = 0.9",
+        );
+        refused(
+            "[planet]\nelite_fraction = 1.5\n",
+            "planet.elite_fraction = 1.5",
+        );
+        refused("[planet]\nmomentum = 1.0\n", "planet.momentum = 1");
+        refused("[planet]\ninit_std = 0.0\n", "planet.init_std = 0");
+        refused("[planet]\nhorizon = 0\n", "planet.horizon = 0");
+        refused(
+            "[planet]\nhorizon = 5000\n",
+            "planet.horizon = 5000: at most 1000",
+        );
+        refused(
+            "[planet]\ncandidates = 1000000\ntop_k = 10\n",
+            "planet.candidates = 1000000: at most 100000",
+        );
+        refused("[planet]\nwarm_start = 1\n", "invalid type");
+        refused("[eval]\nworkers = 0\n", "eval.workers = 0");
+        refused("[train]\ndevice = \"tpu\"\n", "unknown variant `tpu`");
+        // The paper's preset and the iCEM defaults both pass.
+        let mut paper = Config::default();
+        paper.planet.use_paper_planner();
+        paper.validated().unwrap();
     }
 
     #[test]

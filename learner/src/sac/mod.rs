@@ -38,7 +38,11 @@ pub struct SacLearner {
 impl Algorithm for SacLearner {
     fn create(config: &Config) -> Result<Self> {
         Ok(Self {
-            sac: Sac::new(&config.sac, config.train.seed)?,
+            sac: Sac::new(
+                &config.sac,
+                config.train.seed,
+                crate::device::resolve(config.train.device)?,
+            )?,
             replay: ReplayBuffer::new(config.sac.replay_capacity),
             batch: Batch::default(),
             cfg: config.sac.clone(),
@@ -46,7 +50,8 @@ impl Algorithm for SacLearner {
     }
 
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
-        let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates)?;
+        let device = crate::device::resolve(config.train.device)?;
+        let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates, device)?;
         sac.load(dir, counters.updates)?;
         let path = dir.join("replay.bin");
         let replay = ReplayBuffer::load(&path, config.sac.replay_capacity)

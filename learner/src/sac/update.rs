@@ -261,17 +261,18 @@ pub struct Sac {
     policy_delay: u64,
     last: UpdateStats,
     updates: u64,
+    device: tch::Device,
 }
 
 impl Sac {
-    /// Fresh networks initialised from `seed` (libtorch's global generator).
-    pub fn new(cfg: &SacConfig, seed: u64) -> Result<Self> {
+    /// Fresh networks on `device` initialised from `seed` (libtorch's global generator).
+    pub fn new(cfg: &SacConfig, seed: u64, device: tch::Device) -> Result<Self> {
         tch::manual_seed(seed as i64);
         let hidden = cfg.hidden as i64;
         let crossq = cfg.variant == SacVariant::Crossq;
-        let params = FlatParams::new(actor_specs(hidden));
+        let params = FlatParams::new(actor_specs(hidden), device);
         let average = (cfg.policy_average > 0.0).then(|| {
-            let mut average = FlatParams::new(actor_specs(hidden));
+            let mut average = FlatParams::new(actor_specs(hidden), device);
             average.copy_from(&params);
             average
         });
@@ -280,14 +281,14 @@ impl Sac {
             average,
             bounds: cfg.log_std_bounds,
         };
-        let params = FlatParams::new(critic_specs(hidden, crossq));
+        let params = FlatParams::new(critic_specs(hidden, crossq), device);
         let (target, renorm, bn, betas, policy_delay) = if crossq {
             let q = &cfg.crossq;
             let renorm = [CRITIC_IN, hidden, hidden]
                 .into_iter()
                 .map(|f| Renorm {
-                    mean: Tensor::zeros([2, 1, f], (Kind::Float, tch::Device::Cpu)),
-                    var: Tensor::ones([2, 1, f], (Kind::Float, tch::Device::Cpu)),
+                    mean: Tensor::zeros([2, 1, f], (Kind::Float, device)),
+                    var: Tensor::ones([2, 1, f], (Kind::Float, device)),
                 })
                 .collect();
             let bn = Bn {
@@ -300,7 +301,7 @@ impl Sac {
             };
             (None, renorm, Some(bn), q.adam_betas, q.policy_delay)
         } else {
-            let mut target = FlatParams::new(critic_specs(hidden, false));
+            let mut target = FlatParams::new(critic_specs(hidden, false), device);
             target.copy_from(&params);
             (Some(target), Vec::new(), None, cfg.adam_betas, 1)
         };
@@ -311,6 +312,7 @@ impl Sac {
             eps: 1e-8,
         };
         Ok(Self {
+            device,
             target_entropy: cfg.target_entropy.unwrap_or(-(ACTION_DIM as f64)),
             cfg: cfg.clone(),
             actor_opt: FlatAdam::new(&actor.params, adam(cfg.actor_lr)),
@@ -342,14 +344,16 @@ impl Sac {
     /// One update on `batch`.
     pub fn update(&mut self, batch: &Batch) -> UpdateStats {
         let n = batch.size as i64;
-        let obs = Tensor::from_slice(&batch.obs).view([n, OBS_DIM as i64]);
-        let actions = Tensor::from_slice(&batch.actions).view([n, A]);
-        let rewards = Tensor::from_slice(&batch.rewards).view([n, 1]) * self.cfg.reward_scale;
-        let next_obs = Tensor::from_slice(&batch.next_obs).view([n, OBS_DIM as i64]);
+        let device = self.device;
+        let put =
+            |data: &[f32], width: i64| Tensor::from_slice(data).view([n, width]).to_device(device);
+        let obs = put(&batch.obs, OBS_DIM as i64);
+        let actions = put(&batch.actions, A);
+        let rewards = put(&batch.rewards, 1) * self.cfg.reward_scale;
+        let next_obs = put(&batch.next_obs, OBS_DIM as i64);
         // gamma (1 - done): `done` masks the bootstrap, success and the time limit unless
         // sac.bootstrap_truncated (decided on the way into the replay).
-        let discount =
-            Tensor::from_slice(&batch.done).view([n, 1]) * -self.cfg.gamma + self.cfg.gamma;
+        let discount = put(&batch.done, 1) * -self.cfg.gamma + self.cfg.gamma;
         let alpha = self.alpha();
 
         let (next_action, next_log_prob) = tch::no_grad(|| self.actor.sample(&next_obs));
@@ -464,7 +468,9 @@ impl Sac {
     /// libtorch (to check the pure-Rust forward pass against).
     pub fn actor_distribution(&self, obs: &[f32]) -> (Vec<f32>, Vec<f32>) {
         let n = (obs.len() / OBS_DIM) as i64;
-        let x = Tensor::from_slice(obs).view([n, OBS_DIM as i64]);
+        let x = Tensor::from_slice(obs)
+            .view([n, OBS_DIM as i64])
+            .to_device(self.device);
         let (mean, log_std) =
             tch::no_grad(|| self.actor.distribution_of(self.actor.exported(), &x));
         (
@@ -578,8 +584,8 @@ impl Sac {
                 )));
             }
             renorm.push(Renorm {
-                mean: mean.copy(),
-                var: var.copy(),
+                mean: mean.to_device(self.device).copy(),
+                var: var.to_device(self.device).copy(),
             });
         }
         let bn_updates = match self.bn {
@@ -689,7 +695,7 @@ mod tests {
             variant: SacVariant::Sac,
             ..SacConfig::default()
         };
-        let mut sac = Sac::new(&cfg, 4).unwrap();
+        let mut sac = Sac::new(&cfg, 4, tch::Device::Cpu).unwrap();
         let b = batch(16, true, 1);
         let mut want = 0.0;
         for c in 0..2 {
@@ -717,7 +723,7 @@ mod tests {
             variant: SacVariant::Sac,
             ..SacConfig::default()
         };
-        let mut sac = Sac::new(&cfg, 5).unwrap();
+        let mut sac = Sac::new(&cfg, 5, tch::Device::Cpu).unwrap();
         let before = values(sac.critics.target.as_ref().unwrap().flat());
         assert_eq!(before, values(sac.critics.params.flat()));
         sac.update(&batch(32, false, 2));
@@ -736,7 +742,7 @@ mod tests {
             policy_average: 0.1,
             ..SacConfig::default()
         };
-        let mut sac = Sac::new(&cfg, 11).unwrap();
+        let mut sac = Sac::new(&cfg, 11, tch::Device::Cpu).unwrap();
         let before = sac.policy_weights().unwrap();
         sac.update(&batch(32, false, 6));
         let after = sac.policy_weights().unwrap();
@@ -760,7 +766,7 @@ mod tests {
             ..SacConfig::default()
         };
         cfg.crossq.policy_delay = 3;
-        let mut sac = Sac::new(&cfg, 6).unwrap();
+        let mut sac = Sac::new(&cfg, 6, tch::Device::Cpu).unwrap();
         assert!(sac.critics.target.is_none());
         let b = batch(32, false, 3);
         let mut changed = Vec::new();
@@ -783,7 +789,7 @@ mod tests {
             variant: SacVariant::Crossq,
             ..SacConfig::default()
         };
-        let mut sac = Sac::new(&cfg, 7).unwrap();
+        let mut sac = Sac::new(&cfg, 7, tch::Device::Cpu).unwrap();
         let b = batch(64, false, 4);
         let k = 5;
         for _ in 0..k {
@@ -816,7 +822,7 @@ mod tests {
         let w = Tensor::zeros([128, OBS_DIM as i64], (Kind::Float, tch::Device::Cpu));
         Tensor::write_safetensors(&[("fc1.weight", &w)], dir.path().join("actor.safetensors"))
             .unwrap();
-        let mut sac = Sac::new(&SacConfig::default(), 12).unwrap();
+        let mut sac = Sac::new(&SacConfig::default(), 12, tch::Device::Cpu).unwrap();
         let before = values(sac.actor.params.flat());
         let err = sac.load(dir.path(), 10).unwrap_err().to_string();
         assert!(err.contains("before the batched critics"), "{err}");
@@ -836,14 +842,14 @@ mod tests {
                 variant,
                 ..SacConfig::default()
             };
-            let mut sac = Sac::new(&cfg, 8).unwrap();
+            let mut sac = Sac::new(&cfg, 8, tch::Device::Cpu).unwrap();
             let b = batch(32, false, 5);
             for _ in 0..4 {
                 sac.update(&b);
             }
             let dir = tempfile::tempdir().unwrap();
             sac.save(dir.path()).unwrap();
-            let mut restored = Sac::new(&cfg, 9).unwrap();
+            let mut restored = Sac::new(&cfg, 9, tch::Device::Cpu).unwrap();
             restored.load(dir.path(), sac.updates()).unwrap();
             // The same next update from the same random draws.
             tch::manual_seed(10);

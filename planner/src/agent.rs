@@ -1,0 +1,356 @@
+//! Decision-time planning: a search over action sequences ([`crate::search`]: iCEM by
+//! default, or the paper's CEM) on the world model, with the human-prior costs priced on the
+//! model's decoded imagined observations.
+//!
+//! Per action, candidate sequences of `planet.horizon` steps are rolled out all at once from
+//! the current belief through the transition and the prior's mean, and each is scored by
+//!   sum_k ( dec_r(h_k, z_k) / reward_scale - sum_cost w_cost r_cost(dec_o(h_k, z_k), a_k) )
+//! The first action of the chosen sequence is taken (plus `planet.exploration_noise` while
+//! collecting data).
+//!
+//! The costs come from [`CostTerms::compute`], the code the simulator's reward uses, on inputs
+//! read from decoded observation vectors by [`cost_inputs_from_vectors`]; x_ini and the target
+//! are the real ones (constant in an episode), the elapsed time is the real one plus the
+//! imagined steps. The observation decoder runs only when some weight is non-zero.
+//!
+//! The belief of each arm is filtered with the posterior mean: h_t = GRU(h_{t-1}, z_{t-1},
+//! a_{t-1}), z_t = mean q(z | h_t, o_t), starting each episode from zeros as the trainer's
+//! sequences do.
+//!
+//! Where planning runs: inside each actor and evaluator, on its own cores. `armprior
+//! planbench` puts one action at milliseconds (iCEM) to seconds (the paper's CEM) on one core
+//! here, against a Zenoh query round trip of well under a millisecond, so a planning service
+//! would not save latency; it would only move the work, and in-process planning scales with
+//! the actors.
+
+use armprior_bus::{self as bus, Agent, ModelMessage, Refused, WeightsUpdate};
+use armprior_common::config::EnvConfig;
+use armprior_common::costs::{CostTerms, CostWeights};
+use armprior_common::env::{cost_inputs_from_vectors, layout, standard_normal};
+use armprior_common::kinematics::{Joints, Vec2};
+use armprior_common::{Observation, PlanetConfig, PlannerKind, ACTION_DIM, OBS_DIM};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tch::{nn, Device, Kind, Tensor};
+
+use crate::model::{Rssm, Sizes};
+use crate::search::{self, ColouredNoise, PlanMemory, PlannerSettings};
+use crate::trainer::import_tensors;
+
+struct Belief {
+    h: Tensor,
+    z: Tensor,
+    prev_action: Tensor,
+    /// iCEM's warm start within the episode.
+    plan: PlanMemory,
+}
+
+/// What one planning call did, for the benchmark.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlanStats {
+    /// Imagined steps rolled out (sequences scored x horizon).
+    pub imagined_steps: u64,
+    /// Whether the observation decoder ran (costs active, or the imagined termination).
+    pub decoded: bool,
+}
+
+/// A planning agent: one world model, a belief per arm, a search per action.
+pub struct PlanningAgent {
+    env: EnvConfig,
+    device: Device,
+    settings: PlannerSettings,
+    noise: ColouredNoise,
+    reward_scale: f64,
+    exploration_noise: f64,
+    vs: nn::VarStore,
+    model: Rssm,
+    version: Option<u64>,
+    weights: CostWeights,
+    beliefs: Vec<Belief>,
+    rng: ChaCha8Rng,
+    last_stats: PlanStats,
+}
+
+impl PlanningAgent {
+    /// An agent with an untrained model on `device` (it acts once weights arrive); `explore`
+    /// adds the exploration noise (actors), without it the plan is taken as is (evaluators).
+    pub fn new(
+        planet: &PlanetConfig,
+        env: &EnvConfig,
+        weights: CostWeights,
+        explore: bool,
+        device: Device,
+    ) -> Self {
+        let vs = nn::VarStore::new(device);
+        let model = Rssm::new(&vs.root(), Sizes::new(planet));
+        Self {
+            env: env.clone(),
+            device,
+            settings: PlannerSettings::new(planet),
+            noise: ColouredNoise::new(planet.horizon, planet.noise_beta),
+            reward_scale: planet.reward_scale,
+            exploration_noise: if explore {
+                planet.exploration_noise
+            } else {
+                0.0
+            },
+            vs,
+            model,
+            version: None,
+            weights,
+            beliefs: Vec::new(),
+            rng: ChaCha8Rng::seed_from_u64(0),
+            last_stats: PlanStats::default(),
+        }
+    }
+
+    /// Loads a model message directly (the `eval --policy DIR` path and tests).
+    pub fn load(&mut self, message: &ModelMessage) -> armprior_common::Result<()> {
+        import_tensors(&self.vs, &message.tensors)
+            .map_err(|e| armprior_common::Error::Weights(e.to_string()))?;
+        self.version = Some(message.version);
+        Ok(())
+    }
+
+    /// Loads a model saved by the trainer (`model.safetensors` of a run folder) as version
+    /// `version`.
+    pub fn load_file(
+        &mut self,
+        path: &std::path::Path,
+        version: u64,
+    ) -> armprior_common::Result<()> {
+        self.vs
+            .load(path)
+            .map_err(|e| armprior_common::Error::Weights(format!("{}: {e}", path.display())))?;
+        self.version = Some(version);
+        Ok(())
+    }
+
+    pub fn settings(&self) -> PlannerSettings {
+        self.settings
+    }
+
+    /// Plans with other settings from the next action on (every arm's warm start dropped).
+    pub fn set_settings(&mut self, settings: PlannerSettings) {
+        if (settings.horizon, settings.noise_beta)
+            != (self.noise.horizon(), self.settings.noise_beta)
+        {
+            self.noise = ColouredNoise::new(settings.horizon, settings.noise_beta);
+        }
+        self.settings = settings;
+        for belief in &mut self.beliefs {
+            belief.plan = PlanMemory::default();
+        }
+    }
+
+    pub fn model(&self) -> &Rssm {
+        &self.model
+    }
+
+    pub fn last_stats(&self) -> PlanStats {
+        self.last_stats
+    }
+
+    fn belief(&mut self, arm: usize) -> &mut Belief {
+        while self.beliefs.len() <= arm {
+            self.beliefs.push(self.zero_belief());
+        }
+        &mut self.beliefs[arm]
+    }
+
+    fn zero_belief(&self) -> Belief {
+        let s = self.model.sizes;
+        let zeros = |n: i64| Tensor::zeros([1, n], (Kind::Float, self.device));
+        Belief {
+            h: zeros(s.deterministic),
+            z: zeros(s.stochastic),
+            prev_action: zeros(s.action),
+            plan: PlanMemory::default(),
+        }
+    }
+
+    /// Updates arm `arm`'s belief with `obs` and plans from it: the action before noise.
+    pub fn plan(&mut self, arm: usize, obs: &Observation) -> Joints {
+        let vector = obs.to_array();
+        self.belief(arm);
+        let belief = &self.beliefs[arm];
+        let (h, z) = tch::no_grad(|| {
+            let o = Tensor::from_slice(&vector)
+                .view([1, OBS_DIM as i64])
+                .to_device(self.device);
+            let h = self
+                .model
+                .deterministic(&belief.h, &belief.z, &belief.prev_action);
+            let z = self.model.posterior(&h, &self.model.encode(&o)).mean;
+            (h, z)
+        });
+        let elapsed = (obs.time_fraction * f64::from(self.env.episode_steps)).round();
+        let action = tch::no_grad(|| self.search_from(arm, &h, &z, &vector, obs, elapsed));
+        let belief = &mut self.beliefs[arm];
+        belief.h = h;
+        belief.z = z;
+        action
+    }
+
+    /// The search from belief (h, z) [1, ..] of arm `arm`; `elapsed` control steps taken so
+    /// far: every candidate rolled out through the model at once, scored by predicted reward
+    /// minus the decision-time costs.
+    fn search_from(
+        &mut self,
+        arm: usize,
+        h: &Tensor,
+        z: &Tensor,
+        obs_vector: &[f32; OBS_DIM],
+        obs: &Observation,
+        elapsed: f64,
+    ) -> Joints {
+        let hz = self.settings.horizon;
+        let a = ACTION_DIM;
+        let costs_active = self.weights.as_array().iter().any(|&w| w != 0.0);
+        let terminal = self.settings.imagined_termination;
+        let discount = self.settings.discount;
+        let (model, env, weights, reward_scale, device) = (
+            &self.model,
+            &self.env,
+            &self.weights,
+            self.reward_scale,
+            self.device,
+        );
+        let score = |actions: &[f32], scores: &mut [f64]| {
+            let n = scores.len();
+            let sequence = Tensor::from_slice(actions)
+                .view([hz as i64, n as i64, a as i64])
+                .to_device(device);
+            let mut h = h.expand([n as i64, -1], false);
+            let mut z = z.expand([n as i64, -1], false);
+            let mut features = Vec::with_capacity(hz);
+            for k in 0..hz {
+                h = model.deterministic(&h, &z, &sequence.get(k as i64));
+                z = model.prior(&h).mean;
+                features.push(Tensor::cat(&[&h, &z], -1));
+            }
+            let features = Tensor::stack(&features, 0);
+            // [hz][n] predicted task rewards, and the decoded observations where the costs or
+            // the imagined termination read them.
+            let rewards = model.decode_reward(&features).to_device(Device::Cpu);
+            let rewards = Vec::<f32>::try_from(&rewards.flatten(0, -1)).expect("float rewards");
+            let decoded = (costs_active || terminal).then(|| {
+                let decoded = model.decode_obs(&features).to_device(Device::Cpu);
+                Vec::<f32>::try_from(&decoded.flatten(0, -1)).expect("floats")
+            });
+            let frame = |k: usize, c: usize| {
+                let decoded = decoded.as_deref().expect("decoded observations");
+                &decoded[(k * n + c) * OBS_DIM..(k * n + c + 1) * OBS_DIM]
+            };
+            for (c, score) in scores.iter_mut().enumerate() {
+                let (mut total, mut weight) = (0.0, 1.0);
+                for k in 0..hz {
+                    let mut value = f64::from(rewards[k * n + c]) / reward_scale;
+                    if costs_active {
+                        let prev = if k == 0 {
+                            obs_vector.as_slice()
+                        } else {
+                            frame(k - 1, c)
+                        };
+                        let at = (k * n + c) * a;
+                        let action = std::array::from_fn(|j| f64::from(actions[at + j]));
+                        let inputs = cost_inputs_from_vectors(
+                            env,
+                            elapsed + (k + 1) as f64,
+                            action,
+                            prev,
+                            frame(k, c),
+                            obs.x_ini,
+                            obs.target,
+                        );
+                        value -= CostTerms::compute(&inputs).weighted_sum(weights);
+                    }
+                    total += weight * value;
+                    weight *= discount;
+                    // The real episode ends on reaching the target: so does the imagined one.
+                    if terminal && reached(frame(k, c), obs.target, env.target_tolerance) {
+                        break;
+                    }
+                }
+                *score = total;
+            }
+        };
+        let (chosen, stats) = match self.settings.kind {
+            PlannerKind::Cem => search::cross_entropy(&self.settings, &mut self.rng, score),
+            PlannerKind::Icem => search::icem(
+                &self.settings,
+                &mut self.beliefs[arm].plan,
+                &mut self.noise,
+                &mut self.rng,
+                score,
+            ),
+        };
+        self.last_stats = PlanStats {
+            imagined_steps: (hz * stats.sequences) as u64,
+            decoded: costs_active || terminal,
+        };
+        std::array::from_fn(|j| f64::from(chosen[j]).clamp(-1.0, 1.0))
+    }
+}
+
+/// Whether the decoded hand of observation vector `frame` is within `tolerance` of `target`,
+/// the environment's success test.
+fn reached(frame: &[f32], target: Vec2, tolerance: f64) -> bool {
+    let x = &frame[layout::X];
+    let (dx, dy) = (f64::from(x[0]) - target[0], f64::from(x[1]) - target[1]);
+    dx.hypot(dy) <= tolerance
+}
+
+impl Agent for PlanningAgent {
+    fn name(&self) -> String {
+        format!("planet ({})", self.weights.label())
+    }
+
+    fn apply_weights(
+        &mut self,
+        bytes: &[u8],
+        gate: &mut bus::WeightsGate,
+    ) -> Result<WeightsUpdate, Refused> {
+        let message: ModelMessage = gate.open(bytes)?;
+        self.load(&message).map_err(Refused::Weights)?;
+        gate.commit(&message.learner, message.version);
+        Ok(WeightsUpdate {
+            version: message.version,
+            env_steps: message.env_steps,
+            last: message.last,
+        })
+    }
+
+    fn version(&self) -> Option<u64> {
+        self.version
+    }
+
+    fn reset(&mut self, arm: usize, seed: u64) {
+        let fresh = self.zero_belief();
+        *self.belief(arm) = fresh;
+        // Per-episode noise stream, apart from the environment's and the random policy's.
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0xce11_91a7);
+    }
+
+    fn act(&mut self, arm: usize, obs: &Observation) -> Joints {
+        let planned = self.plan(arm, obs);
+        let noise = self.exploration_noise;
+        let action = planned.map(|a| {
+            let x = a + noise * standard_normal(&mut self.rng);
+            x.clamp(-1.0, 1.0)
+        });
+        self.beliefs[arm].prev_action = Tensor::from_slice(&action.map(|a| a as f32))
+            .view([1, ACTION_DIM as i64])
+            .to_device(self.device);
+        action
+    }
+
+    fn set_cost_weights(&mut self, weights: CostWeights) -> bool {
+        self.weights = weights;
+        true
+    }
+
+    fn cost_weights(&self) -> Option<CostWeights> {
+        Some(self.weights)
+    }
+}
