@@ -206,11 +206,11 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
         assert!(resolved.contains(line), "{line} not in {resolved}");
     }
 
-    // planbench side by side on the trained model. Model steps per action by hand, horizon 4:
-    // the paper's 10 x 1000 sequences of 4, 40000; iCEM (2 iterations, 30 candidates, top 5, decay 1.25,
-    // elite fraction 0.3) scores 30 fresh and 2 shifted elites, then round(30 / 1.25) = 24
-    // fresh, the 2 carried elites and the mean: 59 sequences, 236 steps (the timed actions
-    // after the first plan warm).
+    // planbench side by side on the trained model. Model steps per action by hand: the
+    // paper's 10 x 1000 sequences of its own horizon, 12: 120000. At the config's horizon 4,
+    // iCEM (2 iterations, 30 candidates, top 5, decay 1.25, elite fraction 0.3) scores 30
+    // fresh and 2 shifted elites, then round(30 / 1.25) = 24 fresh, the 2 carried elites and
+    // the mean: 59 sequences, 236 steps (the timed actions after the first plan warm).
     let output = std::process::Command::new(env!("CARGO_BIN_EXE_armprior"))
         .args([
             "planbench",
@@ -240,7 +240,7 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
             .unwrap_or_else(|| panic!("no {name} row in {stdout}"));
         line.split('|').map(|c| c.trim().to_owned()).collect()
     };
-    assert_eq!(row("paper")[3..5], ["10000", "40000"]);
+    assert_eq!(row("paper")[3..5], ["10000", "120000"]);
     assert_eq!(row("icem")[3..5], ["59", "236"]);
     // The grid table (the tiny config's 2 targets) has both planners too.
     assert!(stdout.contains("Grid evaluation of"), "{stdout}");

@@ -16,7 +16,7 @@ fn random_obs(rng: &mut impl Rng, n: usize) -> Vec<f32> {
 
 #[test]
 fn pure_rust_forward_pass_equals_libtorch_within_1e_5() {
-    let sac = Sac::new(&SacConfig::default(), 3).unwrap();
+    let sac = Sac::new(&SacConfig::default(), 3, tch::Device::Cpu).unwrap();
     let mut policy = MlpPolicy::new(sac.policy_weights().unwrap(), "sac", false).unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let obs = random_obs(&mut rng, 64);
@@ -63,7 +63,7 @@ fn fixed_batch() -> Batch {
 fn critic_loss_falls_on_a_terminal_batch() {
     // With every transition terminal the target is the reward itself, so the critics face a
     // plain regression whose loss must shrink.
-    let mut sac = Sac::new(&SacConfig::default(), 0).unwrap();
+    let mut sac = Sac::new(&SacConfig::default(), 0, tch::Device::Cpu).unwrap();
     let batch = fixed_batch();
     let first = sac.update(&batch);
     let mut last = first;
@@ -80,14 +80,14 @@ fn critic_loss_falls_on_a_terminal_batch() {
 
 #[test]
 fn checkpoint_round_trip_restores_the_policy() {
-    let mut sac = Sac::new(&SacConfig::default(), 0).unwrap();
+    let mut sac = Sac::new(&SacConfig::default(), 0, tch::Device::Cpu).unwrap();
     let batch = fixed_batch();
     for _ in 0..5 {
         sac.update(&batch);
     }
     let dir = tempfile::tempdir().unwrap();
     sac.save(dir.path()).unwrap();
-    let mut restored = Sac::new(&SacConfig::default(), 99).unwrap();
+    let mut restored = Sac::new(&SacConfig::default(), 99, tch::Device::Cpu).unwrap();
     assert_ne!(
         restored.policy_weights().unwrap().fc1,
         sac.policy_weights().unwrap().fc1

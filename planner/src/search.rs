@@ -155,7 +155,7 @@ impl ColouredNoise {
                 spectrum[k] = x;
                 spectrum[n - k] = x.conj();
             }
-            if n % 2 == 0 && n > 1 {
+            if n.is_multiple_of(2) && n > 1 {
                 spectrum[n / 2] = Complex32::new(self.amplitude[n / 2] * normal(), 0.0);
             }
         }

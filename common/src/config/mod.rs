@@ -501,7 +501,10 @@ pub struct PlanetConfig {
     /// init_std). `--planner paper` sets the paper's CEM: 10 iterations of 1000, top 100,
     /// init_std 1.
     pub planner: PlannerKind,
-    /// Imagined steps per candidate action sequence. Default `12` (the paper's).
+    /// Imagined steps per candidate action sequence. Default `8` (the paper's: 12). On a
+    /// trained model the shorter horizon planned reaches as successful with fewer velocity
+    /// peaks: the model's imagination drifts over longer rollouts (docs/results.md, "PlaNet
+    /// with iCEM", and the horizon study there).
     pub horizon: usize,
     /// Refinement iterations per action. Default `3` (the paper's CEM: 10).
     pub iterations: usize,
@@ -516,7 +519,8 @@ pub struct PlanetConfig {
     /// planning, in units of the action range [-1, 1]. Default `0.5` (the paper's CEM: 1).
     pub init_std: f64,
     /// iCEM: exponent beta of the sampling noise's power spectrum 1/f^beta along the horizon:
-    /// 0 is white noise, larger values draw smoother sequences. Default `2.0`, in [0, 5].
+    /// 0 is white noise, larger values draw smoother sequences. Default `3.0` (the iCEM
+    /// paper's 2 to 3.5), in [0, 5].
     pub noise_beta: f64,
     /// iCEM: each iteration draws this many times fewer candidates than the one before.
     /// Default `1.25`, at least 1.
@@ -546,7 +550,9 @@ pub struct PlanetConfig {
     /// every plan (about a fifth more planning time).
     pub imagined_termination: bool,
     /// Standard deviation of the Gaussian noise added to the planned action while collecting
-    /// data (not while evaluating). Default `0.3`.
+    /// data (not while evaluating). Default `0.5` (the paper: 0.3): with plans that end at the
+    /// target the collected reaches are direct, and more noise keeps the model's data broad
+    /// (one seed each at 15k steps: 69% and 12% with 0.3, 94-97% with 0.5).
     pub exploration_noise: f64,
 }
 
@@ -570,12 +576,12 @@ impl Default for PlanetConfig {
             replay_capacity: 500_000,
             weight_publish_period: 50,
             planner: PlannerKind::Icem,
-            horizon: 12,
+            horizon: 8,
             iterations: 3,
             candidates: 32,
             top_k: 4,
             init_std: 0.5,
-            noise_beta: 2.0,
+            noise_beta: 3.0,
             population_decay: 1.25,
             elite_fraction: 0.3,
             momentum: 0.1,
@@ -583,7 +589,7 @@ impl Default for PlanetConfig {
             keep_best: true,
             discount: 0.97,
             imagined_termination: true,
-            exploration_noise: 0.3,
+            exploration_noise: 0.5,
         }
     }
 }
