@@ -68,7 +68,7 @@ pub struct ReproduceArgs {
     pub planet_steps: Option<u64>,
     /// The planner of the model-based experiments, in training and at decision time
     /// [default: planet.planner, icem]; `paper` plans as the paper did (CEM, 10 iterations of
-    /// 1000 candidates, top 100: about 2 s an action on one core here).
+    /// 1000 candidates, top 100: 1.4 s an action on one core here).
     #[arg(long, value_name = "icem|cem|paper")]
     pub planner: Option<crate::cli::PlannerChoice>,
     /// Trials at once [default: one per core].

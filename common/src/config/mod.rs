@@ -606,9 +606,9 @@ pub enum PlannerKind {
 }
 
 impl PlanetConfig {
-    /// The planner in one line, for tables, reports and logs: `iCEM 3 x 32 (top 4, beta 2,
-    /// decay 1.25, keep 0.3, momentum 0.1), horizon 12`, or `CEM 10 x 1000 (top 100, std 1),
-    /// horizon 12`.
+    /// The planner in one line, for tables, reports and logs: `iCEM 3 x 32 (top 4, std 0.5,
+    /// beta 3, decay 1.25, keep 0.3, momentum 0.1), horizon 8, discount 0.97, ends at the
+    /// target`, or `CEM 10 x 1000 (top 100, std 1), horizon 12`.
     pub fn planner_label(&self) -> String {
         match self.planner {
             PlannerKind::Cem => format!(
