@@ -11,7 +11,10 @@
 //! The costs come from [`CostTerms::compute`], the code the simulator's reward uses, on inputs
 //! read from decoded observation vectors by [`cost_inputs_from_vectors`]; x_ini and the target
 //! are the real ones (constant in an episode), the elapsed time is the real one plus the
-//! imagined steps. The observation decoder runs only when some weight is non-zero.
+//! imagined steps. The observation decoder runs when some weight is non-zero or
+//! `planet.imagined_termination` reads the decoded hand, which ends a plan's score at the
+//! first imagined step within the target tolerance (`planet.discount` weighs step k by
+//! discount^k).
 //!
 //! The belief of each arm is filtered with the posterior mean: h_t = GRU(h_{t-1}, z_{t-1},
 //! a_{t-1}), z_t = mean q(z | h_t, o_t), starting each episode from zeros as the trainer's

@@ -74,6 +74,15 @@ pub fn planet_agent(
     Ok(agent)
 }
 
+/// [`planet_agent`] as a policy of one arm, for an evaluation worker.
+#[cfg(feature = "torch")]
+pub fn planet_policy(run: &Path, config: &Config) -> anyhow::Result<Box<dyn Policy + Send>> {
+    Ok(Box::new(ArmPolicy {
+        agent: Box::new(planet_agent(run, config)?),
+        arm: 0,
+    }))
+}
+
 /// The trained SAC policy of run folder `run` (its `policy.json`), acting deterministically.
 pub fn sac_policy(run: &Path, name: impl Into<String>) -> anyhow::Result<MlpPolicy> {
     let path = run.join("policy.json");
@@ -102,11 +111,7 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
         )),
         #[cfg(feature = "torch")]
         run if Path::new(run).is_dir() && config.train.algo == Algo::Planet => {
-            let agent = planet_agent(Path::new(run), config)?;
-            Box::new(ArmPolicy {
-                agent: Box::new(agent),
-                arm: 0,
-            })
+            planet_policy(Path::new(run), config)?
         }
         #[cfg(not(feature = "torch"))]
         run if Path::new(run).is_dir() && config.train.algo == Algo::Planet => {

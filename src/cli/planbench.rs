@@ -19,8 +19,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::bail;
-use armprior_bus::{Agent, ArmPolicy};
-use armprior_common::{Config, CostWeights, PlanetConfig, PlannerKind, Policy, ReachEnv};
+use armprior_bus::Agent;
+use armprior_common::{Config, CostWeights, PlanetConfig, PlannerKind, ReachEnv};
 use armprior_evaluator::{evaluate_split, grid_targets};
 use armprior_planner::{ModelTrainer, PlannerSettings, PlanningAgent, SequenceReplay};
 use rand::{Rng, SeedableRng};
@@ -251,13 +251,7 @@ fn grid_table(
         cfg.planet = planet.clone();
         cfg.costs = CostWeights::default();
         let mut policies = (0..cfg.eval.workers)
-            .map(|_| {
-                let agent = super::eval::planet_agent(run, &cfg)?;
-                Ok(Box::new(ArmPolicy {
-                    agent: Box::new(agent),
-                    arm: 0,
-                }) as Box<dyn Policy + Send>)
-            })
+            .map(|_| super::eval::planet_policy(run, &cfg))
             .collect::<anyhow::Result<Vec<_>>>()?;
         let start = Instant::now();
         let evaluation = evaluate_split(&cfg, &mut policies, &targets, 0, |_| {})?;
