@@ -37,7 +37,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::{nn, Device, Kind, Tensor};
 
 use crate::model::{Rssm, Sizes};
-use crate::search::{self, ColouredNoise, PlanMemory, PlannerSettings};
+use crate::search::{self, ColouredNoise, PlanMemory};
 use crate::trainer::import_tensors;
 
 struct Belief {
@@ -61,7 +61,8 @@ pub struct PlanStats {
 pub struct PlanningAgent {
     env: EnvConfig,
     device: Device,
-    settings: PlannerSettings,
+    /// The planner's settings (the `[planet]` fields after `planner`).
+    settings: PlanetConfig,
     noise: ColouredNoise,
     reward_scale: f64,
     exploration_noise: f64,
@@ -89,7 +90,7 @@ impl PlanningAgent {
         Self {
             env: env.clone(),
             device,
-            settings: PlannerSettings::new(planet),
+            settings: planet.clone(),
             noise: ColouredNoise::new(planet.horizon, planet.noise_beta),
             reward_scale: planet.reward_scale,
             exploration_noise: if explore {
@@ -129,12 +130,14 @@ impl PlanningAgent {
         Ok(())
     }
 
-    pub fn settings(&self) -> PlannerSettings {
-        self.settings
+    pub fn settings(&self) -> &PlanetConfig {
+        &self.settings
     }
 
     /// Plans with other settings from the next action on (every arm's warm start dropped).
-    pub fn set_settings(&mut self, settings: PlannerSettings) {
+    /// Only the planner's fields of `settings` are read (`planner` to `imagined_termination`);
+    /// the model keeps the sizes it was built with.
+    pub fn set_settings(&mut self, settings: PlanetConfig) {
         if (settings.horizon, settings.noise_beta)
             != (self.noise.horizon(), self.settings.noise_beta)
         {
@@ -278,7 +281,7 @@ impl PlanningAgent {
                 *score = total;
             }
         };
-        let (chosen, stats) = match self.settings.kind {
+        let (chosen, stats) = match self.settings.planner {
             PlannerKind::Cem => search::cross_entropy(&self.settings, &mut self.rng, score),
             PlannerKind::Icem => search::icem(
                 &self.settings,

@@ -14,7 +14,6 @@ pub mod trainer;
 pub use agent::PlanningAgent;
 pub use model::{Rssm, Sizes};
 pub use replay::SequenceReplay;
-pub use search::PlannerSettings;
 pub use trainer::{ModelTrainer, TrainStats};
 
 #[derive(Debug, thiserror::Error)]

@@ -9,7 +9,7 @@
 //! model's batched rollout reads one step at a time. Every sampled action is clipped to
 //! [-1, 1].
 //!
-//! iCEM per action, as [`PlannerSettings`] configures it:
+//! iCEM per action, as the `[planet]` planner fields configure it:
 //! - the mean starts from the previous action's final mean shifted one step in time (the new
 //!   last step at 0), the standard deviation at `init_std` (`warm_start`; otherwise both
 //!   start afresh);
@@ -23,70 +23,11 @@
 //!   (`keep_best`), or of the final mean.
 
 use armprior_common::env::standard_normal;
-use armprior_common::{PlanetConfig, PlannerKind, ACTION_DIM};
+use armprior_common::{PlanetConfig, ACTION_DIM};
 use rand::Rng;
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
-
-/// The planning settings of a [`PlanetConfig`] (the `[planet]` fields after `planner`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlannerSettings {
-    pub kind: PlannerKind,
-    pub horizon: usize,
-    pub iterations: usize,
-    pub candidates: usize,
-    pub top_k: usize,
-    pub init_std: f64,
-    pub noise_beta: f64,
-    pub population_decay: f64,
-    pub elite_fraction: f64,
-    pub momentum: f64,
-    pub warm_start: bool,
-    pub keep_best: bool,
-    pub discount: f64,
-    pub imagined_termination: bool,
-}
-
-impl PlannerSettings {
-    pub fn new(cfg: &PlanetConfig) -> Self {
-        Self {
-            kind: cfg.planner,
-            horizon: cfg.horizon,
-            iterations: cfg.iterations,
-            candidates: cfg.candidates,
-            top_k: cfg.top_k,
-            init_std: cfg.init_std,
-            noise_beta: cfg.noise_beta,
-            population_decay: cfg.population_decay,
-            elite_fraction: cfg.elite_fraction,
-            momentum: cfg.momentum,
-            warm_start: cfg.warm_start,
-            keep_best: cfg.keep_best,
-            discount: cfg.discount,
-            imagined_termination: cfg.imagined_termination,
-        }
-    }
-
-    /// Candidates drawn fresh in iteration `i` (iCEM's shrinking population; CEM: all).
-    pub fn population(&self, i: usize) -> usize {
-        match self.kind {
-            PlannerKind::Cem => self.candidates,
-            PlannerKind::Icem => {
-                let shrunk = self.candidates as f64 / self.population_decay.powi(i as i32);
-                (shrunk.round() as usize).max((2 * self.top_k).min(self.candidates))
-            }
-        }
-    }
-
-    /// Elite sequences carried into the next iteration and the next action (iCEM).
-    pub fn carried(&self) -> usize {
-        match self.kind {
-            PlannerKind::Cem => 0,
-            PlannerKind::Icem => (self.elite_fraction * self.top_k as f64).round() as usize,
-        }
-    }
-}
 
 /// What one action's search did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -170,17 +111,17 @@ impl ColouredNoise {
 /// each iteration draws `candidates` sequences, `score` fills one score per candidate, and
 /// the Gaussian is refitted to the best `top_k`. Returns the final mean, `[horizon][ACTION_DIM]`.
 pub fn cross_entropy(
-    settings: &PlannerSettings,
+    settings: &PlanetConfig,
     rng: &mut impl Rng,
     mut score: impl FnMut(&[f32], &mut [f64]),
 ) -> (Vec<f32>, SearchStats) {
-    let PlannerSettings {
+    let &PlanetConfig {
         horizon: hz,
         iterations,
         candidates: n,
         top_k,
         ..
-    } = *settings;
+    } = settings;
     let a = ACTION_DIM;
     let mut mean = vec![0.0f32; hz * a];
     let mut std = vec![settings.init_std as f32; hz * a];
@@ -208,7 +149,7 @@ pub fn cross_entropy(
 /// iCEM (see the module's documentation). Returns the sequence whose first action is taken,
 /// `[horizon][ACTION_DIM]`, and updates `memory` for the episode's next action.
 pub fn icem(
-    settings: &PlannerSettings,
+    settings: &PlanetConfig,
     memory: &mut PlanMemory,
     noise: &mut ColouredNoise,
     rng: &mut impl Rng,
@@ -345,13 +286,14 @@ fn refit(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use armprior_common::PlannerKind;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
-    fn settings(kind: PlannerKind) -> PlannerSettings {
-        PlannerSettings {
-            kind,
-            ..PlannerSettings::new(&PlanetConfig::default())
+    fn settings(kind: PlannerKind) -> PlanetConfig {
+        PlanetConfig {
+            planner: kind,
+            ..PlanetConfig::default()
         }
     }
 
@@ -372,7 +314,7 @@ mod tests {
     #[test]
     fn cross_entropy_finds_the_optimum_of_a_toy_objective() {
         // The optimum a*, inside [-1, 1], with return 0; CEM from N(0, 1) must land on it.
-        let s = PlannerSettings {
+        let s = PlanetConfig {
             horizon: 4,
             iterations: 10,
             candidates: 400,
@@ -395,7 +337,7 @@ mod tests {
     fn cross_entropy_respects_the_action_bounds() {
         // The return grows with every action without limit; the best feasible sequence is all
         // ones, which clipping makes reachable and never exceedable.
-        let s = PlannerSettings {
+        let s = PlanetConfig {
             horizon: 2,
             iterations: 6,
             candidates: 200,
@@ -453,7 +395,7 @@ mod tests {
 
     /// Mean absolute error of the first action against a moving smooth target over 20
     /// receding-horizon calls (after 5 to settle), for the planner `s`.
-    fn receding_error(s: &PlannerSettings, seed: u64) -> f32 {
+    fn receding_error(s: &PlanetConfig, seed: u64) -> f32 {
         let hz = s.horizon;
         // Each joint a ramp (slopes -0.05, 0, 0.05 per step), as a reach's plan would be,
         // moving one step a call as a receding horizon's target does.
@@ -471,7 +413,7 @@ mod tests {
         let mut error = 0.0;
         for t in 0..25 {
             let target = target_at(t);
-            let (chosen, _) = match s.kind {
+            let (chosen, _) = match s.planner {
                 PlannerKind::Icem => icem(
                     s,
                     &mut memory,
@@ -503,8 +445,8 @@ mod tests {
         // 32 + 26 + 20 fresh, 1 carried elite in each later iteration and the mean at the end.
         assert_eq!(budget, 32 + 26 + 20 + 2 + 1);
         // Plain CEM with the same sequences per action (3 x 27) and elite.
-        let cem = PlannerSettings {
-            kind: PlannerKind::Cem,
+        let cem = PlanetConfig {
+            planner: PlannerKind::Cem,
             candidates: budget / s.iterations,
             ..s
         };
@@ -519,7 +461,7 @@ mod tests {
     fn icem_keeps_the_best_sequence_it_scored() {
         // Whatever the objective, the sequence taken is the best one scored in any
         // iteration, not the final mean: its score is the highest the closure saw.
-        let s = PlannerSettings {
+        let s = PlanetConfig {
             warm_start: false,
             ..settings(PlannerKind::Icem)
         };
@@ -540,7 +482,7 @@ mod tests {
 
     #[test]
     fn icem_population_shrinks_by_its_decay_down_to_twice_the_elite() {
-        let s = PlannerSettings {
+        let s = PlanetConfig {
             iterations: 6,
             candidates: 100,
             top_k: 10,
@@ -551,8 +493,8 @@ mod tests {
         let sizes: Vec<usize> = (0..6).map(|i| s.population(i)).collect();
         assert_eq!(sizes, [100, 50, 25, 20, 20, 20]);
         assert_eq!(s.carried(), 3);
-        let cem = PlannerSettings {
-            kind: PlannerKind::Cem,
+        let cem = PlanetConfig {
+            planner: PlannerKind::Cem,
             ..s
         };
         assert_eq!(cem.population(5), 100);

@@ -37,7 +37,7 @@ pub struct EvalArgs {
     /// Threads the targets are split over [config: eval.workers, default 2].
     #[arg(long)]
     pub workers: Option<usize>,
-    /// PlaNet: imagined steps per candidate [config: planet.horizon, default 12].
+    /// PlaNet: imagined steps per candidate [config: planet.horizon, default 8].
     #[arg(long)]
     pub horizon: Option<usize>,
     /// PlaNet: search iterations per action [config: planet.iterations, default 3].

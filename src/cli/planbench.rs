@@ -22,7 +22,7 @@ use anyhow::bail;
 use armprior_bus::Agent;
 use armprior_common::{Config, CostWeights, PlanetConfig, PlannerKind, ReachEnv};
 use armprior_evaluator::{evaluate_split, grid_targets};
-use armprior_planner::{ModelTrainer, PlannerSettings, PlanningAgent, SequenceReplay};
+use armprior_planner::{ModelTrainer, PlanningAgent, SequenceReplay};
 use rand::{Rng, SeedableRng};
 use tch::{Device, Kind, Tensor};
 
@@ -148,7 +148,7 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
     let (obs, _) = env.reset(1);
     // Timed over a few consecutive actions of one episode, so iCEM's warm start is in play.
     let time_action = |agent: &mut PlanningAgent, planet: &PlanetConfig, costs: CostWeights| {
-        agent.set_settings(PlannerSettings::new(planet));
+        agent.set_settings(planet.clone());
         agent.set_cost_weights(costs);
         agent.reset(0, 1);
         best_of(args.actions, || {
