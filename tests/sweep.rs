@@ -112,7 +112,14 @@ fn a_local_sweep_killed_mid_way_resumes_and_trains_every_trial_once() {
             .lines()
             .filter(|l| l.ends_with(&format!(" {} done", r.0)))
             .count();
-        assert_eq!(done, 1, "{} done {done} times:\n{log}", r.0);
+        // The ledger records a trial done before sweep.log says so: a kill between the two
+        // leaves a trial done (and not trained again, above) without its log line.
+        let lines = if done_before.contains(&r.0) {
+            0..=1
+        } else {
+            1..=1
+        };
+        assert!(lines.contains(&done), "{} done {done} times:\n{log}", r.0);
     }
     assert!(
         log.contains(&format!("{interrupted} resumed from its checkpoint")),

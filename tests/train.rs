@@ -134,6 +134,28 @@ fn killed_run_resumes_from_its_checkpoint_and_continues_the_curve() {
 }
 
 #[test]
+fn resuming_a_run_killed_after_its_last_checkpoint_still_writes_the_final_scorecard() {
+    // A run killed after its final checkpoint but before its final scorecard: the resumed
+    // learner has nothing left to train and sends its last weights at once. The evaluator
+    // must still score them (it once waited forever, having subscribed too late).
+    let dir = tempfile::tempdir().unwrap();
+    let config = support::write_tiny(dir.path());
+    let run = dir.path().join("run");
+    let run_arg = run.to_str().unwrap();
+    support::armprior_ok(&[
+        "train", "--config", &config, "--steps", "600", "--out", run_arg,
+    ]);
+    std::fs::remove_file(run.join("scorecard.json")).unwrap();
+    for _ in 0..3 {
+        let mut resumed =
+            support::Proc::spawn("resumed", dir.path(), &["train", "--resume", run_arg]);
+        resumed.wait_success(Duration::from_secs(120));
+        assert!(run.join("scorecard.json").is_file(), "{}", resumed.log());
+        std::fs::remove_file(run.join("scorecard.json")).unwrap();
+    }
+}
+
+#[test]
 fn resume_takes_a_mid_swap_checkpoint_and_refuses_counters_that_do_not_fit() {
     let dir = tempfile::tempdir().unwrap();
     let config = support::write_tiny(dir.path());

@@ -12,6 +12,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context as _};
 use armprior_actor::ActorOptions;
@@ -222,14 +223,24 @@ fn train(
             signer: Some(signer.clone()),
         };
         let learned =
-            super::agents::run_learner(session, keys, config, &options, stop_learner, |m, eval| {
-                bar.set_position(m.env_steps);
-                bar.set_message(format!(
-                    "{:.0} upd/s, train success {:.0}%{}",
-                    m.updates_per_second,
-                    100.0 * m.success_rate,
-                    eval.map_or(String::new(), |e| format!(", eval {:.0}%", 100.0 * e))
-                ));
+            evaluator_up(session, keys, "e0", || evaluator.is_finished()).and_then(|()| {
+                super::agents::run_learner(
+                    session,
+                    keys,
+                    config,
+                    &options,
+                    stop_learner,
+                    |m, eval| {
+                        bar.set_position(m.env_steps);
+                        bar.set_message(format!(
+                            "{:.0} upd/s, train success {:.0}%{}",
+                            m.updates_per_second,
+                            100.0 * m.success_rate,
+                            eval.map_or(String::new(), |e| format!(", eval {:.0}%", 100.0 * e))
+                        ));
+                    },
+                )
+                .map_err(anyhow::Error::from)
             });
         // The actors stop on the learner's last weights; a failed or stopped learner stops
         // them (and the evaluator, which will get no last weights) here.
@@ -248,7 +259,16 @@ fn train(
         (learned, card)
     });
     bar.finish_and_clear();
-    let counters = learned?;
+    let counters = match learned {
+        Ok(counters) => counters,
+        // An evaluator that failed before the learner began says why itself.
+        Err(e) => {
+            return Err(match card {
+                Ok(Err(why)) => why,
+                _ => e,
+            })
+        }
+    };
     if stop_learner.load(Ordering::Relaxed) {
         eprintln!(
             "stopped at {} steps, {} updates; checkpointed: continue with \
@@ -282,6 +302,45 @@ fn train(
 }
 
 /// `learning_curve.svg` from the run's `metrics.csv`.
+/// How long `train` waits for its evaluator to subscribe before it gives up.
+const EVALUATOR_START: Duration = Duration::from_secs(120);
+
+/// Waits until evaluator `id` is up; an error if `ended()` says its thread ended first (its
+/// own error is what `train` reports) or it takes over [`EVALUATOR_START`]. The learner must not start before: its last weights are
+/// the evaluator's cue for the final scorecard, and on a resume whose checkpoint already
+/// holds the whole budget the learner published them at once and dropped its publisher,
+/// late-joiner cache and all, before a slower evaluator had subscribed, which then waited
+/// forever (seen once in tests/sweep.rs). The evaluator declares its liveliness token after
+/// its weights subscription, so once the token is seen the subscription is in place.
+fn evaluator_up(
+    session: &Session,
+    keys: &Keys,
+    id: &str,
+    ended: impl Fn() -> bool,
+) -> anyhow::Result<()> {
+    let up = std::sync::Arc::new(AtomicBool::new(false));
+    let (seen, key) = (up.clone(), keys.alive("evaluator", id));
+    let _watch = bus::watch_alive(session, keys, move |k, is_up| {
+        if is_up && k == key {
+            seen.store(true, Ordering::Relaxed);
+        }
+    })?;
+    let start = Instant::now();
+    while !up.load(Ordering::Relaxed) {
+        if ended() {
+            bail!("the evaluator ended before training began");
+        }
+        if start.elapsed() > EVALUATOR_START {
+            bail!(
+                "the evaluator did not come up within {} s",
+                EVALUATOR_START.as_secs()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(())
+}
+
 fn learning_curve(csv: &Path, config: &Config) -> anyhow::Result<String> {
     use armprior_learner::curve::read_column;
     let train_success = read_column(csv, "train/success_rate")?;

@@ -211,6 +211,8 @@ impl Sweep<'_> {
                 }
             }
         };
+        // The ledger first: it is what a resumed sweep trusts. A kill between the two leaves
+        // sweep.log a line short, never a done trial pending again.
         self.ledger.save()?;
         self.log(&message)?;
         progress.say(&message);
