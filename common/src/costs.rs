@@ -37,7 +37,8 @@ pub struct CostWeights {
     pub directness: f64,
     /// Weight of the smoothness cost L(|v_t - v_{t-1}|, 0, d_velocity).
     pub smoothness: f64,
-    /// Weight of the continuity cost L(sum |qdot_t - qdot_{t-1}|, 0, N_joints d_velocity).
+    /// Weight of the continuity cost L(sum |qdot_t - qdot_{t-1}|, 0, N_joints d_joint), d_joint
+    /// being `env.joint_velocity_tolerance`.
     pub continuity: f64,
 }
 
@@ -151,9 +152,10 @@ pub struct CostInputs {
     /// Joint velocities after and before the step (rad/s).
     pub qdot: [f64; N_JOINTS],
     pub qdot_prev: [f64; N_JOINTS],
-    /// d_target (m) and d_velocity (m/s) from the config.
+    /// d_target (m), d_velocity (m/s) and d_joint (rad/s per joint) from the config.
     pub target_tolerance: f64,
     pub velocity_tolerance: f64,
+    pub joint_velocity_tolerance: f64,
 }
 
 /// The five unweighted costs of one step, each in [0, 1].
@@ -199,7 +201,11 @@ impl CostTerms {
                 i.target_tolerance,
             ),
             smoothness: loss(norm2(sub2(i.v, i.v_prev)), 0.0, i.velocity_tolerance),
-            continuity: loss(joint_change, 0.0, N_JOINTS as f64 * i.velocity_tolerance),
+            continuity: loss(
+                joint_change,
+                0.0,
+                N_JOINTS as f64 * i.joint_velocity_tolerance,
+            ),
         }
     }
 
@@ -245,6 +251,7 @@ mod tests {
             qdot_prev: [1.0, 0.0, 0.3],
             target_tolerance: 0.05,
             velocity_tolerance: 0.1,
+            joint_velocity_tolerance: 0.1,
         }
     }
 
@@ -261,6 +268,18 @@ mod tests {
         assert!((c.smoothness - 0.25).abs() < 1e-12, "{c:?}");
         // continuity: (0.6 / (3 * 0.1))^2 = 2^2 > 1, so it saturates at 1
         assert_eq!(c.continuity, 1.0, "{c:?}");
+    }
+
+    #[test]
+    fn continuity_uses_its_own_joint_scale_not_the_hands() {
+        // The same step with d_joint = 0.4 rad/s: (0.6 / (3 * 0.4))^2 = 0.25, inside the
+        // quadratic range; the smoothness cost still uses d_velocity = 0.1 (0.25, as above).
+        let c = CostTerms::compute(&CostInputs {
+            joint_velocity_tolerance: 0.4,
+            ..step()
+        });
+        assert!((c.continuity - 0.25).abs() < 1e-12, "{c:?}");
+        assert!((c.smoothness - 0.25).abs() < 1e-12, "{c:?}");
     }
 
     #[test]

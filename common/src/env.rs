@@ -82,6 +82,7 @@ pub fn cost_inputs_from_vectors(
         qdot_prev: joints(prev),
         target_tolerance: cfg.target_tolerance,
         velocity_tolerance: cfg.velocity_tolerance,
+        joint_velocity_tolerance: cfg.joint_velocity_tolerance,
     }
 }
 
@@ -334,6 +335,7 @@ impl ReachEnv {
             qdot_prev: prev.joint_velocities,
             target_tolerance: d,
             velocity_tolerance: self.cfg.velocity_tolerance,
+            joint_velocity_tolerance: self.cfg.joint_velocity_tolerance,
         });
         let cost_penalty = costs.weighted_sum(&self.weights);
 

@@ -5,7 +5,7 @@ use armprior_common::config::SacConfig;
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::policy_net::MlpPolicy;
 use armprior_common::transition::Transition;
-use armprior_learner::{Batch, ReplayBuffer, Sac};
+use armprior_learner::{Batch, ReplayBuffer, Returns, Sac};
 use rand::{Rng, SeedableRng};
 
 fn random_obs(rng: &mut impl Rng, n: usize) -> Vec<f32> {
@@ -55,7 +55,8 @@ fn fixed_batch() -> Batch {
         buffer.push(t.as_ref(), t.terminated);
     }
     let mut batch = Batch::default();
-    buffer.sample_into(256, &mut rng, &mut batch);
+    let one_step = Returns { n: 1, gamma: 0.99 };
+    buffer.sample_into(256, one_step, &mut rng, &mut batch);
     batch
 }
 

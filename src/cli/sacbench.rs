@@ -34,9 +34,15 @@ pub fn run(args: SacbenchArgs) -> anyhow::Result<()> {
         actions: uniform(n * ACTION_DIM, -1.0, 1.0),
         rewards: uniform(n, -0.05, 0.05),
         next_obs: uniform(n * OBS_DIM, -1.0, 1.0),
-        done: uniform(n, 0.0, 1.0)
+        discount: uniform(n, 0.0, 1.0)
             .iter()
-            .map(|&u| f32::from(u < 0.05))
+            .map(|&u| {
+                if u < 0.05 {
+                    0.0
+                } else {
+                    config.sac.gamma as f32
+                }
+            })
             .collect(),
     };
     for _ in 0..20 {

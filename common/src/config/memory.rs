@@ -43,7 +43,8 @@ impl Config {
         let (obs, act) = (n(OBS_DIM), n(ACTION_DIM));
         let transition = (2 * obs + act + 2) * F32;
         let replay = match self.train.algo {
-            Algo::Sac => n(self.sac.replay_capacity) * transition,
+            // Each transition, and the u32 slot of its successor for n-step targets.
+            Algo::Sac => n(self.sac.replay_capacity) * (transition + 4),
             // One frame per step: observation, action, reward (and the episode's first frame).
             Algo::Planet => n(self.planet.replay_capacity) * (obs + act + 1) * F32 * 2,
         };
@@ -92,8 +93,9 @@ mod tests {
     #[test]
     fn the_defaults_need_tens_of_megabytes() {
         let e = Config::default().memory_estimate();
-        // SAC's replay: 300000 transitions x (2 x 21 + 3 + 2) f32 = 56.4 MB.
-        assert_eq!(e.replay, 300_000 * 47 * 4);
+        // SAC's replay: 300000 transitions x ((2 x 21 + 3 + 2) f32 + a u32 successor)
+        // = 57.6 MB.
+        assert_eq!(e.replay, 300_000 * (47 * 4 + 4));
         // The inbox: 4096 slots of 48 B, and 4096 messages of 32 transitions (188 B each)
         // plus 256 B, under the 64 MiB byte bound.
         assert_eq!(e.inbox, 4096 * 48 + 4096 * (32 * 188 + 256));

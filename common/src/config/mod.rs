@@ -125,9 +125,19 @@ pub struct EnvConfig {
     pub episode_steps: u32,
     /// Success tolerance d_target on the hand-target distance (m). Default `0.05`.
     pub target_tolerance: f64,
-    /// Scale d_velocity of the smoothness and continuity costs (m/s, and rad/s per joint).
-    /// Default `0.2`: a change of velocity of 0.2 m/s in one 0.04 s step (5 m/s^2) costs 1.
+    /// Scale d_velocity of the smoothness cost (m/s). Default `0.2`: a change of the hand's
+    /// velocity of 0.2 m/s in one 0.04 s step (5 m/s^2) costs 1.
     pub velocity_tolerance: f64,
+    /// Scale of the continuity cost per joint (rad/s): the cost saturates at 1 once the joint
+    /// velocities change by `N_joints` times this in one step. Default `0.5`. SPEC.md's
+    /// formula uses d_velocity here too, one number in two units; at 0.2 rad/s the cost
+    /// saturated on about half of a trained agent's steps, so it had no gradient toward a
+    /// smaller change there, and continuity at 0.1 left joint variation where it was (docs/
+    /// design.md, "Why the continuity cost has a joint scale of its own"). 0.5 rad/s is 0.2
+    /// m/s of the hand at 0.4 m, about the mean lever arm of the three joints at the home
+    /// pose; with it continuity=0.1 lowers joint variation from 1.51 to 1.18 (three seeds).
+    /// `0.2` gives SPEC.md's cost.
+    pub joint_velocity_tolerance: f64,
     /// Inner and outer radius of the target annulus as fractions of the full reach.
     /// Default `[0.25, 0.9]`.
     pub target_radius_fraction: [f64; 2],
@@ -158,6 +168,7 @@ impl Default for EnvConfig {
             episode_steps: 75,
             target_tolerance: 0.05,
             velocity_tolerance: 0.2,
+            joint_velocity_tolerance: 0.5,
             target_radius_fraction: [0.25, 0.9],
             target_angle_deg: [0.0, 180.0],
         }
@@ -278,6 +289,9 @@ impl Default for EvalConfig {
     }
 }
 
+/// The longest n-step return `sac.n_step` may ask for.
+pub const MAX_N_STEP: usize = 16;
+
 /// Soft Actor-Critic (Haarnoja et al. 2018, with automatic entropy tuning), as SPEC.md fixes
 /// it: actor and twin critics are 2-layer MLPs with ReLU, a tanh-squashed Gaussian policy;
 /// `variant` chooses Polyak-averaged target critics (the paper's) or CrossQ's normalised
@@ -328,6 +342,13 @@ pub struct SacConfig {
     pub weight_publish_period: u64,
     /// Bounds of the policy's log standard deviation. Default `[-5, 2]`.
     pub log_std_bounds: [f64; 2],
+    /// Steps of reward in each Bellman target: r_t + gamma r_{t+1} + ... + gamma^(n-1)
+    /// r_{t+n-1} + gamma^n (min Q - alpha log pi) at s_{t+n}, shorter where the episode ends
+    /// first (success, the time limit) or where the replay holds no successor. The entropy
+    /// bonus enters only at the bootstrap, and the rewards between are the behaviour
+    /// policy's, uncorrected (as in D4PG and Rainbow). Default `1`, the paper's one-step
+    /// target; at most [`MAX_N_STEP`].
+    pub n_step: usize,
     /// Bootstrap from the last state of an episode cut at T steps. Default `false`, a
     /// deliberate departure from SPEC.md ("only termination stops bootstrapping"): the
     /// observation holds t/T, so the time limit is part of the state and the value after it
@@ -439,6 +460,7 @@ impl Default for SacConfig {
             learning_starts: 2_000,
             update_to_data_ratio: 1.0,
             weight_publish_period: 50,
+            n_step: 1,
             log_std_bounds: [-5.0, 2.0],
             bootstrap_truncated: false,
             policy_average: 0.0,
@@ -606,6 +628,28 @@ pub enum PlannerKind {
 }
 
 impl PlanetConfig {
+    /// Candidates drawn fresh in iteration `i` of a planner's search: iCEM's population,
+    /// candidates / population_decay^i, never below 2 top_k (nor above candidates); CEM
+    /// draws all of them every iteration.
+    pub fn population(&self, i: usize) -> usize {
+        match self.planner {
+            PlannerKind::Cem => self.candidates,
+            PlannerKind::Icem => {
+                let shrunk = self.candidates as f64 / self.population_decay.powi(i as i32);
+                (shrunk.round() as usize).max((2 * self.top_k).min(self.candidates))
+            }
+        }
+    }
+
+    /// Elite sequences iCEM carries into its next iteration and the next action (the
+    /// `elite_fraction` of the top_k); CEM carries none.
+    pub fn carried(&self) -> usize {
+        match self.planner {
+            PlannerKind::Cem => 0,
+            PlannerKind::Icem => (self.elite_fraction * self.top_k as f64).round() as usize,
+        }
+    }
+
     /// The planner in one line, for tables, reports and logs: `iCEM 3 x 32 (top 4, std 0.5,
     /// beta 3, decay 1.25, keep 0.3, momentum 0.1), horizon 8, discount 0.97, ends at the
     /// target`, or `CEM 10 x 1000 (top 100, std 1), horizon 12`.
@@ -988,6 +1032,18 @@ mod tests {
     fn negative_mass_is_rejected_with_its_field() {
         let err = Config::from_toml("[env]\nlink_masses = [1.0, -0.7, 0.3]\n").unwrap_err();
         assert!(err.to_string().contains("env.link_masses[1]"), "{err}");
+    }
+
+    #[test]
+    fn a_joint_velocity_scale_that_is_not_positive_is_rejected_with_its_field() {
+        for bad in ["0.0", "-0.5", "nan"] {
+            let err = Config::from_toml(&format!("[env]\njoint_velocity_tolerance = {bad}\n"))
+                .unwrap_err();
+            assert!(
+                err.to_string().contains("env.joint_velocity_tolerance"),
+                "{bad}: {err}"
+            );
+        }
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use super::{
     BusConfig, Config, CrossqConfig, EnvConfig, EvalConfig, MetricsConfig, PlanetConfig, SacConfig,
-    SacVariant, ScriptedConfig, TrainConfig,
+    SacVariant, ScriptedConfig, TrainConfig, MAX_N_STEP,
 };
 use crate::{Error, Result};
 
@@ -71,6 +71,10 @@ impl EnvConfig {
         non_negative("env.home_noise", self.home_noise)?;
         positive("env.target_tolerance", self.target_tolerance)?;
         positive("env.velocity_tolerance", self.velocity_tolerance)?;
+        positive(
+            "env.joint_velocity_tolerance",
+            self.joint_velocity_tolerance,
+        )?;
         at_least_one("env.substeps", self.substeps)?;
         at_least_one("env.solver_iterations", self.solver_iterations)?;
         at_least_one("env.episode_steps", self.episode_steps)?;
@@ -193,6 +197,12 @@ impl SacConfig {
             )));
         }
         at_least_one("sac.weight_publish_period", self.weight_publish_period)?;
+        if !(1..=MAX_N_STEP).contains(&self.n_step) {
+            return Err(Error::Config(format!(
+                "sac.n_step = {}: need 1 (the one-step target) <= n <= {MAX_N_STEP}",
+                self.n_step
+            )));
+        }
         let [lo, hi] = self.log_std_bounds;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(Error::Config(format!(
@@ -502,6 +512,8 @@ mod tests {
             "unknown variant `crossqq`",
         );
         refused("[sac]\npolicy_average = 1.5\n", "sac.policy_average = 1.5");
+        refused("[sac]\nn_step = 0\n", "sac.n_step = 0");
+        refused("[sac]\nn_step = 17\n", "sac.n_step = 17: need 1");
         refused(
             "[sac]\nadam_betas = [0.9, 1.0]\n",
             "sac.adam_betas = [0.9, 1.0]",

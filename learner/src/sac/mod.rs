@@ -11,7 +11,7 @@ use armprior_common::config::{Algo, SacConfig};
 use armprior_common::Config;
 use rand_chacha::ChaCha8Rng;
 
-pub use replay::{Batch, ReplayBuffer};
+pub use replay::{Batch, ReplayBuffer, Returns};
 pub use update::{Sac, UpdateStats};
 
 use crate::algorithm::{Algorithm, Schedule};
@@ -104,8 +104,12 @@ impl Algorithm for SacLearner {
     }
 
     fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        let returns = Returns {
+            n: self.cfg.n_step,
+            gamma: self.cfg.gamma,
+        };
         self.replay
-            .sample_into(self.cfg.batch_size, rng, &mut self.batch);
+            .sample_into(self.cfg.batch_size, returns, rng, &mut self.batch);
         let s = self.sac.update(&self.batch);
         vec![
             s.critic_loss,

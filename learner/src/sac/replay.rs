@@ -1,9 +1,15 @@
 //! SAC's ring-buffer replay memory of transitions, stored column-wise as f32 so a minibatch is
 //! a handful of contiguous copies; batches from the bus go in column to column.
+//!
+//! For n-step targets (`sac.n_step`) each stored transition may know its successor: the
+//! transition, stored later, whose observation is bit for bit this one's next observation.
+//! Transitions of many actors and arms arrive interleaved, so the successor is found by that
+//! observation, not by position; a lost message only shortens the returns across the gap.
 
 use armprior_bus::TransitionBatch;
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::transition::TransitionRef;
+use std::collections::{HashMap, VecDeque};
 use std::io::{BufReader, BufWriter, Read as _, Write as _};
 use std::path::Path;
 
@@ -15,10 +21,37 @@ pub struct Batch {
     pub size: usize,
     pub obs: Vec<f32>,
     pub actions: Vec<f32>,
+    /// The discounted sum of the k rewards before the bootstrap (k = 1 for one-step targets).
     pub rewards: Vec<f32>,
+    /// The observation k steps on, where the target bootstraps.
     pub next_obs: Vec<f32>,
-    /// 1.0 where the target must not bootstrap from `next_obs`, else 0.0.
-    pub done: Vec<f32>,
+    /// The bootstrap's factor gamma^k, or 0.0 where the episode ended within the k steps
+    /// (success, or the time limit unless `sac.bootstrap_truncated`).
+    pub discount: Vec<f32>,
+}
+
+/// How a sampled transition's target is built: `n` steps of reward (fewer where the episode
+/// ends or no successor is stored), discounted by `gamma`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Returns {
+    pub n: usize,
+    pub gamma: f64,
+}
+
+/// No successor stored.
+const NONE: u32 = u32::MAX;
+
+/// How many of the most recent transitions still wait for their successor. An actor's next
+/// batch arrives after at most one batch from every other actor, so this covers hundreds of
+/// actors of 32-transition batches; a transition whose successor comes later gets shorter
+/// returns, never wrong ones.
+const AWAITING: usize = 16_384;
+
+/// A next observation's bits: the key its successor is found by.
+type ObsKey = [u32; OBS_DIM];
+
+fn key(obs: &[f32]) -> ObsKey {
+    std::array::from_fn(|i| obs[i].to_bits())
 }
 
 pub struct ReplayBuffer {
@@ -30,11 +63,22 @@ pub struct ReplayBuffer {
     rewards: Vec<f32>,
     next_obs: Vec<f32>,
     done: Vec<f32>,
+    /// The slot of each transition's successor, or [`NONE`]. Not saved: [`Self::load`]
+    /// rebuilds it from the columns, in the order they were written.
+    successor: Vec<u32>,
+    /// Slots of recent transitions still waiting for a successor, by their next observation,
+    /// oldest first in `awaiting_order`.
+    awaiting: HashMap<ObsKey, usize>,
+    awaiting_order: VecDeque<(ObsKey, usize)>,
 }
 
 impl ReplayBuffer {
     /// A buffer for `capacity` transitions; its memory is allocated up front.
     pub fn new(capacity: usize) -> Self {
+        assert!(
+            capacity < NONE as usize,
+            "the successor links index slots as u32"
+        );
         Self {
             capacity,
             len: 0,
@@ -44,6 +88,9 @@ impl ReplayBuffer {
             rewards: vec![0.0; capacity],
             next_obs: vec![0.0; capacity * OBS_DIM],
             done: vec![0.0; capacity],
+            successor: vec![NONE; capacity],
+            awaiting: HashMap::with_capacity(AWAITING.min(capacity) + 1),
+            awaiting_order: VecDeque::with_capacity(AWAITING.min(capacity) + 1),
         }
     }
 
@@ -73,12 +120,43 @@ impl ReplayBuffer {
         self.rewards[i] = t.reward;
         self.next_obs[i * OBS_DIM..(i + 1) * OBS_DIM].copy_from_slice(t.next_obs);
         self.done[i] = if done { 1.0 } else { 0.0 };
+        self.link(i);
         self.next = (self.next + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    /// `size` transitions drawn uniformly with replacement, into `out` (reused between calls).
-    pub fn sample_into(&self, size: usize, rng: &mut impl Rng, out: &mut Batch) {
+    /// Slot `i` was just written: it is no one's successor yet and has none; it becomes the
+    /// successor of the waiting transition whose next observation is its observation, and
+    /// waits for its own unless it ended its episode.
+    fn link(&mut self, i: usize) {
+        self.successor[i] = NONE;
+        if let Some(pred) = self
+            .awaiting
+            .remove(&key(&self.obs[i * OBS_DIM..(i + 1) * OBS_DIM]))
+        {
+            // A slot overwritten while it waited is not the transition that waited.
+            if pred != i {
+                self.successor[pred] = i as u32;
+            }
+        }
+        if self.done[i] == 0.0 {
+            let k = key(&self.next_obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
+            self.awaiting.insert(k, i);
+            self.awaiting_order.push_back((k, i));
+        }
+        // The window is the smaller of AWAITING and the ring: an older waiting slot may
+        // already hold another transition.
+        while self.awaiting_order.len() > AWAITING.min(self.capacity - 1) {
+            let (k, slot) = self.awaiting_order.pop_front().expect("non-empty");
+            if self.awaiting.get(&k) == Some(&slot) {
+                self.awaiting.remove(&k);
+            }
+        }
+    }
+
+    /// `size` transitions drawn uniformly with replacement, into `out` (reused between calls),
+    /// each with its `returns.n`-step target's reward sum, bootstrap observation and factor.
+    pub fn sample_into(&self, size: usize, returns: Returns, rng: &mut impl Rng, out: &mut Batch) {
         assert!(!self.is_empty(), "sampling an empty replay buffer");
         out.size = size;
         for v in [
@@ -86,7 +164,7 @@ impl ReplayBuffer {
             &mut out.actions,
             &mut out.rewards,
             &mut out.next_obs,
-            &mut out.done,
+            &mut out.discount,
         ] {
             v.clear();
         }
@@ -96,11 +174,33 @@ impl ReplayBuffer {
                 .extend_from_slice(&self.obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
             out.actions
                 .extend_from_slice(&self.actions[i * ACTION_DIM..(i + 1) * ACTION_DIM]);
-            out.rewards.push(self.rewards[i]);
+            let (reward, last, discount) = self.n_step(i, returns);
+            out.rewards.push(reward as f32);
             out.next_obs
-                .extend_from_slice(&self.next_obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
-            out.done.push(self.done[i]);
+                .extend_from_slice(&self.next_obs[last * OBS_DIM..(last + 1) * OBS_DIM]);
+            out.discount.push(discount as f32);
         }
+    }
+
+    /// From slot `i`: the discounted reward sum over up to `returns.n` steps, the slot whose
+    /// next observation the target bootstraps from, and the bootstrap's factor.
+    fn n_step(&self, i: usize, returns: Returns) -> (f64, usize, f64) {
+        let mut reward = 0.0;
+        let mut factor = 1.0;
+        let mut slot = i;
+        for step in 0..returns.n {
+            reward += factor * f64::from(self.rewards[slot]);
+            factor *= returns.gamma;
+            if self.done[slot] != 0.0 {
+                return (reward, slot, 0.0);
+            }
+            let successor = self.successor[slot];
+            if step + 1 == returns.n || successor == NONE {
+                break;
+            }
+            slot = successor as usize;
+        }
+        (reward, slot, factor)
     }
 }
 
@@ -187,6 +287,11 @@ impl ReplayBuffer {
                 *v = f32::from_le_bytes(b);
             }
         }
+        // The successor links, as pushing the stored transitions oldest first made them.
+        let oldest = if len == capacity { next } else { 0 };
+        for k in 0..len {
+            buffer.link((oldest + k) % capacity);
+        }
         Ok(buffer)
     }
 
@@ -263,14 +368,112 @@ mod tests {
         assert_eq!(buffer.len(), 3);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut batch = Batch::default();
-        buffer.sample_into(64, &mut rng, &mut batch);
+        let one_step = Returns { n: 1, gamma: 0.5 };
+        buffer.sample_into(64, one_step, &mut rng, &mut batch);
         for b in 0..64 {
             let r = batch.rewards[b];
             assert!([2.0, 3.0, 4.0].contains(&r));
             assert_eq!(batch.obs[b * OBS_DIM], r);
             assert_eq!(batch.next_obs[b * OBS_DIM + OBS_DIM - 1], r + 1.0);
-            assert_eq!(batch.done[b], if r == 2.0 { 1.0 } else { 0.0 });
+            // gamma (1 - done): transition 2 ended its episode.
+            assert_eq!(batch.discount[b], if r == 2.0 { 0.0 } else { 0.5 });
         }
+    }
+
+    /// Step `k` of a stream whose observations are `base + k`: reward `k + 1`, done at `end`.
+    fn stream_step(base: f32, k: u32, end: Option<u32>) -> Transition {
+        Transition {
+            obs: [base + k as f32; OBS_DIM],
+            action: [0.0; ACTION_DIM],
+            reward: k as f32 + 1.0,
+            next_obs: [base + k as f32 + 1.0; OBS_DIM],
+            terminated: end == Some(k),
+            truncated: false,
+        }
+    }
+
+    /// Every slot's n-step target, in slot order, as (reward sum, bootstrap obs, factor).
+    fn targets(buffer: &ReplayBuffer, returns: Returns) -> Vec<(f64, f32, f64)> {
+        (0..buffer.len())
+            .map(|i| {
+                let (r, last, f) = buffer.n_step(i, returns);
+                (r, buffer.next_obs[last * OBS_DIM], f)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn n_step_targets_follow_each_stream_through_interleaved_batches() {
+        // Two actors' streams (observations 0.. and 100..) arrive in alternating pairs, as
+        // batches of two actors would; stream A ends in success at its step 2.
+        let mut buffer = ReplayBuffer::new(16);
+        let a = |k| stream_step(0.0, k, Some(2));
+        let b = |k| stream_step(100.0, k, None);
+        for t in [a(0), a(1), b(0), b(1), a(2), b(2), b(3)] {
+            buffer.push(t.as_ref(), t.terminated);
+        }
+        let got = targets(&buffer, Returns { n: 3, gamma: 0.5 });
+        // Slot 0, A's step 0: 1 + 0.5 * 2 + 0.25 * 3 = 2.75, and A ended at step 2: factor 0.
+        assert_eq!(got[0], (2.75, 3.0, 0.0));
+        // Slot 1, A's step 1: 2 + 0.5 * 3 = 3.5, ended.
+        assert_eq!(got[1], (3.5, 3.0, 0.0));
+        // Slot 2, B's step 0: 1 + 0.5 * 2 + 0.25 * 3 = 2.75, bootstrapping from B's
+        // observation 103 with 0.5^3.
+        assert_eq!(got[2], (2.75, 103.0, 0.125));
+        // Slot 3, B's step 1: 2 + 0.5 * 3 + 0.25 * 4 = 4.5 from 104.
+        assert_eq!(got[3], (4.5, 104.0, 0.125));
+        // Slot 6, B's newest step: no successor yet, a one-step target.
+        assert_eq!(got[6], (4.0, 104.0, 0.5));
+        // n = 1 is the one-step target everywhere.
+        let one = targets(&buffer, Returns { n: 1, gamma: 0.5 });
+        assert_eq!(one[2], (1.0, 101.0, 0.5));
+        assert_eq!(one[4], (3.0, 3.0, 0.0));
+    }
+
+    #[test]
+    fn a_lost_transition_shortens_the_return_across_the_gap() {
+        // Step 1 of the stream never arrives: step 0 has no successor, step 2 goes on.
+        let mut buffer = ReplayBuffer::new(8);
+        for k in [0, 2, 3] {
+            let t = stream_step(0.0, k, None);
+            buffer.push(t.as_ref(), false);
+        }
+        let got = targets(&buffer, Returns { n: 3, gamma: 0.5 });
+        assert_eq!(got[0], (1.0, 1.0, 0.5));
+        // 3 + 0.5 * 4 = 5, from observation 4 with 0.25.
+        assert_eq!(got[1], (5.0, 4.0, 0.25));
+    }
+
+    #[test]
+    fn an_overwritten_slot_keeps_no_stale_successor() {
+        // Capacity 3: after steps 0..4 the ring holds 2, 3, 4 (slots 2, 0, 1); step 4 wrote
+        // slot 1, whose old transition (step 1) had step 2 as successor.
+        let mut buffer = ReplayBuffer::new(3);
+        for k in 0..5 {
+            let t = stream_step(0.0, k, None);
+            buffer.push(t.as_ref(), false);
+        }
+        let got = targets(&buffer, Returns { n: 4, gamma: 0.5 });
+        // Slot 2 (step 2): 3 + 0.5 * 4 + 0.25 * 5 = 6.25 from observation 5.
+        assert_eq!(got[2], (6.25, 5.0, 0.125));
+        // Slot 1 (step 4), the newest: no successor.
+        assert_eq!(got[1], (5.0, 5.0, 0.5));
+    }
+
+    #[test]
+    fn a_loaded_replay_rebuilds_the_successor_links() {
+        let mut buffer = ReplayBuffer::new(5);
+        for k in 0..7 {
+            let t = stream_step(0.0, k, (k == 3).then_some(3));
+            buffer.push(t.as_ref(), t.terminated);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("replay.bin");
+        buffer.save(&path).unwrap();
+        let back = ReplayBuffer::load(&path, 5).unwrap();
+        assert_eq!(back.successor, buffer.successor);
+        let returns = Returns { n: 3, gamma: 0.9 };
+        assert_eq!(targets(&back, returns), targets(&buffer, returns));
     }
 
     #[test]

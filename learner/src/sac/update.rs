@@ -351,9 +351,9 @@ impl Sac {
         let actions = put(&batch.actions, A);
         let rewards = put(&batch.rewards, 1) * self.cfg.reward_scale;
         let next_obs = put(&batch.next_obs, OBS_DIM as i64);
-        // gamma (1 - done): `done` masks the bootstrap, success and the time limit unless
-        // sac.bootstrap_truncated (decided on the way into the replay).
-        let discount = put(&batch.done, 1) * -self.cfg.gamma + self.cfg.gamma;
+        // gamma^k, or 0 where the episode ended within the k steps of the target (success, and
+        // the time limit unless sac.bootstrap_truncated): the replay works it out.
+        let discount = put(&batch.discount, 1);
         let alpha = self.alpha();
 
         let (next_action, next_log_prob) = tch::no_grad(|| self.actor.sample(&next_obs));
@@ -648,7 +648,7 @@ mod tests {
             actions: uniform(n * ACTION_DIM),
             rewards: uniform(n).iter().map(|r| r * 0.05).collect(),
             next_obs: uniform(n * OBS_DIM),
-            done: vec![if terminal { 1.0 } else { 0.0 }; n],
+            discount: vec![if terminal { 0.0 } else { 0.98 }; n],
         }
     }
 
