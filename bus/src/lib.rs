@@ -46,8 +46,8 @@ pub use agent::{take_cost_weights, Agent, ArmPolicy, Refused, SacAgent, WeightsU
 pub use error::{Error, Result};
 pub use gate::{session_id, Learners, WeightsGate};
 pub use inbox::{
-    subscribe, subscribe_weights, watch_alive, watch_role, Envelope, Inbox, InboxLimits, Roster,
-    Subscription,
+    subscribe, subscribe_weights, watch_alive, watch_role, watch_role_with, Envelope, Inbox,
+    InboxLimits, Roster, Subscription,
 };
 pub use keys::{chunk, name_hash, sweep_table, Keys, EVERY_RUNS_SCORECARDS};
 pub use log::RefusalLog;

@@ -301,17 +301,17 @@ fn train(
     Ok(())
 }
 
-/// `learning_curve.svg` from the run's `metrics.csv`.
 /// How long `train` waits for its evaluator to subscribe before it gives up.
 const EVALUATOR_START: Duration = Duration::from_secs(120);
 
 /// Waits until evaluator `id` is up; an error if `ended()` says its thread ended first (its
-/// own error is what `train` reports) or it takes over [`EVALUATOR_START`]. The learner must not start before: its last weights are
-/// the evaluator's cue for the final scorecard, and on a resume whose checkpoint already
-/// holds the whole budget the learner published them at once and dropped its publisher,
-/// late-joiner cache and all, before a slower evaluator had subscribed, which then waited
-/// forever (seen once in tests/sweep.rs). The evaluator declares its liveliness token after
-/// its weights subscription, so once the token is seen the subscription is in place.
+/// own error is what `train` reports) or it takes over [`EVALUATOR_START`]. The learner must
+/// not start before: its last weights are the evaluator's cue for the final scorecard, and on
+/// a resume whose checkpoint already holds the whole budget the learner published them at
+/// once and dropped its publisher, late-joiner cache and all, before a slower evaluator had
+/// subscribed, which then waited forever (seen once in tests/sweep.rs). The evaluator
+/// declares its liveliness token after its weights subscription, so once the token is seen
+/// the subscription is in place.
 fn evaluator_up(
     session: &Session,
     keys: &Keys,
@@ -319,9 +319,9 @@ fn evaluator_up(
     ended: impl Fn() -> bool,
 ) -> anyhow::Result<()> {
     let up = std::sync::Arc::new(AtomicBool::new(false));
-    let (seen, key) = (up.clone(), keys.alive("evaluator", id));
-    let _watch = bus::watch_alive(session, keys, move |k, is_up| {
-        if is_up && k == key {
+    let (seen, wanted) = (up.clone(), id.to_owned());
+    let _watch = bus::watch_role_with(session, keys, "evaluator", move |id, is_up| {
+        if is_up && id == wanted {
             seen.store(true, Ordering::Relaxed);
         }
     })?;
@@ -341,6 +341,7 @@ fn evaluator_up(
     Ok(())
 }
 
+/// `learning_curve.svg` from the run's `metrics.csv`.
 fn learning_curve(csv: &Path, config: &Config) -> anyhow::Result<String> {
     use armprior_learner::curve::read_column;
     let train_success = read_column(csv, "train/success_rate")?;

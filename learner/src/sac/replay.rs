@@ -392,6 +392,15 @@ mod tests {
         }
     }
 
+    /// A buffer of `capacity` holding `steps`, pushed in order.
+    fn pushed(capacity: usize, steps: impl IntoIterator<Item = Transition>) -> ReplayBuffer {
+        let mut buffer = ReplayBuffer::new(capacity);
+        for t in steps {
+            buffer.push(t.as_ref(), t.terminated);
+        }
+        buffer
+    }
+
     /// Every slot's n-step target, in slot order, as (reward sum, bootstrap obs, factor).
     fn targets(buffer: &ReplayBuffer, returns: Returns) -> Vec<(f64, f32, f64)> {
         (0..buffer.len())
@@ -406,12 +415,9 @@ mod tests {
     fn n_step_targets_follow_each_stream_through_interleaved_batches() {
         // Two actors' streams (observations 0.. and 100..) arrive in alternating pairs, as
         // batches of two actors would; stream A ends in success at its step 2.
-        let mut buffer = ReplayBuffer::new(16);
         let a = |k| stream_step(0.0, k, Some(2));
         let b = |k| stream_step(100.0, k, None);
-        for t in [a(0), a(1), b(0), b(1), a(2), b(2), b(3)] {
-            buffer.push(t.as_ref(), t.terminated);
-        }
+        let buffer = pushed(16, [a(0), a(1), b(0), b(1), a(2), b(2), b(3)]);
         let got = targets(&buffer, Returns { n: 3, gamma: 0.5 });
         // Slot 0, A's step 0: 1 + 0.5 * 2 + 0.25 * 3 = 2.75, and A ended at step 2: factor 0.
         assert_eq!(got[0], (2.75, 3.0, 0.0));
@@ -433,11 +439,7 @@ mod tests {
     #[test]
     fn a_lost_transition_shortens_the_return_across_the_gap() {
         // Step 1 of the stream never arrives: step 0 has no successor, step 2 goes on.
-        let mut buffer = ReplayBuffer::new(8);
-        for k in [0, 2, 3] {
-            let t = stream_step(0.0, k, None);
-            buffer.push(t.as_ref(), false);
-        }
+        let buffer = pushed(8, [0, 2, 3].map(|k| stream_step(0.0, k, None)));
         let got = targets(&buffer, Returns { n: 3, gamma: 0.5 });
         assert_eq!(got[0], (1.0, 1.0, 0.5));
         // 3 + 0.5 * 4 = 5, from observation 4 with 0.25.
@@ -448,11 +450,7 @@ mod tests {
     fn an_overwritten_slot_keeps_no_stale_successor() {
         // Capacity 3: after steps 0..4 the ring holds 2, 3, 4 (slots 2, 0, 1); step 4 wrote
         // slot 1, whose old transition (step 1) had step 2 as successor.
-        let mut buffer = ReplayBuffer::new(3);
-        for k in 0..5 {
-            let t = stream_step(0.0, k, None);
-            buffer.push(t.as_ref(), false);
-        }
+        let buffer = pushed(3, (0..5).map(|k| stream_step(0.0, k, None)));
         let got = targets(&buffer, Returns { n: 4, gamma: 0.5 });
         // Slot 2 (step 2): 3 + 0.5 * 4 + 0.25 * 5 = 6.25 from observation 5.
         assert_eq!(got[2], (6.25, 5.0, 0.125));
@@ -462,11 +460,7 @@ mod tests {
 
     #[test]
     fn a_loaded_replay_rebuilds_the_successor_links() {
-        let mut buffer = ReplayBuffer::new(5);
-        for k in 0..7 {
-            let t = stream_step(0.0, k, (k == 3).then_some(3));
-            buffer.push(t.as_ref(), t.terminated);
-        }
+        let buffer = pushed(5, (0..7).map(|k| stream_step(0.0, k, Some(3))));
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("replay.bin");
         buffer.save(&path).unwrap();
