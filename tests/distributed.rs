@@ -2,23 +2,31 @@
 //! learner, two actors and an evaluator. Transitions flow from both actors, weights come back
 //! (the actors act with a trained policy version), and a final scorecard is published on the
 //! bus and written into the run folder. A third actor is killed (SIGKILL) mid-run: the learner
-//! notices it leave and counts what it lost, and the run completes without it.
+//! notices it leave and counts what it lost, and the run completes without it. An evaluator
+//! that comes up only after the learner finished still scores the final weights.
 
 mod support;
 
 use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use armprior_bus::{self as bus, BusOptions, Inbox, Keys, TransitionBatch, WeightsMessage};
 use support::{free_port, write_tiny, Proc};
 use zenoh::Wait as _;
 
+/// The tiny config written into `dir`, a free loopback endpoint for the router, and the
+/// run folder.
+fn setup(dir: &Path) -> (String, String, PathBuf) {
+    let config = write_tiny(dir);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    (config, endpoint, dir.join("run"))
+}
+
 #[test]
 fn learner_two_actors_and_an_evaluator_train_through_a_router() {
     let dir = tempfile::tempdir().unwrap();
-    let config = write_tiny(dir.path());
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let run_dir = dir.path().join("run");
+    let (config, endpoint, run_dir) = setup(dir.path());
     let run = run_dir.to_str().unwrap();
     let _router = Proc::spawn("router", dir.path(), &["router", "--listen", &endpoint]);
     // The test's own client watches everything of the run.
@@ -147,9 +155,7 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
 #[test]
 fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() {
     let dir = tempfile::tempdir().unwrap();
-    let config = write_tiny(dir.path());
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let run_dir = dir.path().join("run");
+    let (config, endpoint, run_dir) = setup(dir.path());
     let run = run_dir.to_str().unwrap();
     let router_args = ["router", "--listen", endpoint.as_str()];
     let mut router = Proc::spawn("router", dir.path(), &router_args);
@@ -201,4 +207,47 @@ fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() 
     .unwrap();
     assert_eq!(counters["env_steps"], 3000);
     assert!(run_dir.join("scorecard.json").is_file());
+}
+
+#[test]
+fn an_evaluator_that_comes_up_after_the_learner_finished_still_scores_the_final_weights() {
+    // The learner and its actor finish with no evaluator on the bus; one comes up only
+    // then. Without the learner staying on the bus (`bus.final_scorecard_wait`), the final
+    // weights died with its publisher's late-joiner cache and this evaluator waited forever.
+    let dir = tempfile::tempdir().unwrap();
+    let (config, endpoint, run_dir) = setup(dir.path());
+    let run = run_dir.to_str().unwrap();
+    let _router = Proc::spawn("router", dir.path(), &["router", "--listen", &endpoint]);
+    let _client = support::eventually(Duration::from_secs(20), "the router", || {
+        BusOptions::client(&endpoint).open().ok()
+    });
+    let bus_args = ["--connect", endpoint.as_str(), "--run", "late"];
+    let with = |own: &[&str]| support::role_args(own, &bus_args);
+    let learner_args = with(&[
+        "learner", "--config", &config, "--steps", "1000", "--out", run,
+    ]);
+    let mut learner = Proc::spawn("learner", dir.path(), &learner_args);
+    let mut actor = Proc::spawn("actor", dir.path(), &with(&["actor", "--id", "a1"]));
+    actor.wait_success(Duration::from_secs(240));
+    support::eventually(
+        Duration::from_secs(60),
+        "the finished learner waiting for a scorecard",
+        || {
+            let log = learner.log();
+            log.contains("waiting for an evaluator to score the final weights")
+                .then_some(())
+        },
+    );
+    assert!(!run_dir.join("scorecard.json").exists());
+
+    let eval_args = with(&["evaluator", "--id", "e1", "--out", run]);
+    let mut evaluator = Proc::spawn("evaluator", dir.path(), &eval_args);
+    evaluator.wait_success(Duration::from_secs(120));
+    // Well inside bus.final_scorecard_wait (300 s): it left on the scorecard.
+    learner.wait_success(Duration::from_secs(30));
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("scorecard.json")).unwrap())
+            .unwrap();
+    // The trained row, over the tiny grid's 2 rings x 4 sectors.
+    assert_eq!(card["rows"][1]["episodes"], 8, "{card}");
 }

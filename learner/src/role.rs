@@ -7,7 +7,8 @@
 //! score them there), acknowledges each actor's batches for flow control, publishes live
 //! metrics, writes the learning curve ([`CurveWriter`]) and checkpoints the whole learner
 //! every `train.checkpoint_period` steps, at the end, and when `stop` is set (SIGINT or
-//! SIGTERM in the CLI).
+//! SIGTERM in the CLI). Finished, it stays on the bus until an evaluator has scored its
+//! final weights ([`LearnerOptions::await_final_scorecard`], `bus.final_scorecard_wait`).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -41,6 +42,11 @@ pub struct LearnerOptions {
     /// The key that signs the weights (`weights_signing_key` of the role's Zenoh config);
     /// unsigned without one.
     pub signer: Option<Arc<bus::Signer>>,
+    /// Once finished, stay on the bus until an evaluator has scored the final weights, for
+    /// up to `bus.final_scorecard_wait` (an evaluator of another process may come up only
+    /// then). `armprior train` says no: its own evaluator subscribed before its learner
+    /// began, and it joins that evaluator itself.
+    pub await_final_scorecard: bool,
 }
 
 /// Counters between two rows of the learning curve.
@@ -334,10 +340,63 @@ pub fn run<A: Algorithm>(
     if learner.counters.env_steps >= t.steps {
         publish_weights(&learner, true)?;
         acknowledge(&Streams::new(), &learner, true)?;
+        if options.await_final_scorecard {
+            let wait = Duration::from_secs_f64(b.final_scorecard_wait);
+            await_final_scorecard(&cards, stop, learner.counters.env_steps, wait);
+        }
     }
     refresh(&mut latest, &learner, inbox.dropped());
     bus::put_json(session, &metrics_key, &latest);
     Ok(learner.counters())
+}
+
+/// Stays on the bus until an evaluator's scorecard of the final weights (sent with `last`,
+/// at `env_steps`) arrives, a stop is asked for, or `wait` has passed
+/// (`bus.final_scorecard_wait`). The final weights live in the weights publisher's late-joiner
+/// cache only while this learner's session does: an evaluator that comes up (or back) after
+/// the learner finished would otherwise never see them, and the run would have no final
+/// scorecard. Returns whether the scorecard came.
+fn await_final_scorecard(
+    cards: &bus::Inbox,
+    stop: &AtomicBool,
+    env_steps: u64,
+    wait: Duration,
+) -> bool {
+    if wait.is_zero() {
+        return false;
+    }
+    // A warning, so that it shows at the CLI's default level: the process does not exit
+    // yet, and this says why.
+    tracing::warn!(
+        "finished: waiting for an evaluator to score the final weights (at most \
+         bus.final_scorecard_wait = {} s)",
+        wait.as_secs_f64()
+    );
+    let deadline = Instant::now() + wait;
+    while !stop.load(Ordering::Relaxed) {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            tracing::warn!(
+                seconds = wait.as_secs_f64(),
+                "no evaluator scored the final weights within bus.final_scorecard_wait; \
+                 leaving without the final scorecard"
+            );
+            return false;
+        }
+        let Some((_, bytes)) = cards.recv_timeout(left.min(Duration::from_millis(100))) else {
+            continue;
+        };
+        if let Some(card) = ScorecardMessage::from_json(&bytes) {
+            if card.last && card.env_steps >= env_steps {
+                tracing::info!(
+                    success = card.success_rate,
+                    "the final weights are scored: leaving"
+                );
+                return true;
+            }
+        }
+    }
+    false
 }
 
 /// An update whose statistics are not finite has broken the networks: the learner stops

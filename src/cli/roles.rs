@@ -141,6 +141,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         resume,
         id: "l0".into(),
         signer,
+        await_final_scorecard: true,
     };
     let stop = super::stop::on_signal()?;
     let counters =

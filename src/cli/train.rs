@@ -221,6 +221,7 @@ fn train(
             resume,
             id: "l0".into(),
             signer: Some(signer.clone()),
+            await_final_scorecard: false,
         };
         let learned =
             evaluator_up(session, keys, "e0", || evaluator.is_finished()).and_then(|()| {

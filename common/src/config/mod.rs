@@ -864,6 +864,12 @@ pub struct BusConfig {
     pub progress_period: f64,
     /// Seconds between two live-metrics messages of a role. Default `1.0`.
     pub metrics_period: f64,
+    /// Seconds a learner that has finished its budget stays on the bus, holding its final
+    /// weights in the late-joiner cache, until an evaluator's scorecard of them arrives: an
+    /// evaluator that comes up (or back) after the learner finished still scores the run's
+    /// final policy. The learner leaves as soon as that scorecard arrives, on a stop, or
+    /// after this long with a warning. Default `300`; `0` leaves at once.
+    pub final_scorecard_wait: f64,
 }
 
 impl Default for BusConfig {
@@ -875,6 +881,7 @@ impl Default for BusConfig {
             inbox_bytes: 64 << 20,
             progress_period: 0.02,
             metrics_period: 1.0,
+            final_scorecard_wait: 300.0,
         }
     }
 }
@@ -1044,6 +1051,20 @@ mod tests {
                 "{bad}: {err}"
             );
         }
+    }
+
+    #[test]
+    fn a_final_scorecard_wait_that_is_negative_or_not_finite_is_rejected_with_its_field() {
+        for bad in ["-1.0", "nan", "inf"] {
+            let err =
+                Config::from_toml(&format!("[bus]\nfinal_scorecard_wait = {bad}\n")).unwrap_err();
+            assert!(
+                err.to_string().contains("bus.final_scorecard_wait"),
+                "{bad}: {err}"
+            );
+        }
+        // 0 is allowed: leave at once.
+        Config::from_toml("[bus]\nfinal_scorecard_wait = 0.0\n").unwrap();
     }
 
     #[test]

@@ -351,6 +351,7 @@ impl BusConfig {
         at_least_one("bus.inbox_bytes", self.inbox_bytes as u64)?;
         positive("bus.progress_period", self.progress_period)?;
         positive("bus.metrics_period", self.metrics_period)?;
+        non_negative("bus.final_scorecard_wait", self.final_scorecard_wait)?;
         if self.max_in_flight < self.batch_transitions as u64 {
             return Err(Error::Config(format!(
                 "bus.max_in_flight = {} is below bus.batch_transitions = {}: an actor could never send",
