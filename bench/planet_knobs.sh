@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# The planner's settings at evaluation time, on one trained PlaNet model: `armprior eval
+# --policy RUN` once per variant, each with RUN's own config.toml but for the `[planet]`
+# fields the variant names, then one Markdown row per variant (means over the grid, and the
+# [min, max] of the velocity peaks). Evaluations run one after another on 2 workers.
+#
+#   bench/planet_knobs.sh RUN_DIR OUT_DIR VARIANT...
+#   VARIANT is NAME or NAME:FIELD=VALUE,FIELD=VALUE, e.g.
+#   bench/planet_knobs.sh runs/p0 out/knobs base beta4:noise_beta=4.0 top8:top_k=8
+#   SEED=1 bench/planet_knobs.sh ...   # the evaluation's seed (its planner noise), default 0
+#
+# The model and its world are the run's; only the search changes. A variant whose
+# scorecard is already in OUT_DIR is kept, so an interrupted table resumes.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+run=$1
+out=$2
+shift 2
+bin=./target/release/armprior
+[ -x "$bin" ] || { echo "build first: cargo build --release" >&2; exit 1; }
+mkdir -p "$out"
+names=()
+for variant in "$@"; do
+    name=${variant%%:*}
+    fields=${variant#"$name"}
+    fields=${fields#:}
+    names+=("$name")
+    [ -f "$out/$name/scorecard.json" ] && continue
+    python3 - "$run/config.toml" "$out/$name.toml" "$fields" <<'PY'
+import sys
+source, target, fields = sys.argv[1:]
+text = open(source).read()
+head, marker, rest = text.partition("[planet]\n")
+if not marker:
+    sys.exit(f"{source} has no [planet] table")
+body, next_marker, tail = rest.partition("\n[")
+lines = body.split("\n")
+for pair in filter(None, fields.split(",")):
+    key, value = pair.split("=", 1)
+    at = [i for i, line in enumerate(lines) if line.split("=")[0].strip() == key]
+    if not at:
+        sys.exit(f"[planet] has no field {key!r}")
+    lines[at[0]] = f"{key} = {value}"
+open(target, "w").write(head + marker + "\n".join(lines) + next_marker + tail)
+PY
+    "$bin" eval --policy "$run" --config "$out/$name.toml" --workers 2 --seed "${SEED:-0}" \
+        --out "$out/$name" \
+        >"$out/$name.log" 2>&1
+    echo "done $name" >&2
+done
+python3 - "$out" "${names[@]}" <<'PY'
+import json, sys
+out, names = sys.argv[1], sys.argv[2:]
+print("| variant | success | norm. duration | norm. path length | velocity peaks [min, max] | SPARC | control mean |")
+print("|---|---:|---:|---:|---:|---:|---:|")
+for name in names:
+    row = json.load(open(f"{out}/{name}/scorecard.json"))["rows"][1]
+    m = row["metrics"]
+    peaks = m["velocity_peaks"]
+    print(f"| {name} | {100 * row['success_rate']:.1f}% | {m['normalised_duration']['mean']:.2f} "
+          f"| {m['normalised_path_length']['mean']:.2f} "
+          f"| {peaks['mean']:.2f} [{peaks['min']:.0f}, {peaks['max']:.0f}] "
+          f"| {m['spectral_arc_length']['mean']:.2f} | {m['control_mean']['mean']:.3f} |")
+PY
