@@ -355,15 +355,10 @@ pub fn run<A: Algorithm>(
 /// (`bus.final_scorecard_wait`). The final weights live in the weights publisher's late-joiner
 /// cache only while this learner's session does: an evaluator that comes up (or back) after
 /// the learner finished would otherwise never see them, and the run would have no final
-/// scorecard. Returns whether the scorecard came.
-fn await_final_scorecard(
-    cards: &bus::Inbox,
-    stop: &AtomicBool,
-    env_steps: u64,
-    wait: Duration,
-) -> bool {
+/// scorecard.
+fn await_final_scorecard(cards: &bus::Inbox, stop: &AtomicBool, env_steps: u64, wait: Duration) {
     if wait.is_zero() {
-        return false;
+        return;
     }
     // A warning, so that it shows at the CLI's default level: the process does not exit
     // yet, and this says why.
@@ -381,7 +376,7 @@ fn await_final_scorecard(
                 "no evaluator scored the final weights within bus.final_scorecard_wait; \
                  leaving without the final scorecard"
             );
-            return false;
+            return;
         }
         let Some((_, bytes)) = cards.recv_timeout(left.min(Duration::from_millis(100))) else {
             continue;
@@ -392,11 +387,10 @@ fn await_final_scorecard(
                     success = card.success_rate,
                     "the final weights are scored: leaving"
                 );
-                return true;
+                return;
             }
         }
     }
-    false
 }
 
 /// An update whose statistics are not finite has broken the networks: the learner stops
