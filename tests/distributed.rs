@@ -218,7 +218,7 @@ fn an_evaluator_that_comes_up_after_the_learner_finished_still_scores_the_final_
     let (config, endpoint, run_dir) = setup(dir.path());
     let run = run_dir.to_str().unwrap();
     let _router = Proc::spawn("router", dir.path(), &["router", "--listen", &endpoint]);
-    let _client = support::eventually(Duration::from_secs(20), "the router", || {
+    support::eventually(Duration::from_secs(20), "the router", || {
         BusOptions::client(&endpoint).open().ok()
     });
     let bus_args = ["--connect", endpoint.as_str(), "--run", "late"];
