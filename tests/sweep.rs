@@ -266,6 +266,10 @@ fn bad_sweep_specs_are_refused_before_anything_runs() {
             with(&["--costs", "", "--weights", "0.1"]),
             "the cost axis is empty",
         ),
+        (
+            with(&["--costs", "none", "--threads", "0"]),
+            "--threads 0: each trial needs at least one libtorch thread",
+        ),
     ] {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         refused(&args, expected);
@@ -294,6 +298,45 @@ fn bad_sweep_specs_are_refused_before_anything_runs() {
         &["--resume", tmp.path().to_str().unwrap()],
         "holds no sweep",
     );
+}
+
+/// Two sweeps on one machine, each at `--parallel 1`, gave each trial every core's libtorch
+/// threads and ran at a fifth of their speed; `--threads` is what the user sets then.
+#[test]
+fn sweep_threads_sets_every_trials_libtorch_threads_and_eval_workers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let trial_threads = |dir: &Path| -> Vec<(i64, i64)> {
+        let runs = dir.join("runs");
+        let mut found: Vec<(i64, i64)> = std::fs::read_dir(&runs)
+            .unwrap()
+            .map(|entry| {
+                let text =
+                    std::fs::read_to_string(entry.unwrap().path().join("trial.toml")).unwrap();
+                let config: toml::Table = toml::from_str(&text).unwrap();
+                (
+                    config["train"]["torch_threads"].as_integer().unwrap(),
+                    config["eval"]["workers"].as_integer().unwrap(),
+                )
+            })
+            .collect();
+        found.sort_unstable();
+        found
+    };
+    let plan = |name: &str, flags: &str| {
+        let out = tmp.path().join(name);
+        let mut args = vec!["sweep", "--plan", "--costs", "none", "--parallel", "1"];
+        args.extend(flags.split_whitespace());
+        args.extend(["--out", out.to_str().unwrap()]);
+        armprior_ok(&args);
+        trial_threads(&out)
+    };
+    assert_eq!(
+        plan("given", "--seeds 1,2 --threads 3"),
+        vec![(3, 3), (3, 3)]
+    );
+    // Without it, the cores shared out: at --parallel 1 every core.
+    let cores = std::thread::available_parallelism().unwrap().get() as i64;
+    assert_eq!(plan("shared", "--seeds 1"), vec![(cores, cores)]);
 }
 
 #[test]

@@ -65,8 +65,8 @@ pub struct SweepArgs {
     /// The base config (TOML) every trial starts from [spec: config].
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// A spec file (TOML with any of costs, weights, seeds, parallel, backend, retries,
-    /// config); the flags above override it.
+    /// A spec file (TOML with any of costs, weights, seeds, parallel, threads, backend,
+    /// retries, config); the flags above override it.
     #[arg(long, value_name = "FILE")]
     pub spec: Option<PathBuf>,
     /// Environment steps of each trial, overriding the base config's `train.steps`.
@@ -76,6 +76,12 @@ pub struct SweepArgs {
     /// thread].
     #[arg(long)]
     pub parallel: Option<usize>,
+    /// libtorch threads of each trial (its `train.torch_threads` and `eval.workers`) [spec:
+    /// threads; default: the cores shared out between the --parallel trials, at least 1].
+    /// Give 1 when another sweep or run shares the machine: libtorch's OpenMP threads spin
+    /// while they wait, and a machine with more threads than cores slows every trial.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Where the trials run [spec: backend; default local].
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
@@ -94,7 +100,7 @@ pub struct SweepArgs {
     pub plan: bool,
     /// Continue the sweep in DIR: done trials are kept, interrupted ones continue from their
     /// checkpoints, failed ones are retried (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "planner", "config", "spec", "steps", "backend", "image", "out", "status"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "planner", "config", "spec", "steps", "threads", "backend", "image", "out", "status"])]
     pub resume: Option<PathBuf>,
     /// Print what is done, running and failed (and why) in the sweep in DIR.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "out", "resume", "plan"])]
@@ -109,6 +115,7 @@ struct SpecFile {
     weights: Option<Vec<f64>>,
     seeds: Option<Vec<u64>>,
     parallel: Option<usize>,
+    threads: Option<usize>,
     backend: Option<Backend>,
     retries: Option<u32>,
     image: Option<String>,
@@ -174,6 +181,23 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         None => file.seeds.unwrap_or_default(),
     };
     let parallel = args.parallel.or(file.parallel).unwrap_or_else(cores);
+    let threads = match args.threads.or(file.threads) {
+        Some(0) => bail!("--threads 0: each trial needs at least one libtorch thread"),
+        Some(n) => i32::try_from(n).map_err(|_| anyhow::anyhow!("--threads {n} is too many"))?,
+        None => trial_threads(parallel),
+    };
+    let backend = args.backend.or(file.backend).unwrap_or_default();
+    // Measured here: two sweeps at --parallel 1 on 2 cores (2 threads a trial) ran their
+    // learners at 37 updates/s against 185 for two single-thread runs side by side; the
+    // stacks sat in libgomp's barrier, spinning for a core the other process held.
+    if backend == Backend::Local && threads > 1 && parallel * threads as usize > cores() {
+        tracing::warn!(
+            "{parallel} trials at once x {threads} libtorch threads is more than this \
+             machine's {} cores: libtorch's threads spin while they wait, so every trial \
+             slows down; give fewer --threads or --parallel",
+            cores()
+        );
+    }
     let base = ConfigArgs {
         config: args.config.clone().or(file.config),
         control: args.control,
@@ -187,8 +211,8 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         if let Some(steps) = args.steps {
             config.train.steps = steps;
         }
-        config.train.torch_threads = trial_threads(parallel);
-        config.eval.workers = trial_threads(parallel) as usize;
+        config.train.torch_threads = threads;
+        config.eval.workers = threads as usize;
     })
     .context("the base config")?;
     let spec = SweepSpec {
@@ -196,7 +220,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         weights,
         seeds,
         parallel,
-        backend: args.backend.or(file.backend).unwrap_or_default(),
+        backend,
         retries: args.retries.or(file.retries).unwrap_or(1),
         image: args
             .image
