@@ -190,7 +190,10 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
     // Measured here: two sweeps at --parallel 1 on 2 cores (2 threads a trial) ran their
     // learners at 37 updates/s against 185 for two single-thread runs side by side; the
     // stacks sat in libgomp's barrier, spinning for a core the other process held.
-    if backend == Backend::Local && threads > 1 && parallel * threads as usize > cores() {
+    if backend == Backend::Local
+        && threads > 1
+        && parallel.saturating_mul(threads as usize) > cores()
+    {
         tracing::warn!(
             "{parallel} trials at once x {threads} libtorch threads is more than this \
              machine's {} cores: libtorch's threads spin while they wait, so every trial \
