@@ -23,6 +23,13 @@ fn setup(dir: &Path) -> (String, String, PathBuf) {
     (config, endpoint, dir.join("run"))
 }
 
+/// A client session of the router at `endpoint`, once it answers (within 20 s).
+fn router_client(endpoint: &str) -> zenoh::Session {
+    support::eventually(Duration::from_secs(20), "the router", || {
+        BusOptions::client(endpoint).open().ok()
+    })
+}
+
 #[test]
 fn learner_two_actors_and_an_evaluator_train_through_a_router() {
     let dir = tempfile::tempdir().unwrap();
@@ -30,9 +37,7 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
     let run = run_dir.to_str().unwrap();
     let _router = Proc::spawn("router", dir.path(), &["router", "--listen", &endpoint]);
     // The test's own client watches everything of the run.
-    let session = support::eventually(Duration::from_secs(20), "the router", || {
-        BusOptions::client(&endpoint).open().ok()
-    });
+    let session = router_client(&endpoint);
     let keys = Keys::new("it").unwrap();
     let (on_sample, inbox) = Inbox::bounded(100_000.into());
     let _sub = session
@@ -164,9 +169,7 @@ fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() 
     let learner_args = with(&[
         "learner", "--config", &config, "--steps", "3000", "--out", run,
     ]);
-    support::eventually(Duration::from_secs(20), "the router", || {
-        BusOptions::client(&endpoint).open().ok()
-    });
+    router_client(&endpoint);
     let mut learner = Proc::spawn("learner", dir.path(), &learner_args);
     let mut actor = Proc::spawn("actor", dir.path(), &with(&["actor", "--id", "a1"]));
     let eval_args = with(&["evaluator", "--id", "e1", "--out", run]);
@@ -175,9 +178,7 @@ fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() 
     // The learner's live metrics, seen by a fresh client of the router at `endpoint`.
     let learner_steps = |timeout: Duration| -> Option<(u64, Duration)> {
         let start = std::time::Instant::now();
-        let session = support::eventually(Duration::from_secs(20), "the router", || {
-            BusOptions::client(&endpoint).open().ok()
-        });
+        let session = router_client(&endpoint);
         let (on_metrics, metrics) = Inbox::bounded(1000.into());
         let _sub = session
             .declare_subscriber(keys.metrics("learner", "l0"))
@@ -218,9 +219,7 @@ fn an_evaluator_that_comes_up_after_the_learner_finished_still_scores_the_final_
     let (config, endpoint, run_dir) = setup(dir.path());
     let run = run_dir.to_str().unwrap();
     let _router = Proc::spawn("router", dir.path(), &["router", "--listen", &endpoint]);
-    support::eventually(Duration::from_secs(20), "the router", || {
-        BusOptions::client(&endpoint).open().ok()
-    });
+    router_client(&endpoint);
     let bus_args = ["--connect", endpoint.as_str(), "--run", "late"];
     let with = |own: &[&str]| support::role_args(own, &bus_args);
     let learner_args = with(&[
