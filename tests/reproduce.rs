@@ -187,6 +187,10 @@ fn bad_reproduction_requests_are_refused_before_anything_runs() {
         &["reproduce", "--quick", "--sac-steps", "0", "--out", out_arg],
         "train.steps",
     );
+    refused(
+        &["reproduce", "--quick", "--threads", "0", "--out", out_arg],
+        "--threads 0",
+    );
     assert!(!out.exists(), "a refused request made its folder");
     std::fs::create_dir(&out).unwrap();
     std::fs::write(out.join("notes.txt"), "mine").unwrap();
@@ -197,4 +201,52 @@ fn bad_reproduction_requests_are_refused_before_anything_runs() {
         std::fs::read_to_string(out.join("notes.txt")).unwrap(),
         "mine"
     );
+}
+
+/// `reproduce` shared the cores out with no way to say otherwise, so two reproductions (or a
+/// reproduction beside a sweep) on one machine oversubscribed it as two sweeps did; `--threads`
+/// reaches every trial of both sweeps, and `--plan` writes them without running any.
+#[test]
+fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let plan = |name: &str, flags: &str| -> std::path::PathBuf {
+        let dir = tmp.path().join(name);
+        let mut args = vec!["reproduce", "--plan", "--quick", "--seeds", "1"];
+        args.extend(flags.split_whitespace());
+        args.extend(["--out", dir.to_str().unwrap()]);
+        armprior_ok(&args);
+        dir
+    };
+    // Each trial's (train.torch_threads, eval.workers), over both sweeps.
+    let threads = |dir: &std::path::Path| -> Vec<(i64, i64)> {
+        let mut found = Vec::new();
+        for part in ["model-free", "model-based"] {
+            for entry in std::fs::read_dir(dir.join(part).join("runs")).unwrap() {
+                let text =
+                    std::fs::read_to_string(entry.unwrap().path().join("trial.toml")).unwrap();
+                let config: toml::Table = toml::from_str(&text).unwrap();
+                found.push((
+                    config["train"]["torch_threads"].as_integer().unwrap(),
+                    config["eval"]["workers"].as_integer().unwrap(),
+                ));
+            }
+        }
+        found
+    };
+
+    let given = plan("given", "--parallel 1 --threads 3");
+    // One seed: the baseline and five costs at three weights (16), PlaNet with its model (17).
+    assert_eq!(threads(&given), vec![(3, 3); 16 + 17]);
+    let mut ledgers = trials(&given.join("model-free"));
+    ledgers.extend(trials(&given.join("model-based")));
+    assert!(ledgers.iter().all(|t| t.1 == "pending"), "{ledgers:?}");
+    assert!(
+        !given.join("report.md").exists(),
+        "a plan wrote a report of nothing"
+    );
+
+    // Without it, the cores shared out: at --parallel 1 every core.
+    let cores = std::thread::available_parallelism().unwrap().get() as i64;
+    let shared = plan("shared", "--parallel 1");
+    assert_eq!(threads(&shared), vec![(cores, cores); 16 + 17]);
 }

@@ -74,6 +74,11 @@ pub struct ReproduceArgs {
     /// Trials at once [default: one per core].
     #[arg(long)]
     pub parallel: Option<usize>,
+    /// libtorch threads of each trial (its `train.torch_threads` and `eval.workers`)
+    /// [default: the cores shared out between the --parallel trials, at least 1]. Give 1
+    /// when another reproduction, sweep or run shares the machine (`armprior sweep --help`).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Where the trials run [default local].
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
@@ -92,11 +97,15 @@ pub struct ReproduceArgs {
     /// The reproduction's folder.
     #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "report"])]
     pub out: Option<PathBuf>,
+    /// Write the reproduction's folder (both sweeps' trials) but run nothing; `--resume DIR`
+    /// runs it.
+    #[arg(long)]
+    pub plan: bool,
     /// Continue the reproduction in DIR (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "backend", "image", "resamples", "confidence", "out", "report"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report"])]
     pub resume: Option<PathBuf>,
     /// Rewrite DIR/report.md (and its figures) from the trials done so far; runs nothing.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "parallel", "backend", "image", "retries", "resamples", "confidence", "out"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan"])]
     pub report: Option<PathBuf>,
 }
 
@@ -195,7 +204,17 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         None => {
             let dir = args.out.clone().expect("clap requires --out here");
             let (spec, sweeps) = resolve(&args)?;
-            create(&dir, &spec, &sweeps)?;
+            create(&dir, &spec, &sweeps, args.plan)?;
+            if args.plan {
+                for (part, sweep) in [MODEL_FREE, MODEL_BASED].into_iter().zip(&sweeps) {
+                    eprintln!("the {part} sweep: {} trials", sweep.trials()?.len());
+                }
+                eprintln!(
+                    "planned; run it with `armprior reproduce --resume {}`",
+                    dir.display()
+                );
+                return Ok(());
+            }
             for (part, sweep) in [MODEL_FREE, MODEL_BASED].into_iter().zip(&sweeps) {
                 run_part(&dir, part, sweep, &BTreeMap::new(), &stop)?;
                 if stop.load(Ordering::Relaxed) {
@@ -282,7 +301,8 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
         bootstrap,
     };
     let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
-    let threads = crate::sweep::trial_threads(parallel);
+    let backend = args.backend.unwrap_or_default();
+    let threads = crate::sweep::resolve_threads(args.threads, parallel, backend)?;
     // Full size, each sweep's base is its algorithm's defaults (PlaNet: 15k steps planned
     // with iCEM, README "PlaNet results"); --quick swaps in the tiny presets.
     let preset = |quick: &str, algo: Algo, what: &str| -> anyhow::Result<Config> {
@@ -323,7 +343,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
             weights: PAPER_WEIGHTS.to_vec(),
             seeds: spec.seeds.clone(),
             parallel,
-            backend: args.backend.unwrap_or_default(),
+            backend,
             retries: args.retries.unwrap_or(1),
             image: args
                 .image
@@ -341,7 +361,14 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
 }
 
 /// Makes the reproduction's folder, refusing one that holds anything.
-fn create(dir: &Path, spec: &ReproduceSpec, sweeps: &[SweepSpec; 2]) -> anyhow::Result<()> {
+/// A plan (`plan`) makes the folder without a swarm to check: `--resume` checks it before
+/// anything runs.
+fn create(
+    dir: &Path,
+    spec: &ReproduceSpec,
+    sweeps: &[SweepSpec; 2],
+    plan: bool,
+) -> anyhow::Result<()> {
     if dir.join("reproduce.toml").exists() {
         bail!(
             "{} already holds a reproduction: continue it with `armprior reproduce --resume \
@@ -355,7 +382,7 @@ fn create(dir: &Path, spec: &ReproduceSpec, sweeps: &[SweepSpec; 2]) -> anyhow::
             dir.display()
         );
     }
-    if sweeps[0].backend == Backend::Swarm {
+    if sweeps[0].backend == Backend::Swarm && !plan {
         crate::sweep::swarm::preflight(&sweeps[0].image)?;
     }
     for (part, sweep) in [MODEL_FREE, MODEL_BASED].iter().zip(sweeps) {

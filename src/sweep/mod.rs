@@ -181,26 +181,8 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         None => file.seeds.unwrap_or_default(),
     };
     let parallel = args.parallel.or(file.parallel).unwrap_or_else(cores);
-    let threads = match args.threads.or(file.threads) {
-        Some(0) => bail!("--threads 0: each trial needs at least one libtorch thread"),
-        Some(n) => i32::try_from(n).map_err(|_| anyhow::anyhow!("--threads {n} is too many"))?,
-        None => trial_threads(parallel),
-    };
     let backend = args.backend.or(file.backend).unwrap_or_default();
-    // Measured here: two sweeps at --parallel 1 on 2 cores (2 threads a trial) ran their
-    // learners at 37 updates/s against 185 for two single-thread runs side by side; the
-    // stacks sat in libgomp's barrier, spinning for a core the other process held.
-    if backend == Backend::Local
-        && threads > 1
-        && parallel.saturating_mul(threads as usize) > cores()
-    {
-        tracing::warn!(
-            "{parallel} trials at once x {threads} libtorch threads is more than this \
-             machine's {} cores: libtorch's threads spin while they wait, so every trial \
-             slows down; give fewer --threads or --parallel",
-            cores()
-        );
-    }
+    let threads = resolve_threads(args.threads.or(file.threads), parallel, backend)?;
     let base = ConfigArgs {
         config: args.config.clone().or(file.config),
         control: args.control,
@@ -236,8 +218,38 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
     Ok(spec)
 }
 
-/// A trial's libtorch threads: the cores shared out between the `parallel` trials at once.
-pub(crate) fn trial_threads(parallel: usize) -> i32 {
+/// A trial's libtorch threads: `given` (`--threads`), else the cores shared out between the
+/// `parallel` trials at once. Warns when a local sweep's own trials would want more threads
+/// than the machine has cores.
+pub(crate) fn resolve_threads(
+    given: Option<usize>,
+    parallel: usize,
+    backend: Backend,
+) -> anyhow::Result<i32> {
+    let threads = match given {
+        Some(0) => bail!("--threads 0: each trial needs at least one libtorch thread"),
+        Some(n) => i32::try_from(n).map_err(|_| anyhow::anyhow!("--threads {n} is too many"))?,
+        None => trial_threads(parallel),
+    };
+    // Measured here: two sweeps at --parallel 1 on 2 cores (2 threads a trial) ran their
+    // learners at 37 updates/s against 185 for two single-thread runs side by side; the
+    // stacks sat in libgomp's barrier, spinning for a core the other process held.
+    if backend == Backend::Local
+        && threads > 1
+        && parallel.saturating_mul(threads as usize) > cores()
+    {
+        tracing::warn!(
+            "{parallel} trials at once x {threads} libtorch threads is more than this \
+             machine's {} cores: libtorch's threads spin while they wait, so every trial \
+             slows down; give fewer --threads or --parallel",
+            cores()
+        );
+    }
+    Ok(threads)
+}
+
+/// The cores shared out between the `parallel` trials at once, at least 1.
+fn trial_threads(parallel: usize) -> i32 {
     i32::try_from((cores() / parallel.max(1)).max(1)).expect("a core count fits an i32")
 }
 
