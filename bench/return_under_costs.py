@@ -2,7 +2,7 @@
 """The discounted return a scored policy earns under a reward of your choosing.
 
     armprior eval --policy RUN --out EVAL        # writes EVAL/trajectories/*.csv
-    bench/return_under_costs.py EVAL --costs directness=0.1 [--gamma 0.98]
+    bench/return_under_costs.py EVAL --costs directness=0.1 [--gamma 0.98] [--per-target]
 
 Recomputes, from each recorded trajectory of the trained agent, SPEC.md's reward
 r_t = r_task_t - sum_cost w_cost r_cost_t for the costs named (duration, directness, energy,
@@ -48,6 +48,7 @@ def grid(cfg):
 
 
 def episode_return(rows, target, weights, env, gamma):
+    """The discounted return, and its task and cost parts (return = task - cost)."""
     d = env["target_tolerance"]
     dv = env["velocity_tolerance"]
     dq = env.get("joint_velocity_tolerance", 0.5)
@@ -56,7 +57,7 @@ def episode_return(rows, target, weights, env, gamma):
     line = (target[0] - x0[0], target[1] - x0[1])
     length = math.hypot(*line)
     initial = length
-    total, factor = 0.0, 1.0
+    task_sum, cost_sum, factor = 0.0, 0.0, 1.0
     for t in range(1, len(rows)):
         prev, cur = rows[t - 1], rows[t]
         dist_prev = math.hypot(prev["x"] - target[0], prev["y"] - target[1])
@@ -74,9 +75,10 @@ def episode_return(rows, target, weights, env, gamma):
             "smoothness": loss(dvel, dv),
             "continuity": loss(dqd, 3 * dq),
         }
-        total += factor * (task - sum(w * costs[k] for k, w in weights.items()))
+        task_sum += factor * task
+        cost_sum += factor * sum(w * costs[k] for k, w in weights.items())
         factor *= gamma
-    return total
+    return task_sum - cost_sum, task_sum, cost_sum
 
 
 def main():
@@ -84,6 +86,11 @@ def main():
     p.add_argument("evals", nargs="+", type=pathlib.Path, help="folders of `armprior eval`")
     p.add_argument("--costs", default="none", help="NAME=W,... or none")
     p.add_argument("--gamma", type=float, default=None, help="default: the eval's sac.gamma")
+    p.add_argument(
+        "--per-target",
+        action="store_true",
+        help="also a line per episode: target, success, steps, return = task - cost",
+    )
     args = p.parse_args()
     weights = {}
     if args.costs != "none":
@@ -110,8 +117,18 @@ def main():
             index = int(re.search(r"_(\d+)\.csv$", f.name).group(1))
             target = targets[index]
             end = (rows[-1]["x"], rows[-1]["y"])
-            successes += math.dist(end, target) <= cfg["env"]["target_tolerance"]
-            returns.append(episode_return(rows, target, weights, cfg["env"], gamma))
+            success = math.dist(end, target) <= cfg["env"]["target_tolerance"]
+            successes += success
+            total, task, cost = episode_return(rows, target, weights, cfg["env"], gamma)
+            returns.append(total)
+            if args.per_target:
+                radius = math.hypot(*target)
+                angle = math.degrees(math.atan2(target[1], target[0]))
+                print(
+                    f"  target {index:2d} (r {radius:.2f} m, {angle:6.1f} deg): "
+                    f"{'reached' if success else 'missed '} in {len(rows) - 1:2d} steps, "
+                    f"return {total:7.4f} = task {task:.4f} - cost {cost:.4f}"
+                )
         print(
             f"{folder}: {len(returns)} episodes, {successes} successful, discounted return "
             f"under {args.costs} (gamma {gamma}): mean {statistics.mean(returns):.4f}, "

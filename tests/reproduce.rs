@@ -48,6 +48,7 @@ fn a_quick_reproduction_writes_a_report_with_every_section() {
         "**Quick run (`--quick`)**",
         "## What ran",
         "- Seeds 0, 1 (each experiment once per seed)",
+        "each cost ramped in over the first 40% of the updates",
         "All 66 trials are done.",
         "## Where the time went",
         "| SAC agents (model-free) | 32 |",
@@ -190,6 +191,17 @@ fn bad_reproduction_requests_are_refused_before_anything_runs() {
     refused(
         &["reproduce", "--quick", "--threads", "0", "--out", out_arg],
         "--threads 0",
+    );
+    refused(
+        &[
+            "reproduce",
+            "--quick",
+            "--cost-warmup",
+            "1.5",
+            "--out",
+            out_arg,
+        ],
+        "sac.cost_warmup = 1.5",
     );
     assert!(!out.exists(), "a refused request made its folder");
     std::fs::create_dir(&out).unwrap();

@@ -270,6 +270,16 @@ fn bad_sweep_specs_are_refused_before_anything_runs() {
             with(&["--costs", "none", "--threads", "0"]),
             "--threads 0: each trial needs at least one libtorch thread",
         ),
+        (
+            with(&[
+                "--costs",
+                "energy",
+                "--weights",
+                "0.1",
+                "--cost-warmup=-0.5",
+            ]),
+            "sac.cost_warmup = -0.5",
+        ),
     ] {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         refused(&args, expected);

@@ -86,6 +86,34 @@ pub fn cost_inputs_from_vectors(
     }
 }
 
+/// The weighted cost penalty (sum_cost w_cost r_cost) the environment charged for the step
+/// from `obs` to `next_obs` under `action`, read back from the transition's vectors alone (to
+/// f32 rounding): every cost is Markov in the observation (SPEC.md), so a learner can reprice
+/// the transitions it stores, e.g. with the weights scaled (`sac.cost_warmup`).
+pub fn transition_cost(
+    cfg: &EnvConfig,
+    weights: &CostWeights,
+    obs: &[f32],
+    action: &[f32],
+    next_obs: &[f32],
+) -> f64 {
+    let pair =
+        |v: &[f32], r: std::ops::Range<usize>| [f64::from(v[r.start]), f64::from(v[r.start + 1])];
+    // t / T back to the step count t, an integer the f32 fraction rounds to exactly.
+    let elapsed_steps =
+        (f64::from(next_obs[layout::TIME_FRACTION]) * f64::from(cfg.episode_steps)).round();
+    let inputs = cost_inputs_from_vectors(
+        cfg,
+        elapsed_steps,
+        std::array::from_fn(|j| f64::from(action[j])),
+        obs,
+        next_obs,
+        pair(obs, layout::X_INI),
+        pair(obs, layout::TARGET),
+    );
+    CostTerms::compute(&inputs).weighted_sum(weights)
+}
+
 /// One observation, with named fields; [`Observation::to_array`] gives the layout above.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Observation {
@@ -432,6 +460,44 @@ mod tests {
             }
             obs = step.obs;
         }
+    }
+
+    /// A learner reprices stored transitions with this: it must give back, from the
+    /// transition alone, the penalty the environment charged, with every cost at once and
+    /// actions outside [-1, 1] (clipped by both).
+    #[test]
+    fn transition_cost_gives_back_the_penalty_the_environment_charged() {
+        let weights = CostWeights::parse(
+            "duration=0.3,energy=0.2,directness=0.5,smoothness=0.1,continuity=0.4",
+        )
+        .unwrap();
+        let cfg = EnvConfig::default();
+        let mut env = ReachEnv::new(cfg.clone(), weights);
+        let (mut obs, _) = env.reset(7);
+        for t in 0..30u32 {
+            let action = [1.4 - 0.1 * f64::from(t), -0.3, 0.6];
+            let step = env.step(&action).unwrap();
+            let action32 = action.map(|a| a as f32);
+            let charged = transition_cost(
+                &cfg,
+                &weights,
+                &obs.to_array(),
+                &action32,
+                &step.obs.to_array(),
+            );
+            assert!(
+                (charged - step.info.cost_penalty).abs() < 1e-5,
+                "step {t}: {charged} vs {}",
+                step.info.cost_penalty
+            );
+            // The reward is the task's less this penalty, so r + penalty is the task reward.
+            assert!((step.reward + charged - step.info.task_reward).abs() < 1e-5);
+            if step.terminated || step.truncated {
+                break;
+            }
+            obs = step.obs;
+        }
+        assert!(env.steps > 5, "the episode ended at once");
     }
 
     #[test]

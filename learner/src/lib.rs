@@ -19,7 +19,7 @@ pub mod tensorboard;
 pub use algorithm::{Algorithm, Schedule};
 pub use checkpoint::{read_counters, Counters};
 pub use role::LearnerOptions;
-pub use sac::{Batch, ReplayBuffer, Returns, Sac, SacLearner, UpdateStats};
+pub use sac::{Batch, CostScale, ReplayBuffer, Returns, Sac, SacLearner, UpdateStats};
 
 /// Keeps freed memory in the process rather than handing it back to the kernel, for a process
 /// that trains on libtorch. glibc serves every block of 128 KiB or more with its own `mmap`

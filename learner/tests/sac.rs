@@ -56,7 +56,7 @@ fn fixed_batch() -> Batch {
     }
     let mut batch = Batch::default();
     let one_step = Returns { n: 1, gamma: 0.99 };
-    buffer.sample_into(256, one_step, &mut rng, &mut batch);
+    buffer.sample_into(256, one_step, None, &mut rng, &mut batch);
     batch
 }
 

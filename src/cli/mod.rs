@@ -44,6 +44,10 @@ pub struct ConfigArgs {
     /// critics) or `crossq`.
     #[arg(long, value_name = "sac|crossq")]
     pub sac_variant: Option<SacVariant>,
+    /// The share of SAC's updates over which the costs ramp in, overriding the config's
+    /// `sac.cost_warmup` (default 0.4); `0` trains with fixed weights, as the paper did.
+    #[arg(long, value_name = "F")]
+    pub cost_warmup: Option<f64>,
     /// PlaNet's planner, overriding the config's `planet.planner`: `icem`, `cem` (plain CEM at
     /// the config's numbers) or `paper` (the paper's CEM: 10 iterations of 1000 candidates,
     /// top 100, from N(0, 1), horizon 12).
@@ -112,6 +116,9 @@ impl ConfigArgs {
         }
         if let Some(variant) = self.sac_variant {
             config.sac.variant = variant;
+        }
+        if let Some(warmup) = self.cost_warmup {
+            config.sac.cost_warmup = warmup;
         }
         if let Some(planner) = self.planner {
             planner.apply(&mut config.planet);

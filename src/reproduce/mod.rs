@@ -59,6 +59,10 @@ pub struct ReproduceArgs {
     /// Which SAC the model-free experiments train [default: the config default, crossq].
     #[arg(long, value_name = "sac|crossq")]
     pub sac_variant: Option<SacVariant>,
+    /// The share of each SAC trial's updates over which its cost ramps in [default: the
+    /// config default, 0.4]; `0` trains with fixed weights, as the paper did.
+    #[arg(long, value_name = "F")]
+    pub cost_warmup: Option<f64>,
     /// Environment steps of each SAC trial [default: train.steps, 60000; quick 1200].
     #[arg(long)]
     pub sac_steps: Option<u64>,
@@ -102,10 +106,10 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub plan: bool,
     /// Continue the reproduction in DIR (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report"])]
     pub resume: Option<PathBuf>,
     /// Rewrite DIR/report.md (and its figures) from the trials done so far; runs nothing.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan"])]
     pub report: Option<PathBuf>,
 }
 
@@ -317,6 +321,9 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
     model_free.train.algo = Algo::Sac;
     if let Some(variant) = args.sac_variant {
         model_free.sac.variant = variant;
+    }
+    if let Some(warmup) = args.cost_warmup {
+        model_free.sac.cost_warmup = warmup;
     }
     if let Some(steps) = args.sac_steps {
         model_free.train.steps = steps;

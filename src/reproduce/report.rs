@@ -155,13 +155,26 @@ fn settings(md: &mut String, spec: &ReproduceSpec, free: &SweepSpec, based: &Swe
             "the paper's SAC (`--sac-variant sac`: twin critics with target networks)"
         }
     };
+    let f = free.base.sac.cost_warmup;
+    let warmup = if f == 0.0 {
+        "with fixed cost weights from the first update, as the paper trained \
+         (`--cost-warmup 0`)"
+            .to_owned()
+    } else {
+        format!(
+            "each cost ramped in over the first {:.0}% of the updates (`sac.cost_warmup`; \
+             `--cost-warmup 0` trains with fixed weights, as the paper did)",
+            100.0 * f
+        )
+    };
     let grid = |s: &SweepSpec| format!("{}x{}", s.base.eval.rings, s.base.eval.sectors);
     let p = &based.base.planet;
     let _ = write!(
         md,
         "## What ran\n\n\
          - Seeds {} (each experiment once per seed), torque control, the weights {:?}.\n\
-         - Model-free: {variant}, {} environment steps per agent, scored on the {} grid.\n\
+         - Model-free: {variant}, {} environment steps per agent, {warmup}, scored on the {} \
+         grid.\n\
          - Model-based: PlaNet, one model per seed trained for {} environment steps on the task \
          reward; it plans with {}, in training and on the {} grid. The paper planned with \
          CEM, 10 iterations of 1000 (`--planner paper`; `armprior planbench` times both).\n\

@@ -62,6 +62,10 @@ pub struct SweepArgs {
     /// CEM, 10 x 1000).
     #[arg(long, value_name = "icem|cem|paper")]
     pub planner: Option<crate::cli::PlannerChoice>,
+    /// The share of SAC's updates over which the costs ramp in, overriding the base
+    /// config's `sac.cost_warmup` (0: fixed weights, as the paper trained).
+    #[arg(long, value_name = "F")]
+    pub cost_warmup: Option<f64>,
     /// The base config (TOML) every trial starts from [spec: config].
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -100,7 +104,7 @@ pub struct SweepArgs {
     pub plan: bool,
     /// Continue the sweep in DIR: done trials are kept, interrupted ones continue from their
     /// checkpoints, failed ones are retried (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "planner", "config", "spec", "steps", "threads", "backend", "image", "out", "status"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "cost_warmup", "planner", "config", "spec", "steps", "threads", "backend", "image", "out", "status"])]
     pub resume: Option<PathBuf>,
     /// Print what is done, running and failed (and why) in the sweep in DIR.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "out", "resume", "plan"])]
@@ -189,6 +193,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         costs: None,
         algo: args.algo,
         sac_variant: args.sac_variant,
+        cost_warmup: args.cost_warmup,
         planner: args.planner,
         device: None,
     }

@@ -363,6 +363,18 @@ pub struct SacConfig {
     /// holds, so a single update's jitter does not reach the evaluated policy. `0` sends the
     /// actor itself, as the paper's SAC does. Default `0`.
     pub policy_average: f64,
+    /// The share of the run's updates (train.steps x sac.update_to_data_ratio) over which the
+    /// costs' weight in the learner's Bellman targets ramps linearly from 0 to the run's
+    /// `[costs]` weights; from then on the targets are the reward the environment gave. The
+    /// learner reprices each sampled transition from its observations
+    /// (`env::transition_cost`), so the replay holds one reward and the ramp only scales what
+    /// is read from it; actors, evaluators and the logged returns see the full weights
+    /// throughout. Learn to reach first, then to reach well: with the full directness cost
+    /// from the start (0.1 a step off the line, three times a step's task reward) the agents
+    /// learned to creep toward half the targets and ended at 50-100% grid success; ramped over
+    /// the first 40%, at 97-100% (README, "The costs at w = 0.1"). Default `0.4`; `0` keeps the
+    /// weights fixed from the first update, as the paper trained.
+    pub cost_warmup: f64,
     /// Adam's (beta1, beta2) for the actor, the critics and the temperature of the `sac`
     /// variant. Default `[0.9, 0.999]` (PyTorch's, which the paper's SAC used).
     pub adam_betas: [f64; 2],
@@ -464,6 +476,7 @@ impl Default for SacConfig {
             log_std_bounds: [-5.0, 2.0],
             bootstrap_truncated: false,
             policy_average: 0.0,
+            cost_warmup: 0.4,
             adam_betas: [0.9, 0.999],
             crossq: CrossqConfig::default(),
             variant: SacVariant::Crossq,

@@ -203,6 +203,13 @@ impl SacConfig {
                 self.n_step
             )));
         }
+        if !(0.0..1.0).contains(&self.cost_warmup) {
+            return Err(Error::Config(format!(
+                "sac.cost_warmup = {}: the share of the run's updates that ramps the costs in \
+                 lies in [0, 1) (0: fixed weights from the start)",
+                self.cost_warmup
+            )));
+        }
         let [lo, hi] = self.log_std_bounds;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(Error::Config(format!(
@@ -513,6 +520,9 @@ mod tests {
             "unknown variant `crossqq`",
         );
         refused("[sac]\npolicy_average = 1.5\n", "sac.policy_average = 1.5");
+        refused("[sac]\ncost_warmup = 1.0\n", "sac.cost_warmup = 1");
+        refused("[sac]\ncost_warmup = -0.1\n", "sac.cost_warmup = -0.1");
+        refused("[sac]\ncost_warmup = nan\n", "sac.cost_warmup = NaN");
         refused("[sac]\nn_step = 0\n", "sac.n_step = 0");
         refused("[sac]\nn_step = 17\n", "sac.n_step = 17: need 1");
         refused(

@@ -7,11 +7,12 @@ pub mod update;
 use std::path::Path;
 
 use armprior_bus::{self as bus, TransitionBatch, WeightsMessage};
-use armprior_common::config::{Algo, SacConfig};
+use armprior_common::config::{Algo, EnvConfig, SacConfig};
+use armprior_common::costs::CostWeights;
 use armprior_common::Config;
 use rand_chacha::ChaCha8Rng;
 
-pub use replay::{Batch, ReplayBuffer, Returns};
+pub use replay::{Batch, CostScale, ReplayBuffer, Returns};
 pub use update::{Sac, UpdateStats};
 
 use crate::algorithm::{Algorithm, Schedule};
@@ -33,6 +34,27 @@ pub struct SacLearner {
     replay: ReplayBuffer,
     batch: Batch,
     cfg: SacConfig,
+    /// The environment and cost weights the actors' rewards were charged with: the targets
+    /// reprice them for the first `warmup_updates` updates, while `sac.cost_warmup` ramps the
+    /// costs in.
+    env: EnvConfig,
+    weights: CostWeights,
+    warmup_updates: u64,
+}
+
+/// `sac.cost_warmup` of the run's updates, train.steps x sac.update_to_data_ratio (a little
+/// more than it makes, since none are made before `sac.learning_starts`).
+fn warmup_updates(config: &Config) -> u64 {
+    let updates = config.train.steps as f64 * config.sac.update_to_data_ratio;
+    let warmup = (config.sac.cost_warmup * updates).round() as u64;
+    if warmup > 0 && config.costs.as_array().iter().any(|&w| w > 0.0) {
+        tracing::info!(
+            "the costs ramp into the learner's targets over its first {warmup} updates \
+             (sac.cost_warmup = {})",
+            config.sac.cost_warmup
+        );
+    }
+    warmup
 }
 
 impl Algorithm for SacLearner {
@@ -46,6 +68,9 @@ impl Algorithm for SacLearner {
             replay: ReplayBuffer::new(config.sac.replay_capacity),
             batch: Batch::default(),
             cfg: config.sac.clone(),
+            env: config.env.clone(),
+            weights: config.costs,
+            warmup_updates: warmup_updates(config),
         })
     }
 
@@ -78,6 +103,9 @@ impl Algorithm for SacLearner {
             replay,
             batch: Batch::default(),
             cfg: config.sac.clone(),
+            env: config.env.clone(),
+            weights: config.costs,
+            warmup_updates: warmup_updates(config),
         })
     }
 
@@ -108,8 +136,14 @@ impl Algorithm for SacLearner {
             n: self.cfg.n_step,
             gamma: self.cfg.gamma,
         };
+        let (done, warmup) = (self.sac.updates(), self.warmup_updates);
+        let costs = (done < warmup).then(|| CostScale {
+            env: &self.env,
+            weights: &self.weights,
+            scale: done as f64 / warmup as f64,
+        });
         self.replay
-            .sample_into(self.cfg.batch_size, returns, rng, &mut self.batch);
+            .sample_into(self.cfg.batch_size, returns, costs, rng, &mut self.batch);
         let s = self.sac.update(&self.batch);
         vec![
             s.critic_loss,
@@ -148,5 +182,24 @@ impl Algorithm for SacLearner {
         let weights = self.sac.policy_weights()?;
         let policy = serde_json::to_string(&weights).expect("weights serialise");
         write_atomically(&out.join("policy.json"), policy.as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The ramp is a share of the run's updates, so `--steps` and the quick presets scale it:
+    /// 0.4 of 50k steps at one update a step is the 20000 updates measured in the README.
+    #[test]
+    fn the_cost_warmup_is_its_share_of_steps_times_the_update_to_data_ratio() {
+        let mut config = Config::default();
+        config.train.steps = 50_000;
+        config.sac.cost_warmup = 0.4;
+        assert_eq!(warmup_updates(&config), 20_000);
+        config.sac.update_to_data_ratio = 2.0;
+        assert_eq!(warmup_updates(&config), 40_000);
+        config.sac.cost_warmup = 0.0;
+        assert_eq!(warmup_updates(&config), 0);
     }
 }

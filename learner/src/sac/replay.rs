@@ -7,7 +7,9 @@
 //! observation, not by position; a lost message only shortens the returns across the gap.
 
 use armprior_bus::TransitionBatch;
-use armprior_common::env::{ACTION_DIM, OBS_DIM};
+use armprior_common::config::EnvConfig;
+use armprior_common::costs::CostWeights;
+use armprior_common::env::{transition_cost, ACTION_DIM, OBS_DIM};
 use armprior_common::transition::TransitionRef;
 use std::collections::{HashMap, VecDeque};
 use std::io::{BufReader, BufWriter, Read as _, Write as _};
@@ -36,6 +38,17 @@ pub struct Batch {
 pub struct Returns {
     pub n: usize,
     pub gamma: f64,
+}
+
+/// The costs' share of every stored reward scaled by `scale` (`sac.cost_warmup`):
+/// r = r_task - scale * penalty = r_stored + (1 - scale) * penalty, the penalty the
+/// environment charged at the run's `weights`, read back from the transition
+/// ([`transition_cost`]). Without one, the targets read the stored reward as it is.
+#[derive(Debug, Clone, Copy)]
+pub struct CostScale<'a> {
+    pub env: &'a EnvConfig,
+    pub weights: &'a CostWeights,
+    pub scale: f64,
 }
 
 /// No successor stored.
@@ -155,8 +168,16 @@ impl ReplayBuffer {
     }
 
     /// `size` transitions drawn uniformly with replacement, into `out` (reused between calls),
-    /// each with its `returns.n`-step target's reward sum, bootstrap observation and factor.
-    pub fn sample_into(&self, size: usize, returns: Returns, rng: &mut impl Rng, out: &mut Batch) {
+    /// each with its `returns.n`-step target's reward sum (its costs scaled by `costs`, if
+    /// given), bootstrap observation and factor.
+    pub fn sample_into(
+        &self,
+        size: usize,
+        returns: Returns,
+        costs: Option<CostScale<'_>>,
+        rng: &mut impl Rng,
+        out: &mut Batch,
+    ) {
         assert!(!self.is_empty(), "sampling an empty replay buffer");
         out.size = size;
         for v in [
@@ -174,7 +195,7 @@ impl ReplayBuffer {
                 .extend_from_slice(&self.obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
             out.actions
                 .extend_from_slice(&self.actions[i * ACTION_DIM..(i + 1) * ACTION_DIM]);
-            let (reward, last, discount) = self.n_step(i, returns);
+            let (reward, last, discount) = self.n_step(i, returns, costs);
             out.rewards.push(reward as f32);
             out.next_obs
                 .extend_from_slice(&self.next_obs[last * OBS_DIM..(last + 1) * OBS_DIM]);
@@ -184,12 +205,17 @@ impl ReplayBuffer {
 
     /// From slot `i`: the discounted reward sum over up to `returns.n` steps, the slot whose
     /// next observation the target bootstraps from, and the bootstrap's factor.
-    fn n_step(&self, i: usize, returns: Returns) -> (f64, usize, f64) {
+    fn n_step(
+        &self,
+        i: usize,
+        returns: Returns,
+        costs: Option<CostScale<'_>>,
+    ) -> (f64, usize, f64) {
         let mut reward = 0.0;
         let mut factor = 1.0;
         let mut slot = i;
         for step in 0..returns.n {
-            reward += factor * f64::from(self.rewards[slot]);
+            reward += factor * self.reward(slot, costs);
             factor *= returns.gamma;
             if self.done[slot] != 0.0 {
                 return (reward, slot, 0.0);
@@ -201,6 +227,24 @@ impl ReplayBuffer {
             slot = successor as usize;
         }
         (reward, slot, factor)
+    }
+
+    /// Slot `i`'s reward, its costs scaled by `costs` where given.
+    fn reward(&self, i: usize, costs: Option<CostScale<'_>>) -> f64 {
+        let stored = f64::from(self.rewards[i]);
+        match costs {
+            Some(c) if c.scale != 1.0 => {
+                let penalty = transition_cost(
+                    c.env,
+                    c.weights,
+                    &self.obs[i * OBS_DIM..(i + 1) * OBS_DIM],
+                    &self.actions[i * ACTION_DIM..(i + 1) * ACTION_DIM],
+                    &self.next_obs[i * OBS_DIM..(i + 1) * OBS_DIM],
+                );
+                stored + (1.0 - c.scale) * penalty
+            }
+            _ => stored,
+        }
     }
 }
 
@@ -369,7 +413,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut batch = Batch::default();
         let one_step = Returns { n: 1, gamma: 0.5 };
-        buffer.sample_into(64, one_step, &mut rng, &mut batch);
+        buffer.sample_into(64, one_step, None, &mut rng, &mut batch);
         for b in 0..64 {
             let r = batch.rewards[b];
             assert!([2.0, 3.0, 4.0].contains(&r));
@@ -405,7 +449,7 @@ mod tests {
     fn targets(buffer: &ReplayBuffer, returns: Returns) -> Vec<(f64, f32, f64)> {
         (0..buffer.len())
             .map(|i| {
-                let (r, last, f) = buffer.n_step(i, returns);
+                let (r, last, f) = buffer.n_step(i, returns, None);
                 (r, buffer.next_obs[last * OBS_DIM], f)
             })
             .collect()
@@ -434,6 +478,55 @@ mod tests {
         let one = targets(&buffer, Returns { n: 1, gamma: 0.5 });
         assert_eq!(one[2], (1.0, 101.0, 0.5));
         assert_eq!(one[4], (3.0, 3.0, 0.0));
+    }
+
+    /// `sac.cost_warmup` scales the costs inside the targets: at scale s a sampled
+    /// reward must be the environment's task reward less s times the penalty it charged, from
+    /// the stored transition alone (s = 1: the stored reward itself).
+    #[test]
+    fn a_cost_scale_reprices_stored_rewards_as_task_less_the_scaled_penalty() {
+        use armprior_common::env::ReachEnv;
+        let env_cfg = EnvConfig::default();
+        let weights = CostWeights::parse("directness=0.5,energy=0.2,duration=0.3").unwrap();
+        let mut env = ReachEnv::new(env_cfg.clone(), weights);
+        let (mut obs, _) = env.reset(3);
+        let mut buffer = ReplayBuffer::new(64);
+        let mut infos = Vec::new();
+        for t in 0..12 {
+            let action = [0.9, -0.6 + 0.1 * f64::from(t), 0.4];
+            let step = env.step(&action).unwrap();
+            let t = Transition {
+                obs: obs.to_array(),
+                action: action.map(|a| a as f32),
+                reward: step.reward as f32,
+                next_obs: step.obs.to_array(),
+                terminated: step.terminated,
+                truncated: step.truncated,
+            };
+            buffer.push(t.as_ref(), t.terminated);
+            infos.push(step.info);
+            obs = step.obs;
+        }
+        let one = Returns { n: 1, gamma: 0.9 };
+        for scale in [0.0, 0.25, 1.0] {
+            let costs = CostScale {
+                env: &env_cfg,
+                weights: &weights,
+                scale,
+            };
+            for (i, info) in infos.iter().enumerate() {
+                let (r, _, _) = buffer.n_step(i, one, Some(costs));
+                let want = info.task_reward - scale * info.cost_penalty;
+                assert!(
+                    (r - want).abs() < 1e-5,
+                    "scale {scale}, slot {i}: {r} vs {want}"
+                );
+            }
+        }
+        assert!(
+            infos.iter().any(|i| i.cost_penalty > 0.01),
+            "the costs charged nothing, so the test shows nothing"
+        );
     }
 
     #[test]
