@@ -293,14 +293,7 @@ pub fn run(
                 None => explore.act(&arm.obs),
             };
             let step = arm.env.step(&action)?;
-            batch.push(&Transition {
-                obs: arm.obs.to_array(),
-                action: action.map(|a| a as f32),
-                reward: step.reward as f32,
-                next_obs: step.obs.to_array(),
-                terminated: step.terminated,
-                truncated: step.truncated,
-            });
+            batch.push(&Transition::of_step(&arm.obs, &action, &step));
             report.env_steps += 1;
             arm.steps += 1;
             arm.episode_return += step.reward;

@@ -3,7 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{ACTION_DIM, OBS_DIM};
+use crate::env::{Observation, Step, ACTION_DIM, OBS_DIM};
+use crate::kinematics::Joints;
 
 /// (s, a, r, s', terminated, truncated), with the Gymnasium meaning of the two ends:
 /// `terminated` is success (the task ended: never bootstrap from s'), `truncated` is the time
@@ -20,6 +21,19 @@ pub struct Transition {
 }
 
 impl Transition {
+    /// The transition `step` made from `obs` under `action`, with the reward the environment
+    /// gave (task less costs), as an actor records it.
+    pub fn of_step(obs: &Observation, action: &Joints, step: &Step) -> Self {
+        Self {
+            obs: obs.to_array(),
+            action: action.map(|a| a as f32),
+            reward: step.reward as f32,
+            next_obs: step.obs.to_array(),
+            terminated: step.terminated,
+            truncated: step.truncated,
+        }
+    }
+
     pub fn as_ref(&self) -> TransitionRef<'_> {
         TransitionRef {
             obs: &self.obs,

@@ -121,14 +121,7 @@ fn messages(config: &armprior_common::Config, id: &str, count: usize) -> Vec<Vec
             while batch.len() < size {
                 let action = policy.act(&obs);
                 let step = env.step(&action).expect("finite random actions");
-                batch.push(&Transition {
-                    obs: obs.to_array(),
-                    action: action.map(|a| a as f32),
-                    reward: step.reward as f32,
-                    next_obs: step.obs.to_array(),
-                    terminated: step.terminated,
-                    truncated: step.truncated,
-                });
+                batch.push(&Transition::of_step(&obs, &action, &step));
                 obs = step.obs;
                 if step.terminated || step.truncated {
                     episode += 1;

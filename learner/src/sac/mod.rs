@@ -43,11 +43,15 @@ pub struct SacLearner {
 }
 
 /// `sac.cost_warmup` of the run's updates, train.steps x sac.update_to_data_ratio (a little
-/// more than it makes, since none are made before `sac.learning_starts`).
+/// more than it makes, since none are made before `sac.learning_starts`); 0 without a cost,
+/// which leaves nothing to reprice.
 fn warmup_updates(config: &Config) -> u64 {
+    if config.costs.as_array().iter().all(|&w| w == 0.0) {
+        return 0;
+    }
     let updates = config.train.steps as f64 * config.sac.update_to_data_ratio;
     let warmup = (config.sac.cost_warmup * updates).round() as u64;
-    if warmup > 0 && config.costs.as_array().iter().any(|&w| w > 0.0) {
+    if warmup > 0 {
         tracing::info!(
             "the costs ramp into the learner's targets over its first {warmup} updates \
              (sac.cost_warmup = {})",
@@ -193,12 +197,19 @@ mod tests {
     /// 0.4 of 50k steps at one update a step is the 20000 updates measured in the README.
     #[test]
     fn the_cost_warmup_is_its_share_of_steps_times_the_update_to_data_ratio() {
-        let mut config = Config::default();
+        let mut config = Config {
+            costs: CostWeights::parse("directness=0.1").unwrap(),
+            ..Config::default()
+        };
         config.train.steps = 50_000;
         config.sac.cost_warmup = 0.4;
         assert_eq!(warmup_updates(&config), 20_000);
         config.sac.update_to_data_ratio = 2.0;
         assert_eq!(warmup_updates(&config), 40_000);
+        // The baseline has nothing to ramp.
+        config.costs = CostWeights::default();
+        assert_eq!(warmup_updates(&config), 0);
+        config.costs = CostWeights::parse("directness=0.1").unwrap();
         config.sac.cost_warmup = 0.0;
         assert_eq!(warmup_updates(&config), 0);
     }

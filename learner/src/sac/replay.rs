@@ -233,7 +233,7 @@ impl ReplayBuffer {
     fn reward(&self, i: usize, costs: Option<CostScale<'_>>) -> f64 {
         let stored = f64::from(self.rewards[i]);
         match costs {
-            Some(c) if c.scale != 1.0 => {
+            Some(c) => {
                 let penalty = transition_cost(
                     c.env,
                     c.weights,
@@ -243,7 +243,7 @@ impl ReplayBuffer {
                 );
                 stored + (1.0 - c.scale) * penalty
             }
-            _ => stored,
+            None => stored,
         }
     }
 }
@@ -495,14 +495,7 @@ mod tests {
         for t in 0..12 {
             let action = [0.9, -0.6 + 0.1 * f64::from(t), 0.4];
             let step = env.step(&action).unwrap();
-            let t = Transition {
-                obs: obs.to_array(),
-                action: action.map(|a| a as f32),
-                reward: step.reward as f32,
-                next_obs: step.obs.to_array(),
-                terminated: step.terminated,
-                truncated: step.truncated,
-            };
+            let t = Transition::of_step(&obs, &action, &step);
             buffer.push(t.as_ref(), t.terminated);
             infos.push(step.info);
             obs = step.obs;
