@@ -113,6 +113,7 @@ fn eval_writes_scorecard_trajectories_plot_and_config() {
         "trajectories.svg",
         "speed_profiles.svg",
         "config.toml",
+        "episodes.csv",
     ] {
         assert!(dir.path().join(file).is_file(), "missing {file}");
     }
@@ -145,6 +146,46 @@ fn metrics_of_an_exported_trajectory_match_the_scorecard() {
             (from_card - from_csv).abs() <= 1e-9 * from_card.abs().max(1.0),
             "{name}"
         );
+    }
+}
+
+/// `episodes.csv` holds each episode's own metrics: its rows, averaged by hand here, give
+/// back the scorecard's success rate and means, which the evaluator summarises separately.
+#[test]
+fn episodes_csv_has_a_row_per_agent_and_target_averaging_to_the_scorecard() {
+    let dir = tempfile::tempdir().unwrap();
+    eval_into(dir.path(), &["--policy", "scripted", "--grid", "2x4"]);
+    let text = std::fs::read_to_string(dir.path().join("episodes.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        header[..7],
+        ["agent", "episode", "target_x", "target_y", "success", "steps", "return"]
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // Scripted and the random reference row, 8 targets each, numbered as the trajectories.
+    assert_eq!(rows.len(), 16);
+    let card = scorecard(dir.path());
+    for agent in ["scripted", "random"] {
+        let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == agent).collect();
+        let numbers: Vec<&str> = mine.iter().map(|r| r[1]).collect();
+        assert_eq!(numbers, ["0", "1", "2", "3", "4", "5", "6", "7"], "{agent}");
+        let reached = mine.iter().filter(|r| r[4] == "true").count();
+        let from_card = row(&card, agent);
+        assert_eq!(
+            reached as f64 / 8.0,
+            from_card["success_rate"].as_f64().unwrap(),
+            "{agent}"
+        );
+        for metric in ["normalised_duration", "velocity_peaks", "control_mean"] {
+            let column = header.iter().position(|h| *h == metric).unwrap();
+            let sum: f64 = mine.iter().map(|r| r[column].parse::<f64>().unwrap()).sum();
+            let (by_hand, card_mean) = (sum / 8.0, mean(from_card, metric));
+            assert!(
+                (by_hand - card_mean).abs() <= 1e-9 * card_mean.abs().max(1.0),
+                "{agent} {metric}: {by_hand} against {card_mean}"
+            );
+        }
     }
 }
 

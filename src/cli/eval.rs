@@ -1,6 +1,6 @@
 //! `armprior eval --policy random|scripted|RUN_DIR`: score a policy on the grid of test
-//! targets, print the scorecard and write it, the trajectories and a plot of the paths into
-//! the output folder. A PlaNet run folder is scored by planning over its trained model with
+//! targets, print the scorecard and write it, each episode's metrics (`episodes.csv`), the
+//! trajectories and a plot of the paths into the output folder. A PlaNet run folder is scored by planning over its trained model with
 //! the decision-time costs of `--costs` (none by default), so one model serves every mix.
 
 use std::path::{Path, PathBuf};
@@ -9,7 +9,7 @@ use anyhow::{bail, Context as _};
 #[cfg(feature = "torch")]
 use armprior_bus::ArmPolicy;
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
-use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
+use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy, METRIC_NAMES};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate_split, grid_targets, Evaluation, GridSpec, Scorecard};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -207,6 +207,40 @@ fn run_one(
     Ok(evaluation)
 }
 
+/// One row per agent and target, `episode` numbering them as the trajectory files do, with
+/// every metric of that episode: the scorecard's means are over these rows, and two policies
+/// scored on the same grid pair up by `episode` for per-target comparisons.
+fn write_episodes(path: &Path, evaluations: &[Evaluation]) -> anyhow::Result<()> {
+    let mut writer = csv::Writer::from_path(path)?;
+    let header = [
+        "agent", "episode", "target_x", "target_y", "success", "steps", "return",
+    ];
+    writer.write_record(header.into_iter().chain(METRIC_NAMES))?;
+    for evaluation in evaluations {
+        for (i, e) in evaluation.episodes.iter().enumerate() {
+            let mut row = vec![
+                evaluation.agent.clone(),
+                i.to_string(),
+                e.target[0].to_string(),
+                e.target[1].to_string(),
+                e.success.to_string(),
+                e.steps.to_string(),
+                e.episode_return.to_string(),
+            ];
+            // An absent metric (its column was not recorded) is an empty cell.
+            row.extend(
+                e.metrics
+                    .as_array()
+                    .iter()
+                    .map(|m| m.map_or(String::new(), |v| v.to_string())),
+            );
+            writer.write_record(&row)?;
+        }
+    }
+    writer.flush()?;
+    Ok(())
+}
+
 fn write_run(
     out: &Path,
     config: &Config,
@@ -234,6 +268,9 @@ fn write_run(
             )?;
         }
     }
+    let episodes = out.join("episodes.csv");
+    write_episodes(&episodes, evaluations)
+        .with_context(|| format!("writing {}", episodes.display()))?;
     let refs: Vec<&Evaluation> = evaluations.iter().collect();
     let title = format!(
         "{policy} ({} control): end-effector paths",
