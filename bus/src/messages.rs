@@ -295,8 +295,8 @@ pub struct LearnerMetrics {
     /// `sac` or `planet`.
     pub algo: String,
     /// The algorithm's training statistics over the last curve row, by name (SAC:
-    /// `losses/critic`, `losses/actor`, `losses/alpha`, `alpha`, `entropy`; PlaNet:
-    /// `losses/observation`, `losses/reward`, `losses/kl`, `kl`).
+    /// `losses/critic`, `losses/actor`, `losses/alpha`, `alpha`, `entropy`, `cost_scale`;
+    /// PlaNet: `losses/observation`, `losses/reward`, `losses/kl`, `kl`).
     pub losses: BTreeMap<String, f64>,
     pub episodes: u64,
     pub episode_return: f64,

@@ -58,10 +58,24 @@ impl CurveWriter {
         env_steps: u64,
     ) -> Result<Self> {
         let path = out.join("metrics.csv");
-        let kept = if resume && path.exists() {
-            read_rows(&path)?
-                .into_iter()
+        let columns = header(stat_names);
+        let kept: Vec<Vec<String>> = if resume && path.exists() {
+            let (old, rows) = read_rows(&path)?;
+            // A curve written by an older version may lack a column this one logs (SAC's
+            // `cost_scale` came later): its rows keep their values under their own names and
+            // leave the new columns empty, so the file stays rectangular.
+            let source: Vec<Option<usize>> = columns
+                .iter()
+                .map(|c| old.iter().position(|o| o == c))
+                .collect();
+            rows.into_iter()
                 .filter(|row| row.first().and_then(|s| s.parse::<u64>().ok()) <= Some(env_steps))
+                .map(|row| {
+                    source
+                        .iter()
+                        .map(|i| i.and_then(|i| row.get(i).cloned()).unwrap_or_default())
+                        .collect()
+                })
                 .collect()
         } else {
             Vec::new()
@@ -69,7 +83,7 @@ impl CurveWriter {
         let file = File::create(&path).map_err(|e| csv_error(&path, e))?;
         let mut writer = csv::Writer::from_writer(file);
         let bad = |e| csv_error(&path, e);
-        writer.write_record(header(stat_names)).map_err(bad)?;
+        writer.write_record(&columns).map_err(bad)?;
         for row in kept {
             writer.write_record(&row).map_err(bad)?;
         }
@@ -121,16 +135,19 @@ impl CurveWriter {
     }
 }
 
-/// The data rows of a `metrics.csv`, as text fields.
-fn read_rows(path: &Path) -> Result<Vec<Vec<String>>> {
+/// The header and data rows of a `metrics.csv`, as text fields.
+fn read_rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     let mut reader = csv::Reader::from_path(path).map_err(|e| csv_error(path, e))?;
-    reader
+    let header = reader.headers().map_err(|e| csv_error(path, e))?;
+    let header = header.iter().map(str::to_owned).collect();
+    let rows = reader
         .records()
         .map(|r| {
             r.map(|record| record.iter().map(str::to_owned).collect())
                 .map_err(|e| csv_error(path, e))
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    Ok((header, rows))
 }
 
 /// One column of a learning curve by name: (env_steps, value) for every row where it has a
@@ -212,5 +229,33 @@ mod tests {
 losses/a,b,buffer_size,"
         ));
         assert!(read_column(&path, "nope").is_err());
+    }
+
+    /// A run from before a statistic was added resumes: its old rows keep every value under
+    /// its name, the new column is empty in them and filled from the resume on.
+    #[test]
+    fn resume_of_a_curve_without_a_newer_statistic_keeps_its_rows_and_leaves_the_column_empty() {
+        const OLD: [&str; 1] = ["losses/a"];
+        let dir = tempfile::tempdir().unwrap();
+        let mut curve = CurveWriter::open(dir.path(), &OLD, false, 0).unwrap();
+        for steps in [100, 200] {
+            curve.write(&row(steps, None).0, None).unwrap();
+        }
+        drop(curve);
+        let mut curve = CurveWriter::open(dir.path(), &STATS, true, 200).unwrap();
+        let (mut m, _) = row(300, None);
+        m.losses.insert("b".into(), 0.75);
+        curve.write(&m, Some(0.5)).unwrap();
+        drop(curve);
+        let path = dir.path().join("metrics.csv");
+        assert_eq!(
+            read_column(&path, "losses/a").unwrap(),
+            vec![(100.0, 0.25), (200.0, 0.25), (300.0, 0.25)]
+        );
+        assert_eq!(read_column(&path, "b").unwrap(), vec![(300.0, 0.75)]);
+        assert_eq!(
+            read_column(&path, "updates").unwrap(),
+            vec![(100.0, 50.0), (200.0, 100.0), (300.0, 150.0)]
+        );
     }
 }

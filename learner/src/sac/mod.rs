@@ -19,13 +19,16 @@ use crate::algorithm::{Algorithm, Schedule};
 use crate::checkpoint::{write_atomically, Counters};
 use crate::{Error, Result};
 
-/// SAC's update statistics, in order.
-pub const SAC_STATS: [&str; 5] = [
+/// SAC's update statistics, in order. `cost_scale` is the share of the run's cost weights
+/// inside the critic's targets: it climbs from 0 to 1 while `sac.cost_warmup` ramps the costs
+/// in, and is 1 after the ramp and in a run without costs (nothing is repriced then).
+pub const SAC_STATS: [&str; 6] = [
     "losses/critic",
     "losses/actor",
     "losses/alpha",
     "alpha",
     "entropy",
+    "cost_scale",
 ];
 
 /// SAC as the learner role trains it: the networks and the uniform replay.
@@ -59,6 +62,16 @@ fn warmup_updates(config: &Config) -> u64 {
         );
     }
     warmup
+}
+
+/// The costs' share inside the targets at update `done` of a ramp over `warmup` updates:
+/// linear from 0, and 1 from the ramp's end on (at once where there is no ramp).
+fn cost_scale(done: u64, warmup: u64) -> f64 {
+    if done >= warmup {
+        1.0
+    } else {
+        done as f64 / warmup as f64
+    }
 }
 
 impl Algorithm for SacLearner {
@@ -140,11 +153,11 @@ impl Algorithm for SacLearner {
             n: self.cfg.n_step,
             gamma: self.cfg.gamma,
         };
-        let (done, warmup) = (self.sac.updates(), self.warmup_updates);
-        let costs = (done < warmup).then(|| CostScale {
+        let scale = cost_scale(self.sac.updates(), self.warmup_updates);
+        let costs = (scale < 1.0).then_some(CostScale {
             env: &self.env,
             weights: &self.weights,
-            scale: done as f64 / warmup as f64,
+            scale,
         });
         self.replay
             .sample_into(self.cfg.batch_size, returns, costs, rng, &mut self.batch);
@@ -155,6 +168,7 @@ impl Algorithm for SacLearner {
             s.alpha_loss,
             s.alpha,
             s.entropy,
+            scale,
         ]
     }
 
@@ -212,5 +226,18 @@ mod tests {
         config.costs = CostWeights::parse("directness=0.1").unwrap();
         config.sac.cost_warmup = 0.0;
         assert_eq!(warmup_updates(&config), 0);
+    }
+
+    /// The logged `cost_scale` is the ramp's own arithmetic: a quarter of the way through a
+    /// 20000-update ramp the targets hold 5000 / 20000 = 0.25 of each weight, none at its
+    /// start, all of it from its last update on and in a run without a ramp.
+    #[test]
+    fn the_logged_cost_scale_climbs_linearly_to_one_and_stays_there() {
+        assert_eq!(cost_scale(0, 20_000), 0.0);
+        assert_eq!(cost_scale(5_000, 20_000), 0.25);
+        assert_eq!(cost_scale(19_999, 20_000), 19_999.0 / 20_000.0);
+        assert_eq!(cost_scale(20_000, 20_000), 1.0);
+        assert_eq!(cost_scale(50_000, 20_000), 1.0);
+        assert_eq!(cost_scale(0, 0), 1.0);
     }
 }
