@@ -35,15 +35,17 @@ def episodes(folder, agent, metric):
     with path.open() as f:
         rows = [r for r in csv.DictReader(f) if r["agent"] != "random"]
     agents = {r["agent"] for r in rows}
-    name = agent or (agents.pop() if len(agents) == 1 else None)
+    name = agent or (next(iter(agents)) if len(agents) == 1 else None)
     if name is None:
         raise SystemExit(f"{path}: agents {sorted(agents)}; name one with --agent")
     if rows and metric not in rows[0]:
         raise SystemExit(f"{path}: no column {metric!r}")
-    mine = {r["episode"]: (r["success"] == "true", r[metric]) for r in rows if r["agent"] == name}
-    if any(v == "" for _, v in mine.values()):
+    mine = [r for r in rows if r["agent"] == name]
+    if not mine:
+        raise SystemExit(f"{path}: no agent {name!r}; it holds {sorted(agents)}")
+    if any(r[metric] == "" for r in mine):
         raise SystemExit(f"{path}: {metric} was not recorded for every episode")
-    return mine
+    return {r["episode"]: (r["success"] == "true", float(r[metric])) for r in mine}
 
 
 def sign_test(lower, n):
@@ -71,7 +73,7 @@ def main():
         raise SystemExit("the folders scored different grids; evaluate them on the same one")
 
     def grid_mean(e):
-        return statistics.fmean(float(v) for _, v in e.values())
+        return statistics.fmean(v for _, v in e.values())
 
     ma, mb = [grid_mean(e) for e in a], [grid_mean(e) for e in b]
     diffs = [y - x for x, y in zip(ma, mb)]
@@ -93,8 +95,10 @@ def main():
     )
 
     reached = [k for k in keys if all(e[k][0] for e in a + b)]
-    per_a = {k: statistics.fmean(float(e[k][1]) for e in a) for k in reached}
-    per_b = {k: statistics.fmean(float(e[k][1]) for e in b) for k in reached}
+    if not reached:
+        raise SystemExit("no target was reached by every folder's agent: nothing to pair")
+    per_a = {k: statistics.fmean(e[k][1] for e in a) for k in reached}
+    per_b = {k: statistics.fmean(e[k][1] for e in b) for k in reached}
     lower = sum(per_b[k] < per_a[k] for k in reached)
     ties = sum(per_b[k] == per_a[k] for k in reached)
     n = len(reached) - ties

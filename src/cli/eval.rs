@@ -1,7 +1,8 @@
 //! `armprior eval --policy random|scripted|RUN_DIR`: score a policy on the grid of test
 //! targets, print the scorecard and write it, each episode's metrics (`episodes.csv`), the
-//! trajectories and a plot of the paths into the output folder. A PlaNet run folder is scored by planning over its trained model with
-//! the decision-time costs of `--costs` (none by default), so one model serves every mix.
+//! trajectories and a plot of the paths into the output folder. A PlaNet run folder is
+//! scored by planning over its trained model with the decision-time costs of `--costs` (none
+//! by default), so one model serves every mix.
 
 use std::path::{Path, PathBuf};
 
