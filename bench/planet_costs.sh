@@ -14,7 +14,7 @@ weights=${3:-0.1 0.5}
 shift 3 || shift $#
 [[ ${1:-} == -- ]] && shift
 cargo build --release --quiet --bin armprior
-bin=./target/release/armprior
+bin=${ARMPRIOR:-./target/release/armprior}   # ARMPRIOR=/tmp/armprior: a copy a rebuild leaves alone
 mkdir -p "$out"
 settings=(none)
 for w in $weights; do

@@ -16,7 +16,7 @@ cd "$(dirname "$0")/.."
 run=$1
 out=$2
 shift 2
-bin=./target/release/armprior
+bin=${ARMPRIOR:-./target/release/armprior}   # ARMPRIOR=/tmp/armprior: a copy a rebuild leaves alone
 [ -x "$bin" ] || { echo "build first: cargo build --release" >&2; exit 1; }
 mkdir -p "$out"
 names=()

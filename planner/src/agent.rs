@@ -6,7 +6,8 @@
 //! the current belief through the transition and the prior's mean, and each is scored by
 //!   sum_k ( dec_r(h_k, z_k) / reward_scale - sum_cost w_cost r_cost(dec_o(h_k, z_k), a_k) )
 //! The first action of the chosen sequence is taken (plus `planet.exploration_noise` while
-//! collecting data).
+//! collecting data), or its first `planet.replan_every` actions one per control step before
+//! the next search.
 //!
 //! The costs come from [`CostTerms::compute`], the code the simulator's reward uses, on inputs
 //! read from decoded observation vectors by [`cost_inputs_from_vectors`]; x_ini and the target
@@ -34,6 +35,7 @@ use armprior_common::kinematics::{Joints, Vec2};
 use armprior_common::{Observation, PlanetConfig, PlannerKind, ACTION_DIM, OBS_DIM};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
 use tch::{nn, Device, Kind, Tensor};
 
 use crate::model::{Rssm, Sizes};
@@ -46,6 +48,8 @@ struct Belief {
     prev_action: Tensor,
     /// iCEM's warm start within the episode.
     plan: PlanMemory,
+    /// The chosen sequence's actions still to take before the next search (`replan_every`).
+    queued: VecDeque<Joints>,
 }
 
 /// What one planning call did, for the benchmark.
@@ -135,7 +139,7 @@ impl PlanningAgent {
     }
 
     /// Plans with other settings from the next action on (every arm's warm start dropped).
-    /// Only the planner's fields of `settings` are read (`planner` to `imagined_termination`);
+    /// Only the planner's fields of `settings` are read (`planner` to `replan_every`);
     /// the model keeps the sizes it was built with.
     pub fn set_settings(&mut self, settings: PlanetConfig) {
         if (settings.horizon, settings.noise_beta)
@@ -146,6 +150,7 @@ impl PlanningAgent {
         self.settings = settings;
         for belief in &mut self.beliefs {
             belief.plan = PlanMemory::default();
+            belief.queued.clear();
         }
     }
 
@@ -172,6 +177,7 @@ impl PlanningAgent {
             z: zeros(s.stochastic),
             prev_action: zeros(s.action),
             plan: PlanMemory::default(),
+            queued: VecDeque::new(),
         }
     }
 
@@ -190,8 +196,25 @@ impl PlanningAgent {
             let z = self.model.posterior(&h, &self.model.encode(&o)).mean;
             (h, z)
         });
-        let elapsed = (obs.time_fraction * f64::from(self.env.episode_steps)).round();
-        let action = tch::no_grad(|| self.search_from(arm, &h, &z, &vector, obs, elapsed));
+        let belief = &mut self.beliefs[arm];
+        let action = if let Some(next) = belief.queued.pop_front() {
+            let keep = self.settings.carried();
+            belief
+                .plan
+                .advance(keep, self.settings.init_std as f32, &mut self.rng);
+            self.last_stats = PlanStats::default();
+            next
+        } else {
+            let elapsed = (obs.time_fraction * f64::from(self.env.episode_steps)).round();
+            let chosen = tch::no_grad(|| self.search_from(arm, &h, &z, &vector, obs, elapsed));
+            let mut steps = chosen
+                .chunks_exact(ACTION_DIM)
+                .take(self.settings.replan_every)
+                .map(|a| std::array::from_fn(|j| f64::from(a[j]).clamp(-1.0, 1.0)));
+            let first = steps.next().expect("a plan of at least one step");
+            self.beliefs[arm].queued.extend(steps);
+            first
+        };
         let belief = &mut self.beliefs[arm];
         belief.h = h;
         belief.z = z;
@@ -200,7 +223,7 @@ impl PlanningAgent {
 
     /// The search from belief (h, z) [1, ..] of arm `arm`; `elapsed` control steps taken so
     /// far: every candidate rolled out through the model at once, scored by predicted reward
-    /// minus the decision-time costs.
+    /// minus the decision-time costs. Returns the chosen sequence, `[horizon][ACTION_DIM]`.
     fn search_from(
         &mut self,
         arm: usize,
@@ -209,7 +232,7 @@ impl PlanningAgent {
         obs_vector: &[f32; OBS_DIM],
         obs: &Observation,
         elapsed: f64,
-    ) -> Joints {
+    ) -> Vec<f32> {
         let hz = self.settings.horizon;
         let a = ACTION_DIM;
         let costs_active = self.weights.as_array().iter().any(|&w| w != 0.0);
@@ -295,7 +318,7 @@ impl PlanningAgent {
             imagined_steps: (hz * stats.sequences) as u64,
             decoded: costs_active || terminal,
         };
-        std::array::from_fn(|j| f64::from(chosen[j]).clamp(-1.0, 1.0))
+        chosen
     }
 }
 
@@ -358,5 +381,38 @@ impl Agent for PlanningAgent {
 
     fn cost_weights(&self) -> Option<CostWeights> {
         Some(self.weights)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armprior_common::ReachEnv;
+
+    #[test]
+    fn a_plan_is_followed_for_replan_every_steps_before_the_next_search() {
+        // An untrained model: which calls search does not depend on the weights.
+        let planet = PlanetConfig {
+            replan_every: 3,
+            ..PlanetConfig::default()
+        };
+        let env = EnvConfig::default();
+        let mut agent =
+            PlanningAgent::new(&planet, &env, CostWeights::default(), false, Device::Cpu);
+        let (obs, _) = ReachEnv::new(env, CostWeights::default()).reset(1);
+        agent.reset(0, 1);
+        let searched: Vec<bool> = (0..7)
+            .map(|_| {
+                agent.plan(0, &obs);
+                agent.last_stats().imagined_steps > 0
+            })
+            .collect();
+        // Searches at steps 0, 3 and 6; the two actions after each come from its plan.
+        assert_eq!(searched, [true, false, false, true, false, false, true]);
+        // New settings drop the queued actions: the next call searches.
+        agent.plan(0, &obs);
+        agent.set_settings(planet);
+        agent.plan(0, &obs);
+        assert!(agent.last_stats().imagined_steps > 0);
     }
 }

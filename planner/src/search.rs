@@ -11,7 +11,8 @@
 //!
 //! iCEM per action, as the `[planet]` planner fields configure it:
 //! - the mean starts from the previous action's final mean shifted one step in time (the new
-//!   last step at 0), the standard deviation at `init_std` (`warm_start`; otherwise both
+//!   last step at 0; one step more for each action taken from the plan without a search,
+//!   `replan_every`), the standard deviation at `init_std` (`warm_start`; otherwise both
 //!   start afresh);
 //! - iteration i draws max(candidates / population_decay^i, 2 top_k) sequences whose noise
 //!   along the horizon has a 1/f^noise_beta power spectrum (smooth for beta > 0);
@@ -42,6 +43,25 @@ pub struct SearchStats {
 pub struct PlanMemory {
     mean: Vec<f32>,
     elites: Vec<Vec<f32>>,
+}
+
+impl PlanMemory {
+    /// The plan one control step on, for each action taken without a search in between
+    /// (`replan_every`) and at the next search's warm start: the mean's new last step at 0,
+    /// the first `keep` elites' drawn from N(0, init_std) (the rest dropped, as no search
+    /// reads them).
+    pub fn advance(&mut self, keep: usize, init_std: f32, rng: &mut impl Rng) {
+        if self.mean.is_empty() {
+            return;
+        }
+        self.mean = shifted(&self.mean, |_| 0.0);
+        self.elites.truncate(keep);
+        for elite in &mut self.elites {
+            *elite = shifted(elite, |_| {
+                (init_std * standard_normal(rng) as f32).clamp(-1.0, 1.0)
+            });
+        }
+    }
 }
 
 /// Noise along the horizon with power spectrum 1/f^beta and a unit variance at every step.
@@ -161,28 +181,18 @@ pub fn icem(
     debug_assert_eq!(noise.horizon(), hz);
     let init_std = settings.init_std as f32;
     let warm = settings.warm_start && memory.mean.len() == length;
-    let mut mean = if warm {
-        shifted(&memory.mean, |_| 0.0)
+    let keep = settings.carried();
+    // The previous search's mean and kept elite, one step on.
+    let (mut mean, mut carried) = if warm {
+        memory.advance(keep, init_std, rng);
+        (
+            std::mem::take(&mut memory.mean),
+            std::mem::take(&mut memory.elites),
+        )
     } else {
-        vec![0.0; length]
+        (vec![0.0; length], Vec::new())
     };
     let mut std = vec![init_std; length];
-    let keep = settings.carried();
-    // The previous action's elite, one step on; its new last step drawn from N(0, init_std).
-    let mut carried: Vec<Vec<f32>> = if warm {
-        memory
-            .elites
-            .iter()
-            .take(keep)
-            .map(|e| {
-                shifted(e, |_| {
-                    (init_std * standard_normal(rng) as f32).clamp(-1.0, 1.0)
-                })
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
     let mut best: Option<(f64, Vec<f32>)> = None;
     let mut elites = Vec::new();
     let mut stats = SearchStats::default();
@@ -499,6 +509,31 @@ mod tests {
         };
         assert_eq!(cem.population(5), 100);
         assert_eq!(cem.carried(), 0);
+    }
+
+    #[test]
+    fn advancing_a_plan_shifts_its_mean_and_keeps_only_the_carried_elite() {
+        let a = ACTION_DIM;
+        let seq = |base: f32| -> Vec<f32> { (0..3 * a).map(|i| base + i as f32).collect() };
+        let mut memory = PlanMemory {
+            mean: seq(0.0),
+            elites: vec![seq(100.0), seq(200.0), seq(300.0)],
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        memory.advance(2, 0.5, &mut rng);
+        // Step k takes step k + 1; the mean's new last step is 0.
+        assert_eq!(&memory.mean[..2 * a], &seq(0.0)[a..]);
+        assert_eq!(&memory.mean[2 * a..], &[0.0; ACTION_DIM]);
+        assert_eq!(memory.elites.len(), 2);
+        for (elite, base) in memory.elites.iter().zip([100.0, 200.0]) {
+            assert_eq!(&elite[..2 * a], &seq(base)[a..]);
+            // The new last step is drawn, within the action bounds.
+            assert!(elite[2 * a..].iter().all(|x| x.abs() <= 1.0));
+        }
+        // An empty memory (an episode's start) stays empty.
+        let mut empty = PlanMemory::default();
+        empty.advance(2, 0.5, &mut rng);
+        assert_eq!(empty, PlanMemory::default());
     }
 
     #[test]

@@ -50,6 +50,10 @@ pub struct EvalArgs {
     /// PlaNet: elite size [config: planet.top_k, default 4].
     #[arg(long)]
     pub top_k: Option<usize>,
+    /// PlaNet: control steps each plan is followed before the next search [config:
+    /// planet.replan_every, default 1].
+    #[arg(long)]
+    pub replan_every: Option<usize>,
 }
 
 /// The trained PlaNet model of run folder `run`, planning without exploration noise with the
@@ -148,6 +152,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         p.iterations = args.iterations.unwrap_or(p.iterations);
         p.candidates = args.candidates.unwrap_or(p.candidates);
         p.top_k = args.top_k.unwrap_or(p.top_k);
+        p.replan_every = args.replan_every.unwrap_or(p.replan_every);
     })?;
     // libtorch would otherwise take every core, and two evaluations side by side then spin
     // against each other (OpenMP busy-waits): 5x slower here.

@@ -41,7 +41,8 @@ pub struct PlanbenchArgs {
     /// setting before iCEM), icem (the config's planner settings with planet.planner = icem),
     /// icem-white (noise_beta 0), icem-cold (no warm start), icem-mean (the final mean's
     /// action, not the best sequence's), icem-2x (twice the candidates), icem-paper-objective
-    /// (no discount, no imagined termination).
+    /// (no discount, no imagined termination), icem-replan2 and icem-replan3 (each plan
+    /// followed for 2 or 3 control steps).
     #[arg(
         long,
         value_delimiter = ',',
@@ -93,9 +94,14 @@ pub fn named_planner(name: &str, base: &PlanetConfig) -> anyhow::Result<PlanetCo
             icem(&mut p);
             (p.discount, p.imagined_termination) = (1.0, false);
         }
+        "icem-replan2" | "icem-replan3" => {
+            icem(&mut p);
+            p.replan_every = if name == "icem-replan2" { 2 } else { 3 };
+        }
         other => bail!(
             "unknown planner {other:?} in --planners: expected paper, cheap-cem, icem, \
-             icem-white, icem-cold, icem-mean, icem-2x or icem-paper-objective"
+             icem-white, icem-cold, icem-mean, icem-2x, icem-paper-objective, icem-replan2 \
+             or icem-replan3"
         ),
     }
     p.validate()?;
@@ -146,14 +152,20 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
     let mut agent = agent(&args, &config)?;
     let mut env = ReachEnv::new(config.env.clone(), CostWeights::default());
     let (obs, _) = env.reset(1);
-    // Timed over a few consecutive actions of one episode, so iCEM's warm start is in play.
+    // Timed over a few consecutive searches of one episode, so iCEM's warm start is in play.
+    // A planner that follows each plan for `replan_every` steps searches once per that many
+    // actions: its search is timed alone (every call a search) and shared out over them.
     let time_action = |agent: &mut PlanningAgent, planet: &PlanetConfig, costs: CostWeights| {
-        agent.set_settings(planet.clone());
+        agent.set_settings(PlanetConfig {
+            replan_every: 1,
+            ..planet.clone()
+        });
         agent.set_cost_weights(costs);
         agent.reset(0, 1);
-        best_of(args.actions, || {
+        let search = best_of(args.actions, || {
             agent.plan(0, &obs);
-        })
+        });
+        search / planet.replan_every as f64
     };
     let peak = [256, 512, 1024]
         .into_iter()
@@ -181,13 +193,14 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
         let stats = agent.last_stats();
         let costly = time_action(&mut agent, planet, all_costs);
         let macs = agent.model().planning_macs_per_step(stats.decoded) as f64;
-        let gflops = 2.0 * macs * stats.imagined_steps as f64 / plain / 1e9;
+        let steps = stats.imagined_steps / planet.replan_every as u64;
+        let gflops = 2.0 * macs * steps as f64 / plain / 1e9;
         println!(
             "| {name} | {} | {} | {} | {:.1}% | {:.1} | {:.1} | {gflops:.1} | {:.0}% |",
             planet.planner_label(),
-            stats.imagined_steps / planet.horizon as u64,
-            stats.imagined_steps,
-            100.0 * stats.imagined_steps as f64 / paper_steps as f64,
+            steps / planet.horizon as u64,
+            steps,
+            100.0 * steps as f64 / paper_steps as f64,
             1e3 * plain,
             1e3 * costly,
             100.0 * gflops / peak

@@ -584,6 +584,13 @@ pub struct PlanetConfig {
     /// costs of time (duration) differ between plans. The observation decoder then runs for
     /// every plan (about a fifth more planning time).
     pub imagined_termination: bool,
+    /// Control steps each plan is followed before the planner searches again: the first
+    /// `replan_every` actions of the chosen sequence are taken one after another (the belief
+    /// still filters every observation), then the warm start is shifted by as many steps.
+    /// Default `1` (the paper: replan every step), in [1, horizon]. `2` halves the searches
+    /// per action; trained and evaluated on three seeds it neither lowered the velocity
+    /// peaks nor cost success (docs/results.md, "Following each plan for two steps").
+    pub replan_every: usize,
     /// Standard deviation of the Gaussian noise added to the planned action while collecting
     /// data (not while evaluating). Default `0.5` (the paper: 0.3): with plans that end at the
     /// target the collected reaches are direct, and more noise keeps the model's data broad
@@ -624,6 +631,7 @@ impl Default for PlanetConfig {
             keep_best: true,
             discount: 0.97,
             imagined_termination: true,
+            replan_every: 1,
             exploration_noise: 0.5,
         }
     }
@@ -709,6 +717,9 @@ impl PlanetConfig {
         if self.imagined_termination {
             parts.push("ends at the target".to_owned());
         }
+        if self.replan_every > 1 {
+            parts.push(format!("replans every {} steps", self.replan_every));
+        }
         if parts.is_empty() {
             String::new()
         } else {
@@ -727,6 +738,7 @@ impl PlanetConfig {
         self.init_std = 1.0;
         self.discount = 1.0;
         self.imagined_termination = false;
+        self.replan_every = 1;
     }
 }
 

@@ -314,6 +314,12 @@ impl PlanetConfig {
             )));
         }
         in_range("planet.discount", self.discount, 0.0, 1.0)?;
+        if !(1..=self.horizon).contains(&self.replan_every) {
+            return Err(Error::Config(format!(
+                "planet.replan_every = {}: need 1 <= replan_every <= planet.horizon = {}",
+                self.replan_every, self.horizon
+            )));
+        }
         non_negative("planet.exploration_noise", self.exploration_noise)
     }
 }
@@ -492,6 +498,11 @@ mod tests {
         refused("[planet]\nmomentum = 1.0\n", "planet.momentum = 1");
         refused("[planet]\ninit_std = 0.0\n", "planet.init_std = 0");
         refused("[planet]\nhorizon = 0\n", "planet.horizon = 0");
+        refused("[planet]\nreplan_every = 0\n", "planet.replan_every = 0");
+        refused(
+            "[planet]\nhorizon = 8\nreplan_every = 9\n",
+            "planet.replan_every = 9: need 1 <= replan_every <= planet.horizon = 8",
+        );
         refused(
             "[planet]\nhorizon = 5000\n",
             "planet.horizon = 5000: at most 1000",
