@@ -73,7 +73,8 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
     // This test is the (unsigned, plain) model trainer: its session's token is up.
     let learner = bus::session_id(&session);
     let _alive = bus::alive(&session, &keys, "learner", &learner).unwrap();
-    let model = ModelTrainer::new(&config.planet, 0, tch::Device::Cpu).export(&learner, 40, false);
+    let model = ModelTrainer::new(&config.planet, &config.env, 0, tch::Device::Cpu)
+        .export(&learner, 40, false);
     let stop = AtomicBool::new(false);
 
     /// Stops the evaluator however the test ends, so a failed assertion fails instead of

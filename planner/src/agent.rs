@@ -15,7 +15,9 @@
 //! imagined steps. The observation decoder runs when some weight is non-zero or
 //! `planet.imagined_termination` reads the decoded hand, which ends a plan's score at the
 //! first imagined step within the target tolerance (`planet.discount` weighs step k by
-//! discount^k).
+//! discount^k). With `planet.terminal_value` a plan that has not ended there also scores
+//! discount^horizon V(h_H, z_H) / reward_scale, the value head's estimate of the task return
+//! after its last step (the costs are priced over the horizon only).
 //!
 //! The belief of each arm is filtered with the posterior mean: h_t = GRU(h_{t-1}, z_{t-1},
 //! a_{t-1}), z_t = mean q(z | h_t, o_t), starting each episode from zeros as the trainer's
@@ -127,9 +129,15 @@ impl PlanningAgent {
         path: &std::path::Path,
         version: u64,
     ) -> armprior_common::Result<()> {
-        self.vs
-            .load(path)
-            .map_err(|e| armprior_common::Error::Weights(format!("{}: {e}", path.display())))?;
+        self.vs.load(path).map_err(|e| {
+            let hint = if self.model.sizes.value {
+                " (planet.terminal_value = true plans with a value head: a model trained \
+                 without one has none; set it to false)"
+            } else {
+                ""
+            };
+            armprior_common::Error::Weights(format!("{}: {e}{hint}", path.display()))
+        })?;
         self.version = Some(version);
         Ok(())
     }
@@ -140,8 +148,13 @@ impl PlanningAgent {
 
     /// Plans with other settings from the next action on (every arm's warm start dropped).
     /// Only the planner's fields of `settings` are read (`planner` to `replan_every`);
-    /// the model keeps the sizes it was built with.
-    pub fn set_settings(&mut self, settings: PlanetConfig) {
+    /// the model keeps the sizes it was built with, so a model without a value head plans
+    /// without one whatever `settings.terminal_value` says.
+    pub fn set_settings(&mut self, mut settings: PlanetConfig) {
+        if settings.terminal_value && !self.model.sizes.value {
+            tracing::warn!("planet.terminal_value ignored: this model has no value head");
+            settings.terminal_value = false;
+        }
         if (settings.horizon, settings.noise_beta)
             != (self.noise.horizon(), self.settings.noise_beta)
         {
@@ -238,6 +251,7 @@ impl PlanningAgent {
         let costs_active = self.weights.as_array().iter().any(|&w| w != 0.0);
         let terminal = self.settings.imagined_termination;
         let discount = self.settings.discount;
+        let valued = self.settings.terminal_value;
         let (model, env, weights, reward_scale, device) = (
             &self.model,
             &self.env,
@@ -258,6 +272,11 @@ impl PlanningAgent {
                 z = model.prior(&h).mean;
                 features.push(Tensor::cat(&[&h, &z], -1));
             }
+            // [n] values after the last step, where the plan is valued.
+            let values = valued
+                .then(|| model.value(&features[hz - 1]))
+                .flatten()
+                .map(|v| Vec::<f32>::try_from(&v.to_device(Device::Cpu)).expect("float values"));
             let features = Tensor::stack(&features, 0);
             // [hz][n] predicted task rewards, and the decoded observations where the costs or
             // the imagined termination read them.
@@ -273,6 +292,7 @@ impl PlanningAgent {
             };
             for (c, score) in scores.iter_mut().enumerate() {
                 let (mut total, mut weight) = (0.0, 1.0);
+                let mut ended = false;
                 for k in 0..hz {
                     let mut value = f64::from(rewards[k * n + c]) / reward_scale;
                     if costs_active {
@@ -298,8 +318,12 @@ impl PlanningAgent {
                     weight *= discount;
                     // The real episode ends on reaching the target: so does the imagined one.
                     if terminal && reached(frame(k, c), obs.target, env.target_tolerance) {
+                        ended = true;
                         break;
                     }
+                }
+                if let (Some(values), false) = (&values, ended) {
+                    total += weight * f64::from(values[c]) / reward_scale;
                 }
                 *score = total;
             }
@@ -388,6 +412,40 @@ impl Agent for PlanningAgent {
 mod tests {
     use super::*;
     use armprior_common::ReachEnv;
+
+    #[test]
+    fn a_model_without_a_value_head_is_refused_for_terminal_value_plans() {
+        let env = EnvConfig::default();
+        let plain = PlanetConfig::default();
+        let valued = PlanetConfig {
+            terminal_value: true,
+            ..PlanetConfig::default()
+        };
+        let dir = tempfile::tempdir().unwrap();
+        // A fresh model trained with `cfg`, saved as a run folder's model file.
+        let saved = |cfg: &PlanetConfig, name: &str| {
+            let path = dir.path().join(name);
+            let trainer = crate::trainer::ModelTrainer::new(cfg, &env, 0, Device::Cpu);
+            trainer.save_model(&path).unwrap();
+            path
+        };
+        let agent = |cfg: &PlanetConfig| {
+            PlanningAgent::new(cfg, &env, CostWeights::default(), false, Device::Cpu)
+        };
+        let error = agent(&valued)
+            .load_file(&saved(&plain, "plain.safetensors"), 1)
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("terminal_value"), "{error}");
+        // A model with a value head still plans without it when asked to.
+        let mut agent = agent(&plain);
+        agent
+            .load_file(&saved(&valued, "valued.safetensors"), 1)
+            .unwrap();
+        // And a model without one ignores the setting rather than planning half-valued.
+        agent.set_settings(valued);
+        assert!(!agent.settings().terminal_value);
+    }
 
     #[test]
     fn a_plan_is_followed_for_replan_every_steps_before_the_next_search() {

@@ -22,6 +22,16 @@ pub const PLANET_STATS: [&str; 5] = [
     "grad_norm",
 ];
 
+/// The same with the value head's loss (`planet.terminal_value`).
+pub const PLANET_STATS_WITH_VALUE: [&str; 6] = [
+    "losses/observation",
+    "losses/reward",
+    "losses/kl",
+    "kl",
+    "grad_norm",
+    "losses/value",
+];
+
 /// The run folder's copy of the trained model, which `armprior eval --policy RUN_DIR` plans
 /// with (safetensors: readable from Python too).
 pub const MODEL_FILE: &str = "model.safetensors";
@@ -44,15 +54,19 @@ impl Algorithm for PlanetLearner {
     fn create(config: &Config) -> Result<Self> {
         let device = armprior_learner::device::resolve(config.train.device)?;
         Ok(Self {
-            trainer: ModelTrainer::new(&config.planet, config.train.seed, device),
+            trainer: ModelTrainer::new(&config.planet, &config.env, config.train.seed, device),
             replay: SequenceReplay::new(config.planet.replay_capacity),
         })
     }
 
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
         let device = armprior_learner::device::resolve(config.train.device)?;
-        let mut trainer =
-            ModelTrainer::new(&config.planet, config.train.seed ^ counters.updates, device);
+        let mut trainer = ModelTrainer::new(
+            &config.planet,
+            &config.env,
+            config.train.seed ^ counters.updates,
+            device,
+        );
         trainer.load(dir, counters.updates).map_err(planner_error)?;
         let path = dir.join("sequences.bin");
         let replay = SequenceReplay::load(&path, config.planet.replay_capacity)
@@ -95,7 +109,11 @@ impl Algorithm for PlanetLearner {
     }
 
     fn stat_names(&self) -> &'static [&'static str] {
-        &PLANET_STATS
+        if self.trainer.model().sizes.value {
+            &PLANET_STATS_WITH_VALUE
+        } else {
+            &PLANET_STATS
+        }
     }
 
     fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<Vec<u8>> {

@@ -6,6 +6,8 @@
 //! - posterior:   q(z_t | h_t, e(o_t)) with e the encoder (a 2-layer MLP)
 //! - decoders:    o_t and reward_scale * r_t from [h_t, z_t] (2-layer MLPs, unit-variance
 //!   Gaussians, so their log-likelihoods are half squared errors)
+//! - value:       reward_scale * the discounted task return from [h_t, z_t] (a 2-layer MLP,
+//!   only with `planet.terminal_value`; the trainer fits it on detached features)
 //!
 //! Standard deviations are softplus(.) + `planet.min_std`. The first frame of a sequence
 //! starts from h = 0, z = 0 and a zero action, the same way the planner's belief starts an
@@ -29,6 +31,8 @@ pub struct Sizes {
     pub stochastic: i64,
     pub hidden: i64,
     pub min_std: f64,
+    /// Whether the model has a value head (`planet.terminal_value`).
+    pub value: bool,
 }
 
 impl Sizes {
@@ -40,6 +44,7 @@ impl Sizes {
             stochastic: cfg.stochastic as i64,
             hidden: cfg.hidden as i64,
             min_std: cfg.min_std,
+            value: cfg.terminal_value,
         }
     }
 
@@ -115,6 +120,7 @@ pub struct Rssm {
     posterior: [nn::Linear; 2],
     obs_decoder: Mlp,
     reward_decoder: Mlp,
+    value: Option<Mlp>,
 }
 
 impl Rssm {
@@ -156,6 +162,7 @@ impl Rssm {
             ],
             obs_decoder: Mlp::new(p / "obs_decoder", d + s, h, obs),
             reward_decoder: Mlp::new(p / "reward_decoder", d + s, h, 1),
+            value: sizes.value.then(|| Mlp::new(p / "value", d + s, h, 1)),
         }
     }
 
@@ -203,6 +210,30 @@ impl Rssm {
     /// The decoded `reward_scale * r` of features [h, z], without the trailing unit dimension.
     pub fn decode_reward(&self, features: &Tensor) -> Tensor {
         self.reward_decoder.forward(features).squeeze_dim(-1)
+    }
+
+    /// The value head's `reward_scale * V` of features [h, z] (no trailing unit dimension),
+    /// where the model has one.
+    pub fn value(&self, features: &Tensor) -> Option<Tensor> {
+        self.value
+            .as_ref()
+            .map(|v| v.forward(features).squeeze_dim(-1))
+    }
+
+    /// Multiply-adds of the value head for one row (0 without one): the planner runs it once
+    /// per candidate sequence, at its last imagined step.
+    pub fn value_macs(&self) -> i64 {
+        let Sizes {
+            deterministic: d,
+            stochastic: s,
+            hidden: h,
+            ..
+        } = self.sizes;
+        if self.value.is_some() {
+            Mlp::macs(d + s, h, 1)
+        } else {
+            0
+        }
     }
 
     /// Multiply-adds of one imagined step of one candidate in planning: the transition, the

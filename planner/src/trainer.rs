@@ -6,11 +6,18 @@
 //!      + kl_scale E[ max(KL(q(z | h, o) || p(z | h)), free_nats) ]
 //! with each expectation over the chunk's real frames (padding masked out), z sampled from
 //! the posterior, and the free-nats floor per frame as in PlaNet.
+//!
+//! With `planet.terminal_value` the value head is fitted beside it on the same features,
+//! detached (so the value shapes neither the model nor its features):
+//!      + E[ 0.5 (V(h_k, z_k) - G_k)^2 ]                  (value)
+//! G_k the lambda-return of [`lambda_returns`] on the chunk's scaled rewards.
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use armprior_bus::{ModelMessage, NamedTensor};
+use armprior_common::config::EnvConfig;
+use armprior_common::env::layout;
 use armprior_common::{PlanetConfig, ACTION_DIM, OBS_DIM};
 use armprior_learner::adam::Adam;
 use rand::Rng;
@@ -30,18 +37,24 @@ pub struct TrainStats {
     /// The mean KL before the floor.
     pub kl: f64,
     pub grad_norm: f64,
+    /// The value head's loss, where the model has one.
+    pub value_loss: Option<f64>,
 }
 
 impl TrainStats {
     /// By name, for the learner's metrics and learning curve.
     pub fn named(&self) -> Vec<(&'static str, f64)> {
-        vec![
+        let mut named = vec![
             ("losses/observation", self.observation_loss),
             ("losses/reward", self.reward_loss),
             ("losses/kl", self.kl_loss),
             ("kl", self.kl),
             ("grad_norm", self.grad_norm),
-        ]
+        ];
+        if let Some(value) = self.value_loss {
+            named.push(("losses/value", value));
+        }
+        named
     }
 }
 
@@ -53,11 +66,15 @@ pub struct ModelTrainer {
     model: Rssm,
     adam: Adam,
     steps: u64,
+    /// `env.target_tolerance`: a frame whose hand is this near the target ended its episode
+    /// (the value counts nothing after it).
+    target_tolerance: f64,
 }
 
 impl ModelTrainer {
-    /// A fresh model on `device` initialised from `seed` (libtorch's global generator).
-    pub fn new(cfg: &PlanetConfig, seed: u64, device: Device) -> Self {
+    /// A fresh model on `device` initialised from `seed` (libtorch's global generator), for
+    /// the world `env`.
+    pub fn new(cfg: &PlanetConfig, env: &EnvConfig, seed: u64, device: Device) -> Self {
         tch::manual_seed(seed as i64);
         let vs = nn::VarStore::new(device);
         let model = Rssm::new(&vs.root(), Sizes::new(cfg));
@@ -69,6 +86,7 @@ impl ModelTrainer {
             model,
             adam,
             steps: 0,
+            target_tolerance: env.target_tolerance,
         }
     }
 
@@ -127,15 +145,54 @@ impl ModelTrainer {
             / &reward_frames;
         let kl_floor = (kl.clamp_min(self.cfg.free_nats) * &mask).sum(Kind::Float) / &frames;
         let kl_mean = (kl.detach() * &mask).sum(Kind::Float) / &frames;
-        let loss = &observation + &reward + &kl_floor * self.cfg.kl_scale;
+        let mut loss = &observation + &reward + &kl_floor * self.cfg.kl_scale;
+        let value_loss = m.value(&features.detach()).map(|value| {
+            let value_loss = self.value_loss(chunks, &value);
+            loss = &loss + &value_loss;
+            value_loss.double_value(&[])
+        });
         let stats = TrainStats {
             observation_loss: observation.double_value(&[]),
             reward_loss: reward.double_value(&[]),
             kl_loss: kl_floor.double_value(&[]),
             kl: kl_mean.double_value(&[]),
             grad_norm: 0.0,
+            value_loss,
         };
         (loss, stats)
+    }
+
+    /// The value head's loss on a chunk batch, `value` its `[frames, batch]` output: half the
+    /// squared distance to the lambda-returns worked out from its own detached values.
+    fn value_loss(&self, chunks: &Chunks, value: &Tensor) -> Tensor {
+        let n = chunks.frames * chunks.batch;
+        let estimates = Vec::<f32>::try_from(&value.detach().to_device(Device::Cpu).flatten(0, -1))
+            .expect("float values");
+        let ended: Vec<bool> = (0..n)
+            .map(|at| {
+                let frame = &chunks.obs[at * OBS_DIM..(at + 1) * OBS_DIM];
+                episode_ended(frame, self.target_tolerance)
+            })
+            .collect();
+        let scaled: Vec<f32> = chunks
+            .rewards
+            .iter()
+            .map(|&r| r * self.cfg.reward_scale as f32)
+            .collect();
+        let (targets, weights) = lambda_returns(
+            &estimates,
+            &scaled,
+            &chunks.mask,
+            &ended,
+            chunks.batch,
+            self.cfg.discount as f32,
+            self.cfg.value_lambda as f32,
+        );
+        let shape = [chunks.frames as i64, chunks.batch as i64];
+        let put = |data: &[f32]| Tensor::from_slice(data).view(shape).to_device(self.device);
+        let weights = put(&weights);
+        ((value - put(&targets)).square() * 0.5 * &weights).sum(Kind::Float)
+            / weights.sum(Kind::Float).clamp_min(1.0)
     }
 
     /// One training step on a batch drawn from `replay`.
@@ -189,6 +246,68 @@ impl ModelTrainer {
         self.steps = steps;
         Ok(())
     }
+}
+
+/// Whether an episode ended at this observation vector: the hand within `tolerance` of the
+/// target (terminated), or the time limit reached (t/T = 1; the time is part of the state, so
+/// nothing follows it either).
+fn episode_ended(frame: &[f32], tolerance: f64) -> bool {
+    let (x, target) = (&frame[layout::X], &frame[layout::TARGET]);
+    let distance = f64::from(x[0] - target[0]).hypot(f64::from(x[1] - target[1]));
+    distance <= tolerance || frame[layout::TIME_FRACTION] >= 1.0
+}
+
+/// The value head's targets and loss weights over a time-major `[frames][batch]` chunk batch:
+/// `values` its own estimates V_k, `rewards` the reward into each frame, `mask` 1 on real
+/// frames, `ended` where an episode ended (nothing follows). Backwards from each chunk's last
+/// real frame, with gamma the discount:
+///   G_k = r_{k+1} + gamma ((1 - lambda) V_{k+1} + lambda G_{k+1})   (frame k+1 not ended)
+///   G_k = r_{k+1}                                                     (frame k+1 ended)
+/// where G of the last real frame is its own V (the bootstrap) unless it ended (then 0).
+/// Weights are 1 on every real frame that did not end, but the chunk's last: its target
+/// would be itself. A frame that ended is not fitted: the planner never reads the value
+/// there, and its features differ from the frame before it by little more than the time, so
+/// fitting it to 0 beside a neighbour fitted to the last reward pulled both toward the
+/// middle.
+pub fn lambda_returns(
+    values: &[f32],
+    rewards: &[f32],
+    mask: &[f32],
+    ended: &[bool],
+    batch: usize,
+    gamma: f32,
+    lambda: f32,
+) -> (Vec<f32>, Vec<f32>) {
+    let frames = values.len() / batch;
+    let mut targets = vec![0.0; values.len()];
+    let mut weights = vec![0.0; values.len()];
+    for b in 0..batch {
+        let at = |k: usize| k * batch + b;
+        let Some(last) = (0..frames).rev().find(|&k| mask[at(k)] > 0.0) else {
+            continue;
+        };
+        // G of the frame after the current one, and its estimate.
+        let mut g_next = if ended[at(last)] {
+            0.0
+        } else {
+            values[at(last)]
+        };
+        targets[at(last)] = g_next;
+        for k in (0..last).rev() {
+            let next = at(k + 1);
+            let g = if ended[at(k)] {
+                0.0
+            } else if ended[next] {
+                rewards[next]
+            } else {
+                rewards[next] + gamma * ((1.0 - lambda) * values[next] + lambda * g_next)
+            };
+            targets[at(k)] = g;
+            weights[at(k)] = if ended[at(k)] { 0.0 } else { 1.0 };
+            g_next = g;
+        }
+    }
+    (targets, weights)
 }
 
 /// Every variable of `vs` by name, sorted, as f32 rows.
@@ -303,7 +422,7 @@ mod tests {
     #[test]
     fn training_lowers_the_loss_on_a_toy_system() {
         let replay = toy_replay();
-        let mut trainer = ModelTrainer::new(&small(), 0, Device::Cpu);
+        let mut trainer = ModelTrainer::new(&small(), &EnvConfig::default(), 0, Device::Cpu);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let fixed = replay.sample(16, 10, &mut rng);
         let before = trainer.loss(&fixed).1;
@@ -323,10 +442,135 @@ mod tests {
     }
 
     #[test]
+    fn lambda_returns_match_the_recursion_worked_by_hand() {
+        // Two chunks of 4 frames, time-major (index k * 2 + b), gamma 0.5.
+        // b = 0: 4 real frames, none ended, V = 1, 2, 3, 4, rewards into frames 1..3 all 1.
+        // b = 1: 3 real frames, the third at the target, V = 10, 20, 30, rewards 2 and 4.
+        let values = [1.0, 10.0, 2.0, 20.0, 3.0, 30.0, 4.0, 40.0];
+        let rewards = [0.0, 0.0, 1.0, 2.0, 1.0, 4.0, 1.0, 0.0];
+        let mask = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0];
+        let ended = [false, false, false, false, false, true, false, false];
+        // lambda 0.5, b = 0: G3 = V3 = 4 (bootstrap, weight 0);
+        // G2 = 1 + 0.5 (0.5 * 4 + 0.5 * 4) = 3; G1 = 1 + 0.5 (0.5 * 3 + 0.5 * 3) = 2.5;
+        // G0 = 1 + 0.5 (0.5 * 2 + 0.5 * 2.5) = 2.125.
+        // b = 1: G2 = 0 (ended, weight 0); G1 = r2 = 4 (the next frame ended);
+        // G0 = 2 + 0.5 (0.5 * 20 + 0.5 * 4) = 8; frame 3 is padding.
+        let (targets, weights) = lambda_returns(&values, &rewards, &mask, &ended, 2, 0.5, 0.5);
+        assert_eq!(targets, [2.125, 8.0, 2.5, 4.0, 3.0, 0.0, 4.0, 0.0]);
+        assert_eq!(weights, [1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
+        // lambda 0 is one-step TD: G_k = r + 0.5 V_{k+1}: b = 0 gives 2, 2.5, 3.
+        let (td, _) = lambda_returns(&values, &rewards, &mask, &ended, 2, 0.5, 0.0);
+        assert_eq!([td[0], td[2], td[4]], [2.0, 2.5, 3.0]);
+    }
+
+    #[test]
+    fn an_episode_ends_at_the_target_or_the_time_limit() {
+        let tolerance = EnvConfig::default().target_tolerance;
+        let mut frame = [0.0f32; OBS_DIM];
+        frame[layout::TARGET.start] = 0.5;
+        frame[layout::TIME_FRACTION] = 0.4;
+        assert!(!episode_ended(&frame, tolerance));
+        frame[layout::X.start] = 0.5 - 0.9 * tolerance as f32;
+        assert!(episode_ended(&frame, tolerance));
+        frame[layout::X.start] = 0.0;
+        frame[layout::TIME_FRACTION] = 1.0;
+        assert!(episode_ended(&frame, tolerance));
+    }
+
+    #[test]
+    fn the_value_head_learns_the_discounted_return_of_a_constant_reward() {
+        // 8-step episodes (t/T = k / 8, the last at the time limit), each inside one chunk of
+        // 10, target 1 m from the hand, reward 0.1 a step, so 1 scaled by reward_scale 10.
+        // The value of frame k is sum_{j < 8 - k} gamma^j = (1 - gamma^(8 - k)) / (1 - gamma):
+        // with gamma 0.9, 5.70 at frame 0, 4.10 at frame 3 and 1 at frame 7.
+        let cfg = PlanetConfig {
+            terminal_value: true,
+            discount: 0.9,
+            // Every episode fits in its chunk: lambda 1 fits each frame to its exact return
+            // (the recursion itself is checked by hand above).
+            value_lambda: 1.0,
+            ..small()
+        };
+        let mut replay = SequenceReplay::new(10_000);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..20 {
+            let mut obs = [0.0f32; OBS_DIM];
+            obs[layout::TARGET.start] = 1.0;
+            for k in 0..8 {
+                let action: [f32; 3] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+                let mut next = obs;
+                next[layout::TIME_FRACTION] = (k + 1) as f32 / 8.0;
+                let t = Transition {
+                    obs,
+                    action,
+                    reward: 0.1,
+                    next_obs: next,
+                    terminated: false,
+                    truncated: k == 7,
+                };
+                replay.push(t.as_ref());
+                obs = next;
+            }
+        }
+        let mut trainer = ModelTrainer::new(&cfg, &EnvConfig::default(), 6, Device::Cpu);
+        for _ in 0..1000 {
+            trainer.train_step(&replay, &mut rng);
+        }
+        let value_of = |k: usize| {
+            let episode = replay.episodes().next().unwrap();
+            let chunks = Chunks {
+                frames: k + 1,
+                batch: 1,
+                obs: episode.obs[..(k + 1) * OBS_DIM].to_vec(),
+                actions: [
+                    vec![0.0; ACTION_DIM],
+                    episode.actions[..k * ACTION_DIM].to_vec(),
+                ]
+                .concat(),
+                rewards: vec![0.1; k + 1],
+                mask: vec![1.0; k + 1],
+                reward_mask: vec![1.0; k + 1],
+            };
+            let m = trainer.model();
+            let (t, b) = (chunks.frames as i64, 1);
+            let obs = Tensor::from_slice(&chunks.obs).view([t, b, OBS_DIM as i64]);
+            let actions = Tensor::from_slice(&chunks.actions).view([t, b, ACTION_DIM as i64]);
+            tch::no_grad(|| {
+                let embedded = m.encode(&obs);
+                let mut h = Tensor::zeros([b, m.sizes.deterministic], (Kind::Float, Device::Cpu));
+                let mut z = Tensor::zeros([b, m.sizes.stochastic], (Kind::Float, Device::Cpu));
+                for i in 0..t {
+                    h = m.deterministic(&h, &z, &actions.get(i));
+                    z = m.posterior(&h, &embedded.get(i)).mean;
+                }
+                m.value(&Tensor::cat(&[&h, &z], -1))
+                    .unwrap()
+                    .double_value(&[0])
+            })
+        };
+        // The fit is close, not exact, in 1000 steps (the model's features learn beside it,
+        // and the posterior's samples come from libtorch's global generator, which tests
+        // running beside this one draw from too: V(7) came out 1.04 and 1.29); a frame fitted
+        // to 0 where the episode ended gave V(7) = 0.57.
+        let values: Vec<f64> = (0..8).map(value_of).collect();
+        for (k, &value) in values.iter().enumerate() {
+            let expected = (1.0 - 0.9f64.powi(8 - k as i32)) / 0.1;
+            let tolerance = if k == 7 { 0.35 } else { 0.6 };
+            assert!(
+                (value - expected).abs() < tolerance,
+                "V(frame {k}) = {value}, expected {expected:.2}: {values:?}"
+            );
+        }
+        // Its loss is reported beside the model's.
+        let stats = trainer.train_step(&replay, &mut rng);
+        assert_eq!(stats.named().last().unwrap().0, "losses/value");
+    }
+
+    #[test]
     fn export_import_round_trips_and_refuses_bad_tensors() {
-        let trainer = ModelTrainer::new(&small(), 1, Device::Cpu);
+        let trainer = ModelTrainer::new(&small(), &EnvConfig::default(), 1, Device::Cpu);
         let message = trainer.export("test", 10, false);
-        let other = ModelTrainer::new(&small(), 2, Device::Cpu);
+        let other = ModelTrainer::new(&small(), &EnvConfig::default(), 2, Device::Cpu);
         import_tensors(&other.vs, &message.tensors).unwrap();
         assert_eq!(export_tensors(&other.vs), message.tensors);
 
@@ -338,7 +582,7 @@ mod tests {
         missing.pop();
         let mut renamed = message.tensors.clone();
         renamed[2].name = "nope".into();
-        let fresh = ModelTrainer::new(&small(), 3, Device::Cpu);
+        let fresh = ModelTrainer::new(&small(), &EnvConfig::default(), 3, Device::Cpu);
         let before = export_tensors(&fresh.vs);
         for bad in [nan, shape, missing, renamed] {
             assert!(import_tensors(&fresh.vs, &bad).is_err());
@@ -350,14 +594,14 @@ mod tests {
     #[test]
     fn checkpoint_restores_model_and_optimiser() {
         let replay = toy_replay();
-        let mut a = ModelTrainer::new(&small(), 4, Device::Cpu);
+        let mut a = ModelTrainer::new(&small(), &EnvConfig::default(), 4, Device::Cpu);
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         for _ in 0..5 {
             a.train_step(&replay, &mut rng);
         }
         let dir = tempfile::tempdir().unwrap();
         a.save(dir.path()).unwrap();
-        let mut b = ModelTrainer::new(&small(), 5, Device::Cpu);
+        let mut b = ModelTrainer::new(&small(), &EnvConfig::default(), 5, Device::Cpu);
         b.load(dir.path(), a.steps()).unwrap();
         assert_eq!(export_tensors(&a.vs), export_tensors(&b.vs));
         // Saved again, the restored trainer writes the same parameters and Adam moments.

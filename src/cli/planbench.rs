@@ -194,7 +194,14 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
         let costly = time_action(&mut agent, planet, all_costs);
         let macs = agent.model().planning_macs_per_step(stats.decoded) as f64;
         let steps = stats.imagined_steps / planet.replan_every as u64;
-        let gflops = 2.0 * macs * steps as f64 / plain / 1e9;
+        // The value head, where it plans with one, runs once per sequence, not per step.
+        let sequences = steps as f64 / planet.horizon as f64;
+        let value_macs = if planet.terminal_value {
+            agent.model().value_macs() as f64
+        } else {
+            0.0
+        };
+        let gflops = 2.0 * (macs * steps as f64 + value_macs * sequences) / plain / 1e9;
         println!(
             "| {name} | {} | {} | {} | {:.1}% | {:.1} | {:.1} | {gflops:.1} | {:.0}% |",
             planet.planner_label(),
@@ -237,7 +244,11 @@ fn agent(args: &PlanbenchArgs, config: &Config) -> anyhow::Result<PlanningAgent>
             let device = armprior_learner::device::resolve(config.train.device)?;
             let mut agent =
                 PlanningAgent::new(&config.planet, &config.env, config.costs, false, device);
-            let fresh = ModelTrainer::new(&config.planet, 0, device).export("planbench", 0, false);
+            let fresh = ModelTrainer::new(&config.planet, &config.env, 0, device).export(
+                "planbench",
+                0,
+                false,
+            );
             agent.load(&fresh)?;
             agent
         }
@@ -310,7 +321,7 @@ fn train_steps(config: &Config, steps: usize) -> anyhow::Result<()> {
         }
     }
     let device = armprior_learner::device::resolve(config.train.device)?;
-    let mut trainer = ModelTrainer::new(p, 0, device);
+    let mut trainer = ModelTrainer::new(p, &config.env, 0, device);
     let chunks = replay.sample(p.batch_size, p.chunk_length, &mut rng);
     for _ in 0..3 {
         trainer.train_on(&chunks);

@@ -591,6 +591,22 @@ pub struct PlanetConfig {
     /// per action; trained and evaluated on three seeds it neither lowered the velocity
     /// peaks nor cost success (docs/results.md, "Following each plan for two steps").
     pub replan_every: usize,
+    /// A learned value of the task's discounted return, V(h, z), added at the end of every
+    /// plan that has not reached the target in imagination: a plan scores
+    /// sum_k discount^k r_k + discount^horizon V(h_H, z_H). The value head (a 2-layer MLP
+    /// on the model's features, its gradient kept out of the model) is trained with the model
+    /// on the replay's real rewards, by lambda-returns over each chunk (`value_lambda`), a
+    /// frame at the target or at the time limit counting nothing after it. It lets a short
+    /// horizon see past a detour: without it a plan is scored only on the progress it makes in
+    /// `horizon` steps, and an arm folded against a joint limit short of the target finds no
+    /// plan that makes any. Default `false`: trained and evaluated on three seeds it planned
+    /// worse, its value too noisy to rank 8-step plans by (7.8 velocity peaks against 3.9 on
+    /// the same models; docs/results.md, "Where the long reaches come from"). The value head
+    /// is part of the model: a model trained without it cannot plan with it.
+    pub terminal_value: bool,
+    /// The lambda of the value head's lambda-returns, in [0, 1]: 0 is one-step TD, 1 the
+    /// chunk's discounted rewards to its end (bootstrapped there). Default `0.95`.
+    pub value_lambda: f64,
     /// Standard deviation of the Gaussian noise added to the planned action while collecting
     /// data (not while evaluating). Default `0.5` (the paper: 0.3): with plans that end at the
     /// target the collected reaches are direct, and more noise keeps the model's data broad
@@ -632,6 +648,8 @@ impl Default for PlanetConfig {
             discount: 0.97,
             imagined_termination: true,
             replan_every: 1,
+            terminal_value: false,
+            value_lambda: 0.95,
             exploration_noise: 0.5,
         }
     }
@@ -720,6 +738,9 @@ impl PlanetConfig {
         if self.replan_every > 1 {
             parts.push(format!("replans every {} steps", self.replan_every));
         }
+        if self.terminal_value {
+            parts.push("terminal value".to_owned());
+        }
         if parts.is_empty() {
             String::new()
         } else {
@@ -739,6 +760,7 @@ impl PlanetConfig {
         self.discount = 1.0;
         self.imagined_termination = false;
         self.replan_every = 1;
+        self.terminal_value = false;
     }
 }
 

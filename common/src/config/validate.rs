@@ -320,6 +320,7 @@ impl PlanetConfig {
                 self.replan_every, self.horizon
             )));
         }
+        in_range("planet.value_lambda", self.value_lambda, 0.0, 1.0)?;
         non_negative("planet.exploration_noise", self.exploration_noise)
     }
 }
@@ -499,6 +500,10 @@ mod tests {
         refused("[planet]\ninit_std = 0.0\n", "planet.init_std = 0");
         refused("[planet]\nhorizon = 0\n", "planet.horizon = 0");
         refused("[planet]\nreplan_every = 0\n", "planet.replan_every = 0");
+        refused(
+            "[planet]\nvalue_lambda = 1.5\n",
+            "planet.value_lambda = 1.5: need 0 <= planet.value_lambda <= 1",
+        );
         refused(
             "[planet]\nhorizon = 8\nreplan_every = 9\n",
             "planet.replan_every = 9: need 1 <= replan_every <= planet.horizon = 8",
