@@ -147,7 +147,7 @@ impl PlanningAgent {
     }
 
     /// Plans with other settings from the next action on (every arm's warm start dropped).
-    /// Only the planner's fields of `settings` are read (`planner` to `replan_every`);
+    /// Only the planner's fields of `settings` are read (`planner` to `terminal_value`);
     /// the model keeps the sizes it was built with, so a model without a value head plans
     /// without one whatever `settings.terminal_value` says.
     pub fn set_settings(&mut self, mut settings: PlanetConfig) {
