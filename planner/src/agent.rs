@@ -346,9 +346,9 @@ impl PlanningAgent {
     }
 }
 
-/// Whether the decoded hand of observation vector `frame` is within `tolerance` of `target`,
-/// the environment's success test.
-fn reached(frame: &[f32], target: Vec2, tolerance: f64) -> bool {
+/// Whether the hand of observation vector `frame` (decoded or real) is within `tolerance` of
+/// `target`, the environment's success test.
+pub(crate) fn reached(frame: &[f32], target: Vec2, tolerance: f64) -> bool {
     let x = &frame[layout::X];
     let (dx, dy) = (f64::from(x[0]) - target[0], f64::from(x[1]) - target[1]);
     dx.hypot(dy) <= tolerance

@@ -13,16 +13,8 @@ use rand_chacha::ChaCha8Rng;
 use crate::replay::SequenceReplay;
 use crate::trainer::ModelTrainer;
 
-/// The model trainer's statistics, in order (see [`crate::TrainStats::named`]).
-pub const PLANET_STATS: [&str; 5] = [
-    "losses/observation",
-    "losses/reward",
-    "losses/kl",
-    "kl",
-    "grad_norm",
-];
-
-/// The same with the value head's loss (`planet.terminal_value`).
+/// The model trainer's statistics with the value head's loss (`planet.terminal_value`), in
+/// order (see [`crate::TrainStats::named`]).
 pub const PLANET_STATS_WITH_VALUE: [&str; 6] = [
     "losses/observation",
     "losses/reward",
@@ -31,6 +23,9 @@ pub const PLANET_STATS_WITH_VALUE: [&str; 6] = [
     "grad_norm",
     "losses/value",
 ];
+
+/// The model trainer's statistics without a value head: all but the last of the above.
+pub const PLANET_STATS: &[&str] = PLANET_STATS_WITH_VALUE.split_last().unwrap().1;
 
 /// The run folder's copy of the trained model, which `armprior eval --policy RUN_DIR` plans
 /// with (safetensors: readable from Python too).
@@ -112,7 +107,7 @@ impl Algorithm for PlanetLearner {
         if self.trainer.model().sizes.value {
             &PLANET_STATS_WITH_VALUE
         } else {
-            &PLANET_STATS
+            PLANET_STATS
         }
     }
 

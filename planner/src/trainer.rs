@@ -23,6 +23,7 @@ use armprior_learner::adam::Adam;
 use rand::Rng;
 use tch::{nn, Device, Kind, Tensor};
 
+use crate::agent::reached;
 use crate::model::{Rssm, Sizes};
 use crate::replay::{Chunks, SequenceReplay};
 use crate::{Error, Result};
@@ -252,9 +253,9 @@ impl ModelTrainer {
 /// target (terminated), or the time limit reached (t/T = 1; the time is part of the state, so
 /// nothing follows it either).
 fn episode_ended(frame: &[f32], tolerance: f64) -> bool {
-    let (x, target) = (&frame[layout::X], &frame[layout::TARGET]);
-    let distance = f64::from(x[0] - target[0]).hypot(f64::from(x[1] - target[1]));
-    distance <= tolerance || frame[layout::TIME_FRACTION] >= 1.0
+    let target = &frame[layout::TARGET];
+    let target = [f64::from(target[0]), f64::from(target[1])];
+    reached(frame, target, tolerance) || frame[layout::TIME_FRACTION] >= 1.0
 }
 
 /// The value head's targets and loss weights over a time-major `[frames][batch]` chunk batch:
