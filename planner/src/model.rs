@@ -71,11 +71,6 @@ impl Gaussian {
             Kind::Float,
         )
     }
-
-    /// A reparameterised sample.
-    pub fn sample(&self) -> Tensor {
-        &self.mean + &self.std * self.mean.randn_like()
-    }
 }
 
 /// Two hidden ReLU layers and a linear output.
@@ -104,6 +99,25 @@ impl Mlp {
     fn macs(input: i64, hidden: i64, output: i64) -> i64 {
         input * hidden + hidden * hidden + hidden * output
     }
+}
+
+/// What the trainer's step-by-step loop needs of a chunk batch's actions and embeddings,
+/// worked out for all its frames at once ([`Rssm::frame_inputs`]).
+///
+/// The transition's input layer reads [z_{t-1}, a_{t-1}] and the posterior's first layer
+/// [h_t, e(o_t)]; each is linear in that concatenation, so it is W_z z + (W_a a + b) and
+/// W_h h + (W_e e + b). The action's and the embedding's parts do not depend on the
+/// recurrence, so they are one `[frames x batch]`-row matrix multiply each instead of a
+/// 50-row one per frame, and the loop no longer concatenates its inputs.
+pub struct FrameInputs {
+    /// W_a a_{t-1} + b of the input layer, `[frames, batch, hidden]`.
+    action: Tensor,
+    /// W_e e(o_t) + b of the posterior's first layer, `[frames, batch, hidden]`.
+    embedding: Tensor,
+    /// W_z transposed, `[stochastic, hidden]` (a view of the input layer's weight).
+    input_z: Tensor,
+    /// W_h transposed, `[deterministic, hidden]` (a view of the posterior's weight).
+    posterior_h: Tensor,
 }
 
 /// The recurrent state-space model. Its parameters live in the `VarStore` of the path it was
@@ -182,6 +196,46 @@ impl Rssm {
             Some(&self.b_ih),
             Some(&self.b_hh),
         )
+    }
+
+    /// The parts of a training sequence's steps that do not go through the recurrence, for
+    /// every frame at once: see [`FrameInputs`].
+    pub fn frame_inputs(&self, actions: &Tensor, embedded: &Tensor) -> FrameInputs {
+        let Sizes {
+            action: a,
+            deterministic: d,
+            stochastic: s,
+            hidden,
+            ..
+        } = self.sizes;
+        let [posterior, _] = &self.posterior;
+        FrameInputs {
+            action: actions.linear(&self.input.ws.narrow(1, s, a), self.input.bs.as_ref()),
+            embedding: embedded.linear(&posterior.ws.narrow(1, d, hidden), posterior.bs.as_ref()),
+            input_z: self.input.ws.narrow(1, 0, s).tr(),
+            posterior_h: posterior.ws.narrow(1, 0, d).tr(),
+        }
+    }
+
+    /// [`Self::deterministic`] at frame `k` of `inputs`: the same h_t, the action's part of
+    /// the input layer read from `inputs` rather than multiplied again.
+    pub fn deterministic_at(&self, h: &Tensor, z: &Tensor, inputs: &FrameInputs, k: i64) -> Tensor {
+        let x = inputs.action.get(k).addmm(z, &inputs.input_z).relu();
+        x.gru_cell(
+            h,
+            &self.w_ih,
+            &self.w_hh,
+            Some(&self.b_ih),
+            Some(&self.b_hh),
+        )
+    }
+
+    /// [`Self::posterior`] at frame `k` of `inputs`: the embedding's part of its first layer
+    /// read from `inputs`.
+    pub fn posterior_at(&self, h: &Tensor, inputs: &FrameInputs, k: i64) -> Gaussian {
+        let [_, out] = &self.posterior;
+        let hidden = inputs.embedding.get(k).addmm(h, &inputs.posterior_h).relu();
+        self.gaussian(out.forward(&hidden))
     }
 
     fn gaussian(&self, out: Tensor) -> Gaussian {

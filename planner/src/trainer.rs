@@ -24,7 +24,7 @@ use rand::Rng;
 use tch::{nn, Device, Kind, Tensor};
 
 use crate::agent::reached;
-use crate::model::{Rssm, Sizes};
+use crate::model::{Gaussian, Rssm, Sizes};
 use crate::replay::{Chunks, SequenceReplay};
 use crate::{Error, Result};
 
@@ -102,6 +102,18 @@ impl ModelTrainer {
 
     /// The loss of a batch of chunks and its parts (with gradients attached to the loss).
     pub fn loss(&self, chunks: &Chunks) -> (Tensor, TrainStats) {
+        let shape = [
+            chunks.frames as i64,
+            chunks.batch as i64,
+            self.model.sizes.stochastic,
+        ];
+        let noise = Tensor::randn(shape, (Kind::Float, self.device));
+        self.loss_with_noise(chunks, &noise)
+    }
+
+    /// [`Self::loss`] with the posterior's sample at frame k drawn as mean + std * `noise[k]`
+    /// (`noise`: `[frames, batch, stochastic]`, standard normal).
+    fn loss_with_noise(&self, chunks: &Chunks, noise: &Tensor) -> (Tensor, TrainStats) {
         let (t, b) = (chunks.frames as i64, chunks.batch as i64);
         let device = self.device;
         let put =
@@ -112,23 +124,7 @@ impl ModelTrainer {
         let mask = put(&chunks.mask, &[t, b]);
         let reward_mask = put(&chunks.reward_mask, &[t, b]);
         let m = &self.model;
-        let sizes = m.sizes;
-
-        let embedded = m.encode(&obs);
-        let mut h = Tensor::zeros([b, sizes.deterministic], (Kind::Float, device));
-        let mut z = Tensor::zeros([b, sizes.stochastic], (Kind::Float, device));
-        let mut features = Vec::with_capacity(t as usize);
-        let mut kls = Vec::with_capacity(t as usize);
-        for k in 0..t {
-            h = m.deterministic(&h, &z, &actions.get(k));
-            let prior = m.prior(&h);
-            let posterior = m.posterior(&h, &embedded.get(k));
-            z = posterior.sample();
-            kls.push(posterior.kl(&prior));
-            features.push(Tensor::cat(&[&h, &z], -1));
-        }
-        let features = Tensor::stack(&features, 0);
-        let kl = Tensor::stack(&kls, 0);
+        let (features, kl) = self.filter(&obs, &actions, noise);
 
         let frames = mask.sum(Kind::Float).clamp_min(1.0);
         let reward_frames = reward_mask.sum(Kind::Float).clamp_min(1.0);
@@ -161,6 +157,45 @@ impl ModelTrainer {
             value_loss,
         };
         (loss, stats)
+    }
+
+    /// The posterior's pass over a chunk batch (`obs` `[frames, batch, obs]`, `actions` the
+    /// actions that led to them): the features [h_t, z_t] of every frame, z_t the sample
+    /// mean + std * `noise[t]` of q(z_t | h_t, o_t), and KL(q || p(z_t | h_t)) `[frames,
+    /// batch]`.
+    ///
+    /// Only the transition and the posterior go frame by frame, since z_t feeds h_{t+1}.
+    /// Everything else is one batched pass over all frames: the encoder, the parts of the
+    /// input and posterior layers that read the action and the embedding (`FrameInputs`),
+    /// and, after the loop, the prior (it reads only h_t) and the KL. The frame-by-frame
+    /// loop is where a training step's small batch-row matrix multiplies and most of its ops
+    /// are (`armprior planbench --train-only` times a step; docs/benchmarks.md).
+    fn filter(&self, obs: &Tensor, actions: &Tensor, noise: &Tensor) -> (Tensor, Tensor) {
+        let m = &self.model;
+        let (t, b) = (obs.size()[0], obs.size()[1]);
+        let inputs = m.frame_inputs(actions, &m.encode(obs));
+        let options = (Kind::Float, self.device);
+        let mut h = Tensor::zeros([b, m.sizes.deterministic], options);
+        let mut z = Tensor::zeros([b, m.sizes.stochastic], options);
+        let frames = t as usize;
+        let (mut hs, mut zs) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
+        let (mut means, mut stds) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
+        for k in 0..t {
+            h = m.deterministic_at(&h, &z, &inputs, k);
+            let posterior = m.posterior_at(&h, &inputs, k);
+            z = &posterior.mean + &posterior.std * noise.get(k);
+            hs.push(h.shallow_clone());
+            zs.push(z.shallow_clone());
+            means.push(posterior.mean);
+            stds.push(posterior.std);
+        }
+        let h = Tensor::stack(&hs, 0);
+        let posterior = Gaussian {
+            mean: Tensor::stack(&means, 0),
+            std: Tensor::stack(&stds, 0),
+        };
+        let kl = posterior.kl(&m.prior(&h));
+        (Tensor::cat(&[h, Tensor::stack(&zs, 0)], -1), kl)
     }
 
     /// The value head's loss on a chunk batch, `value` its `[frames, batch]` output: half the
@@ -440,6 +475,94 @@ mod tests {
             "{before:?} -> {after:?}"
         );
         assert_eq!(trainer.steps(), 150);
+    }
+
+    /// The posterior's pass as its recursion reads, every part at its own frame through the
+    /// model's per-step methods (the ones the planner's belief filter runs): the reference
+    /// for the batched [`ModelTrainer::filter`].
+    fn filter_frame_by_frame(
+        m: &Rssm,
+        obs: &Tensor,
+        actions: &Tensor,
+        noise: &Tensor,
+    ) -> (Tensor, Tensor) {
+        let (t, b) = (obs.size()[0], obs.size()[1]);
+        let mut h = Tensor::zeros([b, m.sizes.deterministic], (Kind::Float, Device::Cpu));
+        let mut z = Tensor::zeros([b, m.sizes.stochastic], (Kind::Float, Device::Cpu));
+        let (mut features, mut kls) = (Vec::new(), Vec::new());
+        for k in 0..t {
+            h = m.deterministic(&h, &z, &actions.get(k));
+            let posterior = m.posterior(&h, &m.encode(&obs.get(k)));
+            z = &posterior.mean + &posterior.std * noise.get(k);
+            kls.push(posterior.kl(&m.prior(&h)));
+            features.push(Tensor::cat(&[&h, &z], -1));
+        }
+        (Tensor::stack(&features, 0), Tensor::stack(&kls, 0))
+    }
+
+    #[test]
+    fn the_batched_filter_equals_the_frame_by_frame_recursion_and_its_gradients() {
+        let replay = toy_replay();
+        let trainer = ModelTrainer::new(&small(), &EnvConfig::default(), 7, Device::Cpu);
+        let chunks = replay.sample(6, 10, &mut ChaCha8Rng::seed_from_u64(7));
+        let (t, b) = (chunks.frames as i64, chunks.batch as i64);
+        let obs = Tensor::from_slice(&chunks.obs).view([t, b, OBS_DIM as i64]);
+        let actions = Tensor::from_slice(&chunks.actions).view([t, b, ACTION_DIM as i64]);
+        // Any fixed noise will do: both passes must turn it into the same samples.
+        let noise = Tensor::from_slice(
+            &(0..t * b * 8)
+                .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+                .collect::<Vec<f32>>(),
+        )
+        .view([t, b, 8]);
+        // The parameters the filter reads: all but the decoders'.
+        let mut vars: Vec<(String, Tensor)> = trainer
+            .vs
+            .variables()
+            .into_iter()
+            .filter(|(name, _)| !name.contains("decoder"))
+            .collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        // encoder 2 + input 1 + prior 2 + posterior 2 layers, weight and bias each; GRU 4.
+        assert_eq!(
+            vars.len(),
+            18,
+            "{:?}",
+            vars.iter().map(|v| &v.0).collect::<Vec<_>>()
+        );
+        let (names, vars): (Vec<String>, Vec<Tensor>) = vars.into_iter().unzip();
+        let pass = |(features, kl): (Tensor, Tensor)| {
+            // A scalar that reads every feature and every KL term, for the gradients.
+            let scalar = features.square().sum(Kind::Float) + kl.sum(Kind::Float);
+            let grads = Tensor::run_backward(&[&scalar], &vars, false, false);
+            (features.detach(), kl.detach(), grads)
+        };
+        let (features, kl, grads) = pass(trainer.filter(&obs, &actions, &noise));
+        let (features_ref, kl_ref, grads_ref) = pass(filter_frame_by_frame(
+            &trainer.model,
+            &obs,
+            &actions,
+            &noise,
+        ));
+        assert_eq!(features.size(), [t, b, 40]);
+        assert_eq!(kl.size(), [t, b]);
+        let gap = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]);
+        assert!(
+            gap(&features, &features_ref) < 1e-5,
+            "{}",
+            gap(&features, &features_ref)
+        );
+        assert!(gap(&kl, &kl_ref) < 1e-4, "{}", gap(&kl, &kl_ref));
+        // Every parameter gets the same gradient, the split input and posterior weights too.
+        for ((name, g), g_ref) in names.iter().zip(&grads).zip(&grads_ref) {
+            let scale = g_ref.abs().max().double_value(&[]);
+            assert!(scale > 0.0, "{name} gets no gradient");
+            assert!(
+                gap(g, g_ref) < 1e-4 * scale,
+                "{name}: {} of {scale}",
+                gap(g, g_ref)
+            );
+        }
     }
 
     #[test]

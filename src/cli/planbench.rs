@@ -140,7 +140,8 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
         }
     }
     let config = config_args.resolve()?;
-    tch::set_num_threads(config.train.torch_threads);
+    // As training and evaluation set it, allocator included, so the timings are theirs.
+    super::set_torch_threads(config.train.torch_threads);
     if args.train_only {
         return train_steps(&config, args.train_steps);
     }
