@@ -188,7 +188,14 @@ impl Rssm {
 
     /// h_t from h_{t-1}, z_{t-1} and a_{t-1}, batched over the first dimension.
     pub fn deterministic(&self, h: &Tensor, z: &Tensor, action: &Tensor) -> Tensor {
-        let x = self.input.forward(&Tensor::cat(&[z, action], -1)).relu();
+        self.gru(
+            h,
+            &self.input.forward(&Tensor::cat(&[z, action], -1)).relu(),
+        )
+    }
+
+    /// The GRU cell: h_t from h_{t-1} and the input layer's output `x`.
+    fn gru(&self, h: &Tensor, x: &Tensor) -> Tensor {
         x.gru_cell(
             h,
             &self.w_ih,
@@ -220,14 +227,7 @@ impl Rssm {
     /// [`Self::deterministic`] at frame `k` of `inputs`: the same h_t, the action's part of
     /// the input layer read from `inputs` rather than multiplied again.
     pub fn deterministic_at(&self, h: &Tensor, z: &Tensor, inputs: &FrameInputs, k: i64) -> Tensor {
-        let x = inputs.action.get(k).addmm(z, &inputs.input_z).relu();
-        x.gru_cell(
-            h,
-            &self.w_ih,
-            &self.w_hh,
-            Some(&self.b_ih),
-            Some(&self.b_hh),
-        )
+        self.gru(h, &inputs.action.get(k).addmm(z, &inputs.input_z).relu())
     }
 
     /// [`Self::posterior`] at frame `k` of `inputs`: the embedding's part of its first layer
