@@ -114,7 +114,7 @@ fn planner_role_trains_a_world_model_for_an_actor_and_an_evaluator() {
     assert!(
         curve.starts_with(
             "env_steps,updates,seconds,episodes,train/episode_return,\
-train/success_rate,losses/observation,losses/reward,losses/kl,kl,grad_norm,"
+train/success_rate,losses/observation,losses/reward,losses/kl,kl,grad_norm,grad_norm_max,"
         ),
         "{curve}"
     );

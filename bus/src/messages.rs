@@ -294,9 +294,11 @@ pub struct LearnerMetrics {
     pub buffer_size: u64,
     /// `sac` or `planet`.
     pub algo: String,
-    /// The algorithm's training statistics over the last curve row, by name (SAC:
-    /// `losses/critic`, `losses/actor`, `losses/alpha`, `alpha`, `entropy`, `cost_scale`;
-    /// PlaNet: `losses/observation`, `losses/reward`, `losses/kl`, `kl`).
+    /// The algorithm's training statistics over the last curve row, by name: each one's mean
+    /// over the row's updates, `*_max` their largest (SAC: `losses/critic`, `losses/actor`,
+    /// `losses/alpha`, `alpha`, `entropy`, `cost_scale`; PlaNet: `losses/observation`,
+    /// `losses/reward`, `losses/kl`, `kl`, `grad_norm`, `grad_norm_max`, and `losses/value`
+    /// with `planet.terminal_value`).
     pub losses: BTreeMap<String, f64>,
     pub episodes: u64,
     pub episode_return: f64,

@@ -23,6 +23,15 @@ pub struct Schedule {
     pub weight_publish_period: u64,
 }
 
+impl Schedule {
+    /// The updates a run of `steps` transitions takes in all: `update_to_data_ratio` for each
+    /// transition past `learning_starts` (what [`crate::schedule::Scheduler`] owes, summed).
+    pub fn updates_by(&self, steps: u64) -> u64 {
+        (steps.saturating_sub(self.learning_starts) as f64 * self.update_to_data_ratio).floor()
+            as u64
+    }
+}
+
 /// A learning algorithm as the learner role drives it: a replay, an update, weights to
 /// publish and a checkpoint.
 pub trait Algorithm: Sized {
@@ -42,7 +51,8 @@ pub trait Algorithm: Sized {
     fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64>;
     /// Updates taken so far.
     fn updates(&self) -> u64;
-    /// Names of the update statistics (learning-curve columns).
+    /// Names of the update statistics (learning-curve columns). A curve row shows each one's
+    /// mean over the updates since the row before, and one named `*_max` their largest.
     fn stat_names(&self) -> &'static [&'static str];
     /// The weights message actors and evaluators take, encoded (the role seals it), naming
     /// the `learner` session that sends it.

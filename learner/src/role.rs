@@ -54,11 +54,51 @@ struct Window {
     episodes: u64,
     successes: u64,
     returns: f64,
-    /// The last update's statistics.
-    stats: Vec<f64>,
+    stats: StatWindow,
     start_steps: u64,
     start_updates: u64,
     started: Instant,
+}
+
+/// The update statistics since the last curve row: each one's mean over the window's
+/// updates, except a statistic named `*_max` (PlaNet's `grad_norm_max`), which is its
+/// largest, so a spike between rows shows. Empty while no update was taken.
+#[derive(Debug, Default, Clone)]
+struct StatWindow {
+    sums: Vec<f64>,
+    maxes: Vec<f64>,
+    updates: u64,
+}
+
+impl StatWindow {
+    fn add(&mut self, stats: &[f64]) {
+        if self.updates == 0 {
+            self.sums = stats.to_vec();
+            self.maxes = stats.to_vec();
+        } else {
+            for ((sum, max), &v) in self.sums.iter_mut().zip(&mut self.maxes).zip(stats) {
+                *sum += v;
+                *max = max.max(v);
+            }
+        }
+        self.updates += 1;
+    }
+
+    /// The statistics as `names` says each is reported (none before the first update).
+    fn values(&self, names: &[&str]) -> Vec<f64> {
+        let n = self.updates.max(1) as f64;
+        names
+            .iter()
+            .zip(self.sums.iter().zip(&self.maxes))
+            .map(|(name, (sum, max))| {
+                if name.ends_with("_max") {
+                    *max
+                } else {
+                    sum / n
+                }
+            })
+            .collect()
+    }
 }
 
 impl Window {
@@ -67,7 +107,7 @@ impl Window {
             episodes: 0,
             successes: 0,
             returns: 0.0,
-            stats: Vec::new(),
+            stats: StatWindow::default(),
             start_steps: counters.env_steps,
             start_updates: updates,
             started: Instant::now(),
@@ -145,13 +185,15 @@ impl<A: Algorithm> Learner<A> {
             inbox_dropped,
             buffer_size: self.algorithm.buffer_len() as u64,
             algo: self.algorithm.algo().name().to_owned(),
-            losses: self
-                .algorithm
-                .stat_names()
-                .iter()
-                .zip(&window.stats)
-                .map(|(name, v)| ((*name).to_owned(), *v))
-                .collect(),
+            losses: {
+                let names = self.algorithm.stat_names();
+                let values = window.stats.values(names);
+                names
+                    .iter()
+                    .zip(values)
+                    .map(|(name, v)| ((*name).to_owned(), v))
+                    .collect()
+            },
             episodes: window.episodes,
             episode_return: window.returns / episodes,
             success_rate: window.successes as f64 / episodes,
@@ -258,7 +300,8 @@ pub fn run<A: Algorithm>(
             break;
         }
         if scheduler.update_owed() {
-            window.stats = learner.update(&mut rng)?;
+            let stats = learner.update(&mut rng)?;
+            window.stats.add(&stats);
             if scheduler.updated(learner.algorithm.updates()) {
                 publish_weights(&learner, false)?;
             }
@@ -420,6 +463,22 @@ fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>, drop
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_curve_row_shows_the_mean_of_the_updates_since_the_last_and_the_largest_of_a_max_statistic()
+    {
+        let names = ["losses/observation", "grad_norm", "grad_norm_max"];
+        let mut window = StatWindow::default();
+        assert!(window.values(&names).is_empty(), "no update, no values");
+        for stats in [[0.2, 3.0, 3.0], [0.4, 11.0, 11.0], [0.3, 1.0, 1.0]] {
+            window.add(&stats);
+        }
+        // Means (0.2 + 0.4 + 0.3) / 3 and (3 + 11 + 1) / 3; the largest norm, 11.
+        let values = window.values(&names);
+        assert!((values[0] - 0.3).abs() < 1e-12, "{values:?}");
+        assert!((values[1] - 5.0).abs() < 1e-12, "{values:?}");
+        assert_eq!(values[2], 11.0);
+    }
 
     #[test]
     fn a_non_finite_statistic_stops_the_learner_naming_it() {
