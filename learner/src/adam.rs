@@ -54,6 +54,11 @@ impl Adam {
         self
     }
 
+    /// The learning rate of the next steps (a schedule sets it before each step).
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
+    }
+
     /// Rescales the gradients to a global L2 norm of at most `max_norm`; returns the norm
     /// before rescaling.
     pub fn clip_grad_norm(&mut self, max_norm: f64) -> f64 {

@@ -82,9 +82,47 @@ impl Scheduler {
     }
 }
 
+/// The learning rate's factor at update `step` (from 0) of a run of `budget` updates whose
+/// last `decay_fraction` of updates decays it linearly toward zero: 1 before the decay
+/// starts, then (budget - step) / (updates in the decay), so the last update takes 1 /
+/// (updates in the decay) of the rate, and any update past the budget the same. This is the
+/// "warmup-stable-decay" shape without the warm-up (Hägele et al., 2024): the rate stays
+/// whole while the model learns, and the updates at the end, which make the exported model,
+/// are small.
+pub fn linear_decay_factor(step: u64, budget: u64, decay_fraction: f64) -> f64 {
+    let decay = (budget as f64 * decay_fraction).round() as u64;
+    if decay == 0 {
+        return 1.0;
+    }
+    let start = budget - decay;
+    if step < start {
+        return 1.0;
+    }
+    let left = budget.saturating_sub(step).max(1);
+    left as f64 / decay as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_learning_rate_is_whole_until_the_decay_then_falls_linearly_to_one_step_of_it() {
+        // 1000 updates, the last 20% decaying: 200 updates from step 800.
+        assert_eq!(linear_decay_factor(0, 1000, 0.2), 1.0);
+        assert_eq!(linear_decay_factor(799, 1000, 0.2), 1.0);
+        assert_eq!(linear_decay_factor(800, 1000, 0.2), 1.0); // 200 left of 200
+        assert_eq!(linear_decay_factor(900, 1000, 0.2), 0.5); // 100 of 200
+        assert_eq!(linear_decay_factor(999, 1000, 0.2), 1.0 / 200.0);
+        // Past the budget it stays at the last step's factor; no decay leaves it whole.
+        assert_eq!(linear_decay_factor(1500, 1000, 0.2), 1.0 / 200.0);
+        assert_eq!(linear_decay_factor(999, 1000, 0.0), 1.0);
+        // The whole run decaying: 1 at the first update, half way at the middle.
+        assert_eq!(linear_decay_factor(0, 1000, 1.0), 1.0);
+        assert_eq!(linear_decay_factor(500, 1000, 1.0), 0.5);
+        // A budget of no updates (learning never starts) decays nothing.
+        assert_eq!(linear_decay_factor(0, 0, 0.2), 1.0);
+    }
 
     fn scheduler(ratio: f64) -> Scheduler {
         let train = TrainConfig {

@@ -14,13 +14,15 @@ use crate::replay::SequenceReplay;
 use crate::trainer::ModelTrainer;
 
 /// The model trainer's statistics with the value head's loss (`planet.terminal_value`), in
-/// order (see [`crate::TrainStats::named`]).
-pub const PLANET_STATS_WITH_VALUE: [&str; 6] = [
+/// order (see [`crate::TrainStats::named`]). A curve row shows each one's mean since the row
+/// before, and `grad_norm_max` the largest gradient norm of those updates.
+pub const PLANET_STATS_WITH_VALUE: [&str; 7] = [
     "losses/observation",
     "losses/reward",
     "losses/kl",
     "kl",
     "grad_norm",
+    "grad_norm_max",
     "losses/value",
 ];
 
@@ -48,20 +50,25 @@ fn planner_error(e: crate::Error) -> Error {
 impl Algorithm for PlanetLearner {
     fn create(config: &Config) -> Result<Self> {
         let device = armprior_learner::device::resolve(config.train.device)?;
+        let trainer = ModelTrainer::new(&config.planet, &config.env, config.train.seed, device)
+            .with_budget(Self::schedule(config).updates_by(config.train.steps));
         Ok(Self {
-            trainer: ModelTrainer::new(&config.planet, &config.env, config.train.seed, device),
+            trainer,
             replay: SequenceReplay::new(config.planet.replay_capacity),
         })
     }
 
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
         let device = armprior_learner::device::resolve(config.train.device)?;
+        // A run resumed for more steps than it started with has the larger budget: its
+        // learning rate decays toward the new end.
         let mut trainer = ModelTrainer::new(
             &config.planet,
             &config.env,
             config.train.seed ^ counters.updates,
             device,
-        );
+        )
+        .with_budget(Self::schedule(config).updates_by(config.train.steps));
         trainer.load(dir, counters.updates).map_err(planner_error)?;
         let path = dir.join("sequences.bin");
         let replay = SequenceReplay::load(&path, config.planet.replay_capacity)

@@ -20,6 +20,7 @@ use armprior_common::config::EnvConfig;
 use armprior_common::env::layout;
 use armprior_common::{PlanetConfig, ACTION_DIM, OBS_DIM};
 use armprior_learner::adam::Adam;
+use armprior_learner::schedule::linear_decay_factor;
 use rand::Rng;
 use tch::{nn, Device, Kind, Tensor};
 
@@ -51,6 +52,9 @@ impl TrainStats {
             ("losses/kl", self.kl_loss),
             ("kl", self.kl),
             ("grad_norm", self.grad_norm),
+            // One step's largest is its own; the learner's curve row keeps the largest of
+            // the steps since the row before (the role's `*_max` statistics).
+            ("grad_norm_max", self.grad_norm),
         ];
         if let Some(value) = self.value_loss {
             named.push(("losses/value", value));
@@ -67,6 +71,9 @@ pub struct ModelTrainer {
     model: Rssm,
     adam: Adam,
     steps: u64,
+    /// The training steps of the whole run, which `planet.lr_decay_fraction` decays the
+    /// learning rate toward the end of (0: none known, the rate stays whole).
+    budget: u64,
     /// `env.target_tolerance`: a frame whose hand is this near the target ended its episode
     /// (the value counts nothing after it).
     target_tolerance: f64,
@@ -87,8 +94,21 @@ impl ModelTrainer {
             model,
             adam,
             steps: 0,
+            budget: 0,
             target_tolerance: env.target_tolerance,
         }
+    }
+
+    /// The same, for a run of `budget` training steps in all (see [`Self::learning_rate`]).
+    pub fn with_budget(mut self, budget: u64) -> Self {
+        self.budget = budget;
+        self
+    }
+
+    /// The learning rate of the next training step: `planet.lr`, decayed linearly toward zero
+    /// over the last `planet.lr_decay_fraction` of the run's budget.
+    pub fn learning_rate(&self) -> f64 {
+        self.cfg.lr * linear_decay_factor(self.steps, self.budget, self.cfg.lr_decay_fraction)
     }
 
     /// Training steps taken.
@@ -102,13 +122,17 @@ impl ModelTrainer {
 
     /// The loss of a batch of chunks and its parts (with gradients attached to the loss).
     pub fn loss(&self, chunks: &Chunks) -> (Tensor, TrainStats) {
+        self.loss_with_noise(chunks, &self.posterior_noise(chunks))
+    }
+
+    /// Standard normal noise for the posterior's samples over `chunks`.
+    fn posterior_noise(&self, chunks: &Chunks) -> Tensor {
         let shape = [
             chunks.frames as i64,
             chunks.batch as i64,
             self.model.sizes.stochastic,
         ];
-        let noise = Tensor::randn(shape, (Kind::Float, self.device));
-        self.loss_with_noise(chunks, &noise)
+        Tensor::randn(shape, (Kind::Float, self.device))
     }
 
     /// [`Self::loss`] with the posterior's sample at frame k drawn as mean + std * `noise[k]`
@@ -239,10 +263,17 @@ impl ModelTrainer {
 
     /// One training step on `chunks`.
     pub fn train_on(&mut self, chunks: &Chunks) -> TrainStats {
-        let (loss, mut stats) = self.loss(chunks);
+        let noise = self.posterior_noise(chunks);
+        self.train_with_noise(chunks, &noise)
+    }
+
+    /// [`Self::train_on`] with the posterior's noise given (see [`Self::loss_with_noise`]).
+    fn train_with_noise(&mut self, chunks: &Chunks, noise: &Tensor) -> TrainStats {
+        let (loss, mut stats) = self.loss_with_noise(chunks, noise);
         self.adam.zero_grad();
         loss.backward();
         stats.grad_norm = self.adam.clip_grad_norm(self.cfg.grad_clip);
+        self.adam.set_lr(self.learning_rate());
         self.adam.step();
         self.steps += 1;
         stats
@@ -694,6 +725,73 @@ mod tests {
         // Its loss is reported beside the model's.
         let stats = trainer.train_step(&replay, &mut rng);
         assert_eq!(stats.named().last().unwrap().0, "losses/value");
+    }
+
+    /// The parameters as one vector, in the export's order.
+    fn parameters(trainer: &ModelTrainer) -> Vec<f32> {
+        export_tensors(&trainer.vs)
+            .into_iter()
+            .flat_map(|t| t.data)
+            .collect()
+    }
+
+    #[test]
+    fn the_learning_rate_decays_over_the_last_fraction_of_the_budget() {
+        let replay = toy_replay();
+        let cfg = PlanetConfig {
+            lr_decay_fraction: 0.5,
+            ..small()
+        };
+        let env = EnvConfig::default();
+        let mut decayed = ModelTrainer::new(&cfg, &env, 8, Device::Cpu).with_budget(10);
+        let mut whole = ModelTrainer::new(&small(), &env, 9, Device::Cpu);
+        import_tensors(&whole.vs, &export_tensors(&decayed.vs)).unwrap();
+        // 10 steps, the last 5 decaying: whole through step 5 (5 of 5 left), then 4/5 to 1/5,
+        // and 1/5 past the budget.
+        let factors = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.8, 0.6, 0.4, 0.2, 0.2];
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        for (step, factor) in factors.into_iter().enumerate() {
+            let rate = decayed.learning_rate();
+            assert!(
+                (rate - cfg.lr * factor).abs() < 1e-12,
+                "step {step}: {rate}"
+            );
+            let chunks = replay.sample(8, 10, &mut rng);
+            let (t, b) = (chunks.frames, chunks.batch);
+            let noise = Tensor::from_slice(
+                &(0..t * b * 8)
+                    .map(|i| ((i * 53 % 97) as f32 / 48.0) - 1.0)
+                    .collect::<Vec<f32>>(),
+            )
+            .view([t as i64, b as i64, 8]);
+            let start = parameters(&decayed);
+            decayed.train_with_noise(&chunks, &noise);
+            if step > 6 {
+                continue;
+            }
+            whole.train_with_noise(&chunks, &noise);
+            let (d, w) = (parameters(&decayed), parameters(&whole));
+            if step < 6 {
+                assert_eq!(d, w, "step {step}: the rate is whole, the steps the same");
+                continue;
+            }
+            // Step 6 starts from the same parameters and Adam moments, so it is the whole
+            // step times 0.8, parameter by parameter.
+            let mut largest = 0f32;
+            for ((s, d), w) in start.iter().zip(&d).zip(&w) {
+                let expected = 0.8 * (w - s);
+                largest = largest.max((d - s - expected).abs());
+            }
+            let scale = start
+                .iter()
+                .zip(&w)
+                .fold(0f32, |m, (s, w)| m.max((w - s).abs()));
+            assert!(
+                largest < 1e-3 * scale,
+                "off by {largest} on steps of {scale}"
+            );
+        }
+        assert_eq!(decayed.steps(), 11);
     }
 
     #[test]

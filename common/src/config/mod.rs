@@ -510,10 +510,20 @@ pub struct PlanetConfig {
     pub reward_scale: f64,
     /// Sequences per training batch. Default `50`.
     pub batch_size: usize,
-    /// Steps per training sequence; shorter episodes are padded and masked. Default `50`.
+    /// Steps per training sequence; shorter episodes are padded and masked. Default `25`
+    /// (the paper: 50).
     pub chunk_length: usize,
     /// Adam learning rate. Default `1e-3`.
     pub lr: f64,
+    /// The last this fraction of the run's training steps (`train.steps` past
+    /// `learning_starts`, times `update_to_data_ratio`) decays the learning rate linearly
+    /// toward zero, so the exported model is made by small steps. In [0, 1]. Default `0.2`
+    /// (the paper: `0`, a constant rate): at a constant rate two of 20 runs ended inside a
+    /// passing break of the model (22% and 12%); with the decay four seeds ended at 94-97%
+    /// (docs/results.md, "The learning rate decayed at the end"). A run resumed for more
+    /// steps decays toward its new end, from a rate that is whole again where that end is
+    /// far enough.
+    pub lr_decay_fraction: f64,
     /// Adam epsilon. Default `1e-4`.
     pub adam_eps: f64,
     /// Gradients are rescaled to at most this global norm. Default `1000`.
@@ -521,8 +531,8 @@ pub struct PlanetConfig {
     /// Transitions collected with uniform random actions before training starts (the paper
     /// seeds with 5 random episodes). Default `2000` (27 episodes of at most 75 steps).
     pub learning_starts: u64,
-    /// Model training steps per received transition. Default `0.1` (the paper: 100 steps per
-    /// 1000 environment steps).
+    /// Model training steps per received transition. Default `0.5` (the paper: 0.1, 100 steps
+    /// per 1000 environment steps).
     pub update_to_data_ratio: f64,
     /// Transitions the sequence replay keeps (oldest episodes go first). Default `500000`.
     pub replay_capacity: usize,
@@ -627,6 +637,7 @@ impl Default for PlanetConfig {
             batch_size: 50,
             chunk_length: 25,
             lr: 1e-3,
+            lr_decay_fraction: 0.2,
             adam_eps: 1e-4,
             grad_clip: 1000.0,
             learning_starts: 2_000,

@@ -279,6 +279,7 @@ impl PlanetConfig {
         at_least_one("planet.batch_size", self.batch_size as u64)?;
         at_least_one("planet.chunk_length", self.chunk_length as u64)?;
         positive("planet.lr", self.lr)?;
+        in_range("planet.lr_decay_fraction", self.lr_decay_fraction, 0.0, 1.0)?;
         positive("planet.adam_eps", self.adam_eps)?;
         positive("planet.grad_clip", self.grad_clip)?;
         positive("planet.update_to_data_ratio", self.update_to_data_ratio)?;
@@ -486,6 +487,14 @@ mod tests {
             assert!(err.contains(what), "{toml}: {err}");
         };
         refused("[planet]\nplanner = \"mppi\"\n", "unknown variant `mppi`");
+        refused(
+            "[planet]\nlr_decay_fraction = 1.5\n",
+            "planet.lr_decay_fraction = 1.5",
+        );
+        refused(
+            "[planet]\nlr_decay_fraction = nan\n",
+            "planet.lr_decay_fraction = NaN",
+        );
         refused("[planet]\nnoise_beta = -0.5\n", "planet.noise_beta = -0.5");
         refused("[planet]\nnoise_beta = nan\n", "planet.noise_beta = NaN");
         refused(
