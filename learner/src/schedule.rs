@@ -168,6 +168,15 @@ mod tests {
         // 1000 steps after 400 learning-start steps: 600 counted transitions.
         assert_eq!(run(&mut scheduler(1.0)).0, 600);
         assert_eq!(run(&mut scheduler(0.5)).0, 300);
+        // What a trainer plans its learning rate over is what the scheduler owes in all.
+        let schedule = |ratio| Schedule {
+            learning_starts: 400,
+            update_to_data_ratio: ratio,
+            weight_publish_period: 50,
+        };
+        assert_eq!(schedule(1.0).updates_by(1000), 600);
+        assert_eq!(schedule(0.5).updates_by(1000), 300);
+        assert_eq!(schedule(0.5).updates_by(300), 0);
         // 600 updates, weights every 50: 12 publications.
         assert_eq!(run(&mut scheduler(1.0)).2, 12);
     }

@@ -519,10 +519,10 @@ pub struct PlanetConfig {
     /// `learning_starts`, times `update_to_data_ratio`) decays the learning rate linearly
     /// toward zero, so the exported model is made by small steps. In [0, 1]. Default `0.2`
     /// (the paper: `0`, a constant rate): at a constant rate two of 20 runs ended inside a
-    /// passing break of the model (22% and 12%); with the decay four seeds ended at 94-97%
-    /// (docs/results.md, "The learning rate decayed at the end"). A run resumed for more
-    /// steps decays toward its new end, from a rate that is whole again where that end is
-    /// far enough.
+    /// passing break of the model (22% and 12%); with the decay none of eight broke, and they
+    /// ended at 91-100%, as often at 95% as at the constant rate (docs/results.md, "The
+    /// learning rate decayed at the end"). A run resumed for more steps decays toward its
+    /// new end, from a rate that is whole again where that end is far enough.
     pub lr_decay_fraction: f64,
     /// Adam epsilon. Default `1e-4`.
     pub adam_eps: f64,
