@@ -129,7 +129,9 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
     let mut train = Proc::spawn(
         "train",
         dir.path(),
-        &["train", "--config", &config, "--steps", "500", "--out", run],
+        &[
+            "train", "--config", &config, "--steps", "500", "--seed", "7", "--out", run,
+        ],
     );
     train.wait_success(Duration::from_secs(240));
     assert_eq!(counters(&run_dir)["updates"], 150);
@@ -142,6 +144,24 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
     );
     resumed.wait_success(Duration::from_secs(240));
     assert_eq!(counters(&run_dir)["updates"], 250);
+
+    // A fresh evaluation of the run, nothing else given, plans the episodes of the run's own
+    // final evaluation (seeded by the run's seed, 7, not 0): the same row, to the last digit.
+    let again = dir.path().join("again");
+    let mut eval = Proc::spawn(
+        "eval-again",
+        dir.path(),
+        &["eval", "--policy", run, "--out", again.to_str().unwrap()],
+    );
+    eval.wait_success(Duration::from_secs(120));
+    let card = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("scorecard.json")).unwrap())
+            .unwrap()
+    };
+    assert_eq!(card(&again)["rows"][1], card(&run_dir)["rows"][1]);
+    let resolved = std::fs::read_to_string(again.join("config.toml")).unwrap();
+    assert!(resolved.contains("seed = 7"), "{resolved}");
+
     let out = dir.path().join("eval");
     let mut eval = Proc::spawn(
         "eval",

@@ -29,9 +29,11 @@ pub struct EvalArgs {
     /// Test targets: `RINGSxSECTORS` over the target annulus (default 4x8), or `X,Y;X,Y;...`.
     #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
     pub grid: Option<String>,
-    /// Seed of the first episode; episode i uses seed + i.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Seed of the first episode; episode i uses seed + i [default: the config's train.seed,
+    /// which is a run's own seed, so a run's folder is scored on the episodes of the run's
+    /// own evaluations and its final scorecard repeats].
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Output folder [default: runs/eval-POLICY-CONTROL].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -153,13 +155,18 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         p.candidates = args.candidates.unwrap_or(p.candidates);
         p.top_k = args.top_k.unwrap_or(p.top_k);
         p.replan_every = args.replan_every.unwrap_or(p.replan_every);
+        config.train.seed = args.seed.unwrap_or(config.train.seed);
     })?;
+    // The run's own evaluations seed episode i with train.seed + i (evaluator/src/worker.rs),
+    // and so does this one; --seed replaces train.seed, so the output's config.toml records
+    // the seed used and evaluating with that file repeats these episodes.
+    let seed = config.train.seed;
     // libtorch would otherwise take every core, and two evaluations side by side then spin
     // against each other (OpenMP busy-waits): 5x slower here.
     super::set_torch_threads(config.train.torch_threads);
     // One copy of the policy per worker; each scores a share of the targets.
     let mut policies = (0..config.eval.workers)
-        .map(|_| make_policy(&args.policy, &config, args.seed))
+        .map(|_| make_policy(&args.policy, &config, seed))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let (targets, skipped) = grid_targets(&config.env, &config.eval);
     if skipped > 0 {
@@ -176,12 +183,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     });
 
     // The evaluated policy, and the random reference row beside it.
-    let mut evaluations = vec![run_one(&config, &mut policies, &targets, args.seed)?];
+    eprintln!("evaluation seed {seed} (episode i uses {seed} + i)");
+    let mut evaluations = vec![run_one(&config, &mut policies, &targets, seed)?];
     if args.policy != "random" {
         let mut random: Vec<Box<dyn Policy + Send>> = (0..config.eval.workers)
-            .map(|_| Box::new(RandomPolicy::new(args.seed)) as Box<dyn Policy + Send>)
+            .map(|_| Box::new(RandomPolicy::new(seed)) as Box<dyn Policy + Send>)
             .collect();
-        evaluations.push(run_one(&config, &mut random, &targets, args.seed)?);
+        evaluations.push(run_one(&config, &mut random, &targets, seed)?);
     }
     let card = Scorecard::with_human(evaluations.iter().map(Evaluation::row));
     write_run(&out, &config, &evaluations, &card, &args.policy)?;
