@@ -155,8 +155,7 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
     );
     eval.wait_success(Duration::from_secs(120));
     let card = |dir: &std::path::Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(dir.join("scorecard.json")).unwrap())
-            .unwrap()
+        serde_json::from_str(&std::fs::read_to_string(dir.join("scorecard.json")).unwrap()).unwrap()
     };
     assert_eq!(card(&again)["rows"][1], card(&run_dir)["rows"][1]);
     let resolved = std::fs::read_to_string(again.join("config.toml")).unwrap();

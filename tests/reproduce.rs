@@ -229,8 +229,9 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
         armprior_ok(&args);
         dir
     };
-    // Each trial's (train.torch_threads, eval.workers), over both sweeps.
-    let threads = |dir: &std::path::Path| -> Vec<(i64, i64)> {
+    // Each trial's (train.torch_threads, planet.train_threads, eval.workers), over both
+    // sweeps.
+    let threads = |dir: &std::path::Path| -> Vec<(i64, i64, i64)> {
         let mut found = Vec::new();
         for part in ["model-free", "model-based"] {
             for entry in std::fs::read_dir(dir.join(part).join("runs")).unwrap() {
@@ -239,16 +240,27 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
                 let config: toml::Table = toml::from_str(&text).unwrap();
                 found.push((
                     config["train"]["torch_threads"].as_integer().unwrap(),
+                    config["planet"]["train_threads"].as_integer().unwrap(),
                     config["eval"]["workers"].as_integer().unwrap(),
                 ));
             }
         }
         found
     };
+    // SAC's trials spend their threads inside libtorch, PlaNet's on the training step's
+    // shares of the batch (at most the quick preset's 8 sequences), each with one libtorch
+    // thread.
+    let expected = |n: i64| {
+        // The model-free trials keep the default, which they do not read.
+        let untouched = armprior_common::PlanetConfig::default().train_threads as i64;
+        let mut all = vec![(n, untouched, n); 16];
+        all.extend(vec![(1, n.min(8), n); 17]);
+        all
+    };
 
     let given = plan("given", "--parallel 1 --threads 3");
     // One seed: the baseline and five costs at three weights (16), PlaNet with its model (17).
-    assert_eq!(threads(&given), vec![(3, 3); 16 + 17]);
+    assert_eq!(threads(&given), expected(3));
     let mut ledgers = trials(&given.join("model-free"));
     ledgers.extend(trials(&given.join("model-based")));
     assert!(ledgers.iter().all(|t| t.1 == "pending"), "{ledgers:?}");
@@ -260,5 +272,5 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
     // Without it, the cores shared out: at --parallel 1 every core.
     let cores = std::thread::available_parallelism().unwrap().get() as i64;
     let shared = plan("shared", "--parallel 1");
-    assert_eq!(threads(&shared), vec![(cores, cores); 16 + 17]);
+    assert_eq!(threads(&shared), expected(cores));
 }

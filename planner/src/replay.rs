@@ -73,6 +73,32 @@ pub struct Chunks {
     pub reward_mask: Vec<f32>,
 }
 
+impl Chunks {
+    /// The sequences `range` of the batch (its columns, every frame of each), as a batch of
+    /// their own.
+    pub fn sequences(&self, range: std::ops::Range<usize>) -> Chunks {
+        let pick = |data: &[f32], width: usize| -> Vec<f32> {
+            (0..self.frames)
+                .flat_map(|k| {
+                    let row = k * self.batch;
+                    data[(row + range.start) * width..(row + range.end) * width]
+                        .iter()
+                        .copied()
+                })
+                .collect()
+        };
+        Chunks {
+            frames: self.frames,
+            batch: range.len(),
+            obs: pick(&self.obs, OBS_DIM),
+            actions: pick(&self.actions, ACTION_DIM),
+            rewards: pick(&self.rewards, 1),
+            mask: pick(&self.mask, 1),
+            reward_mask: pick(&self.reward_mask, 1),
+        }
+    }
+}
+
 /// Whole episodes, oldest dropped first beyond `capacity` transitions.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SequenceReplay {

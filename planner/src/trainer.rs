@@ -11,6 +11,11 @@
 //! detached (so the value shapes neither the model nor its features):
 //!      + E[ 0.5 (V(h_k, z_k) - G_k)^2 ]                  (value)
 //! G_k the lambda-return of [`lambda_returns`] on the chunk's scaled rewards.
+//!
+//! With `planet.train_threads` above 1 a step splits its batch's sequences into that many
+//! shares, each on its own thread with its own copy of the model ([`Replica`]); every share
+//! divides its sums by the whole batch's counts ([`Normalisers`]), so the shares' losses and
+//! gradients add up to the batch's, and one Adam step follows their sum.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -77,6 +82,88 @@ pub struct ModelTrainer {
     /// `env.target_tolerance`: a frame whose hand is this near the target ended its episode
     /// (the value counts nothing after it).
     target_tolerance: f64,
+    /// The model's parameters sorted by name, as the replicas' are.
+    params: Vec<Tensor>,
+    /// One copy of the model for each training thread past the first.
+    replicas: Vec<Replica>,
+}
+
+/// A copy of the model for one more training thread (`planet.train_threads`). Before each
+/// step its parameters are set to the model's; after it, its gradients are added to the
+/// model's. It is never saved: the model is the trainer's.
+struct Replica {
+    /// Owns the copy's variables.
+    _vs: nn::VarStore,
+    model: Rssm,
+    /// Its parameters sorted by name, in the order of [`ModelTrainer::params`].
+    params: Vec<Tensor>,
+}
+
+/// The parameters of `vs` sorted by name.
+fn sorted_parameters(vs: &nn::VarStore) -> Vec<Tensor> {
+    let mut vars: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    vars.into_iter().map(|(_, t)| t).collect()
+}
+
+/// What a batch's loss terms are divided by: its real frames, its frames with a reward, and
+/// its frames the value head is fitted on (each at least 1). A share of a batch divides by
+/// the whole batch's, so the shares' losses sum to the batch's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Normalisers {
+    frames: f64,
+    reward_frames: f64,
+    value_frames: f64,
+}
+
+impl Normalisers {
+    fn of(chunks: &Chunks, target_tolerance: f64) -> Self {
+        let count = |mask: &[f32]| mask.iter().map(|&m| f64::from(m)).sum::<f64>().max(1.0);
+        let ended = episode_ends(chunks, target_tolerance);
+        // The value's weights depend only on the mask and the episode ends, not on the values.
+        let zeros = vec![0.0; chunks.frames * chunks.batch];
+        let (_, weights) =
+            lambda_returns(&zeros, &zeros, &chunks.mask, &ended, chunks.batch, 1.0, 1.0);
+        Self {
+            frames: count(&chunks.mask),
+            reward_frames: count(&chunks.reward_mask),
+            value_frames: count(&weights),
+        }
+    }
+}
+
+/// For each frame of `chunks` (frame-major), whether its episode ended there.
+fn episode_ends(chunks: &Chunks, target_tolerance: f64) -> Vec<bool> {
+    (0..chunks.frames * chunks.batch)
+        .map(|at| {
+            episode_ended(
+                &chunks.obs[at * OBS_DIM..(at + 1) * OBS_DIM],
+                target_tolerance,
+            )
+        })
+        .collect()
+}
+
+/// The loss of a model (the trainer's, or a replica's on its own thread) and what it reads.
+struct Objective<'a> {
+    model: &'a Rssm,
+    cfg: &'a PlanetConfig,
+    device: Device,
+    target_tolerance: f64,
+}
+
+impl TrainStats {
+    /// The stats of two shares of one batch (each divided by the batch's counts): their sum.
+    fn add(&mut self, share: &TrainStats) {
+        self.observation_loss += share.observation_loss;
+        self.reward_loss += share.reward_loss;
+        self.kl_loss += share.kl_loss;
+        self.kl += share.kl;
+        self.value_loss = match (self.value_loss, share.value_loss) {
+            (Some(a), Some(b)) => Some(a + b),
+            (a, b) => a.or(b),
+        };
+    }
 }
 
 impl ModelTrainer {
@@ -87,15 +174,29 @@ impl ModelTrainer {
         let vs = nn::VarStore::new(device);
         let model = Rssm::new(&vs.root(), Sizes::new(cfg));
         let adam = Adam::new(&vs, cfg.lr).with_eps(cfg.adam_eps);
+        let replicas = (1..cfg.train_threads)
+            .map(|_| {
+                let vs = nn::VarStore::new(device);
+                let model = Rssm::new(&vs.root(), Sizes::new(cfg));
+                let params = sorted_parameters(&vs);
+                Replica {
+                    _vs: vs,
+                    model,
+                    params,
+                }
+            })
+            .collect();
         Self {
             cfg: cfg.clone(),
             device,
+            params: sorted_parameters(&vs),
             vs,
             model,
             adam,
             steps: 0,
             budget: 0,
             target_tolerance: env.target_tolerance,
+            replicas,
         }
     }
 
@@ -122,7 +223,9 @@ impl ModelTrainer {
 
     /// The loss of a batch of chunks and its parts (with gradients attached to the loss).
     pub fn loss(&self, chunks: &Chunks) -> (Tensor, TrainStats) {
-        self.loss_with_noise(chunks, &self.posterior_noise(chunks))
+        let norm = Normalisers::of(chunks, self.target_tolerance);
+        self.objective()
+            .loss(chunks, &self.posterior_noise(chunks), &norm)
     }
 
     /// Standard normal noise for the posterior's samples over `chunks`.
@@ -135,124 +238,13 @@ impl ModelTrainer {
         Tensor::randn(shape, (Kind::Float, self.device))
     }
 
-    /// [`Self::loss`] with the posterior's sample at frame k drawn as mean + std * `noise[k]`
-    /// (`noise`: `[frames, batch, stochastic]`, standard normal).
-    fn loss_with_noise(&self, chunks: &Chunks, noise: &Tensor) -> (Tensor, TrainStats) {
-        let (t, b) = (chunks.frames as i64, chunks.batch as i64);
-        let device = self.device;
-        let put =
-            |data: &[f32], shape: &[i64]| Tensor::from_slice(data).view(shape).to_device(device);
-        let obs = put(&chunks.obs, &[t, b, OBS_DIM as i64]);
-        let actions = put(&chunks.actions, &[t, b, ACTION_DIM as i64]);
-        let rewards = put(&chunks.rewards, &[t, b]);
-        let mask = put(&chunks.mask, &[t, b]);
-        let reward_mask = put(&chunks.reward_mask, &[t, b]);
-        let m = &self.model;
-        let (features, kl) = self.filter(&obs, &actions, noise);
-
-        let frames = mask.sum(Kind::Float).clamp_min(1.0);
-        let reward_frames = reward_mask.sum(Kind::Float).clamp_min(1.0);
-        let observation =
-            ((m.decode_obs(&features) - &obs)
-                .square()
-                .sum_dim_intlist(-1, false, Kind::Float)
-                * 0.5
-                * &mask)
-                .sum(Kind::Float)
-                / &frames;
-        let target = rewards * self.cfg.reward_scale;
-        let reward = ((m.decode_reward(&features) - target).square() * 0.5 * &reward_mask)
-            .sum(Kind::Float)
-            / &reward_frames;
-        let kl_floor = (kl.clamp_min(self.cfg.free_nats) * &mask).sum(Kind::Float) / &frames;
-        let kl_mean = (kl.detach() * &mask).sum(Kind::Float) / &frames;
-        let mut loss = &observation + &reward + &kl_floor * self.cfg.kl_scale;
-        let value_loss = m.value(&features.detach()).map(|value| {
-            let value_loss = self.value_loss(chunks, &value);
-            loss = &loss + &value_loss;
-            value_loss.double_value(&[])
-        });
-        let stats = TrainStats {
-            observation_loss: observation.double_value(&[]),
-            reward_loss: reward.double_value(&[]),
-            kl_loss: kl_floor.double_value(&[]),
-            kl: kl_mean.double_value(&[]),
-            grad_norm: 0.0,
-            value_loss,
-        };
-        (loss, stats)
-    }
-
-    /// The posterior's pass over a chunk batch (`obs` `[frames, batch, obs]`, `actions` the
-    /// actions that led to them): the features [h_t, z_t] of every frame, z_t the sample
-    /// mean + std * `noise[t]` of q(z_t | h_t, o_t), and KL(q || p(z_t | h_t)) `[frames,
-    /// batch]`.
-    ///
-    /// Only the transition and the posterior go frame by frame, since z_t feeds h_{t+1}.
-    /// Everything else is one batched pass over all frames: the encoder, the parts of the
-    /// input and posterior layers that read the action and the embedding (`FrameInputs`),
-    /// and, after the loop, the prior (it reads only h_t) and the KL. The frame-by-frame
-    /// loop is where a training step's small batch-row matrix multiplies and most of its ops
-    /// are (`armprior planbench --train-only` times a step; docs/benchmarks.md).
-    fn filter(&self, obs: &Tensor, actions: &Tensor, noise: &Tensor) -> (Tensor, Tensor) {
-        let m = &self.model;
-        let (t, b) = (obs.size()[0], obs.size()[1]);
-        let inputs = m.frame_inputs(actions, &m.encode(obs));
-        let options = (Kind::Float, self.device);
-        let mut h = Tensor::zeros([b, m.sizes.deterministic], options);
-        let mut z = Tensor::zeros([b, m.sizes.stochastic], options);
-        let frames = t as usize;
-        let (mut hs, mut zs) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
-        let (mut means, mut stds) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
-        for k in 0..t {
-            h = m.deterministic_at(&h, &z, &inputs, k);
-            let posterior = m.posterior_at(&h, &inputs, k);
-            z = &posterior.mean + &posterior.std * noise.get(k);
-            hs.push(h.shallow_clone());
-            zs.push(z.shallow_clone());
-            means.push(posterior.mean);
-            stds.push(posterior.std);
+    fn objective(&self) -> Objective<'_> {
+        Objective {
+            model: &self.model,
+            cfg: &self.cfg,
+            device: self.device,
+            target_tolerance: self.target_tolerance,
         }
-        let h = Tensor::stack(&hs, 0);
-        let posterior = Gaussian {
-            mean: Tensor::stack(&means, 0),
-            std: Tensor::stack(&stds, 0),
-        };
-        let kl = posterior.kl(&m.prior(&h));
-        (Tensor::cat(&[h, Tensor::stack(&zs, 0)], -1), kl)
-    }
-
-    /// The value head's loss on a chunk batch, `value` its `[frames, batch]` output: half the
-    /// squared distance to the lambda-returns worked out from its own detached values.
-    fn value_loss(&self, chunks: &Chunks, value: &Tensor) -> Tensor {
-        let n = chunks.frames * chunks.batch;
-        let estimates = Vec::<f32>::try_from(&value.detach().to_device(Device::Cpu).flatten(0, -1))
-            .expect("float values");
-        let ended: Vec<bool> = (0..n)
-            .map(|at| {
-                let frame = &chunks.obs[at * OBS_DIM..(at + 1) * OBS_DIM];
-                episode_ended(frame, self.target_tolerance)
-            })
-            .collect();
-        let scaled: Vec<f32> = chunks
-            .rewards
-            .iter()
-            .map(|&r| r * self.cfg.reward_scale as f32)
-            .collect();
-        let (targets, weights) = lambda_returns(
-            &estimates,
-            &scaled,
-            &chunks.mask,
-            &ended,
-            chunks.batch,
-            self.cfg.discount as f32,
-            self.cfg.value_lambda as f32,
-        );
-        let shape = [chunks.frames as i64, chunks.batch as i64];
-        let put = |data: &[f32]| Tensor::from_slice(data).view(shape).to_device(self.device);
-        let weights = put(&weights);
-        ((value - put(&targets)).square() * 0.5 * &weights).sum(Kind::Float)
-            / weights.sum(Kind::Float).clamp_min(1.0)
     }
 
     /// One training step on a batch drawn from `replay`.
@@ -267,15 +259,100 @@ impl ModelTrainer {
         self.train_with_noise(chunks, &noise)
     }
 
-    /// [`Self::train_on`] with the posterior's noise given (see [`Self::loss_with_noise`]).
+    /// [`Self::train_on`] with the posterior's noise given (see [`Objective::loss`]).
     fn train_with_noise(&mut self, chunks: &Chunks, noise: &Tensor) -> TrainStats {
-        let (loss, mut stats) = self.loss_with_noise(chunks, noise);
+        let norm = Normalisers::of(chunks, self.target_tolerance);
         self.adam.zero_grad();
-        loss.backward();
+        let mut stats = if self.replicas.is_empty() {
+            let (loss, stats) = self.objective().loss(chunks, noise, &norm);
+            loss.backward();
+            stats
+        } else {
+            self.shared_gradient(chunks, noise, &norm)
+        };
         stats.grad_norm = self.adam.clip_grad_norm(self.cfg.grad_clip);
         self.adam.set_lr(self.learning_rate());
         self.adam.step();
         self.steps += 1;
+        stats
+    }
+
+    /// The gradient of `chunks` into the model's parameters, the batch's sequences split
+    /// evenly over the model (on this thread) and each replica (on a thread of its own):
+    /// each share's loss is divided by the whole batch's counts, so the summed gradients and
+    /// stats are the batch's.
+    fn shared_gradient(
+        &mut self,
+        chunks: &Chunks,
+        noise: &Tensor,
+        norm: &Normalisers,
+    ) -> TrainStats {
+        let threads = self.replicas.len() + 1;
+        let b = chunks.batch;
+        let mut shares = (0..threads).map(|i| {
+            let (start, end) = (b * i / threads, b * (i + 1) / threads);
+            let noise = noise.narrow(1, start as i64, (end - start) as i64);
+            (chunks.sequences(start..end), noise)
+        });
+        let (own_chunks, own_noise) = shares.next().expect("at least one share");
+        tch::no_grad(|| {
+            for replica in &self.replicas {
+                for (mine, theirs) in self.params.iter().zip(&replica.params) {
+                    theirs.shallow_clone().copy_(mine);
+                    let mut grad = theirs.grad();
+                    if grad.defined() {
+                        let _ = grad.detach_().zero_();
+                    }
+                }
+            }
+        });
+        let (cfg, device, target_tolerance) = (&self.cfg, self.device, self.target_tolerance);
+        let (model, replicas) = (&self.model, &mut self.replicas);
+        let stats = std::thread::scope(|scope| {
+            let others: Vec<_> = replicas
+                .iter_mut()
+                .zip(shares)
+                .map(|(replica, (share, noise))| {
+                    scope.spawn(move || {
+                        let objective = Objective {
+                            model: &replica.model,
+                            cfg,
+                            device,
+                            target_tolerance,
+                        };
+                        let (loss, stats) = objective.loss(&share, &noise, norm);
+                        loss.backward();
+                        stats
+                    })
+                })
+                .collect();
+            let objective = Objective {
+                model,
+                cfg,
+                device,
+                target_tolerance,
+            };
+            let (loss, mut stats) = objective.loss(&own_chunks, &own_noise, norm);
+            loss.backward();
+            for other in others {
+                let share = other
+                    .join()
+                    .unwrap_or_else(|e| std::panic::resume_unwind(e));
+                stats.add(&share);
+            }
+            stats
+        });
+        // Every share runs the same graph, so a parameter has a gradient in all or in none.
+        tch::no_grad(|| {
+            for replica in &self.replicas {
+                for (mine, theirs) in self.params.iter().zip(&replica.params) {
+                    let (mut own, other) = (mine.grad(), theirs.grad());
+                    if own.defined() && other.defined() {
+                        let _ = own.g_add_(&other);
+                    }
+                }
+            }
+        });
         stats
     }
 
@@ -312,6 +389,121 @@ impl ModelTrainer {
         self.adam.load(&dir.join("model.adam.safetensors"))?;
         self.steps = steps;
         Ok(())
+    }
+}
+
+impl Objective<'_> {
+    /// The loss of `chunks` and its parts (with gradients attached to the loss), each sum
+    /// divided by `norm` (the chunks' own counts, or their whole batch's for a share), with
+    /// the posterior's sample at frame k drawn as mean + std * `noise[k]` (`noise`: `[frames,
+    /// batch, stochastic]`, standard normal).
+    fn loss(&self, chunks: &Chunks, noise: &Tensor, norm: &Normalisers) -> (Tensor, TrainStats) {
+        let (t, b) = (chunks.frames as i64, chunks.batch as i64);
+        let device = self.device;
+        let put =
+            |data: &[f32], shape: &[i64]| Tensor::from_slice(data).view(shape).to_device(device);
+        let obs = put(&chunks.obs, &[t, b, OBS_DIM as i64]);
+        let actions = put(&chunks.actions, &[t, b, ACTION_DIM as i64]);
+        let rewards = put(&chunks.rewards, &[t, b]);
+        let mask = put(&chunks.mask, &[t, b]);
+        let reward_mask = put(&chunks.reward_mask, &[t, b]);
+        let m = self.model;
+        let (features, kl) = self.filter(&obs, &actions, noise);
+
+        let observation =
+            ((m.decode_obs(&features) - &obs)
+                .square()
+                .sum_dim_intlist(-1, false, Kind::Float)
+                * 0.5
+                * &mask)
+                .sum(Kind::Float)
+                / norm.frames;
+        let target = rewards * self.cfg.reward_scale;
+        let reward = ((m.decode_reward(&features) - target).square() * 0.5 * &reward_mask)
+            .sum(Kind::Float)
+            / norm.reward_frames;
+        let kl_floor = (kl.clamp_min(self.cfg.free_nats) * &mask).sum(Kind::Float) / norm.frames;
+        let kl_mean = (kl.detach() * &mask).sum(Kind::Float) / norm.frames;
+        let mut loss = &observation + &reward + &kl_floor * self.cfg.kl_scale;
+        let value_loss = m.value(&features.detach()).map(|value| {
+            let value_loss = self.value_loss(chunks, &value, norm);
+            loss = &loss + &value_loss;
+            value_loss.double_value(&[])
+        });
+        let stats = TrainStats {
+            observation_loss: observation.double_value(&[]),
+            reward_loss: reward.double_value(&[]),
+            kl_loss: kl_floor.double_value(&[]),
+            kl: kl_mean.double_value(&[]),
+            grad_norm: 0.0,
+            value_loss,
+        };
+        (loss, stats)
+    }
+
+    /// The posterior's pass over a chunk batch (`obs` `[frames, batch, obs]`, `actions` the
+    /// actions that led to them): the features [h_t, z_t] of every frame, z_t the sample
+    /// mean + std * `noise[t]` of q(z_t | h_t, o_t), and KL(q || p(z_t | h_t)) `[frames,
+    /// batch]`.
+    ///
+    /// Only the transition and the posterior go frame by frame, since z_t feeds h_{t+1}.
+    /// Everything else is one batched pass over all frames: the encoder, the parts of the
+    /// input and posterior layers that read the action and the embedding (`FrameInputs`),
+    /// and, after the loop, the prior (it reads only h_t) and the KL. The frame-by-frame
+    /// loop is where a training step's small batch-row matrix multiplies and most of its ops
+    /// are (`armprior planbench --train-only` times a step; docs/benchmarks.md).
+    fn filter(&self, obs: &Tensor, actions: &Tensor, noise: &Tensor) -> (Tensor, Tensor) {
+        let m = self.model;
+        let (t, b) = (obs.size()[0], obs.size()[1]);
+        let inputs = m.frame_inputs(actions, &m.encode(obs));
+        let options = (Kind::Float, self.device);
+        let mut h = Tensor::zeros([b, m.sizes.deterministic], options);
+        let mut z = Tensor::zeros([b, m.sizes.stochastic], options);
+        let frames = t as usize;
+        let (mut hs, mut zs) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
+        let (mut means, mut stds) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
+        for k in 0..t {
+            h = m.deterministic_at(&h, &z, &inputs, k);
+            let posterior = m.posterior_at(&h, &inputs, k);
+            z = &posterior.mean + &posterior.std * noise.get(k);
+            hs.push(h.shallow_clone());
+            zs.push(z.shallow_clone());
+            means.push(posterior.mean);
+            stds.push(posterior.std);
+        }
+        let h = Tensor::stack(&hs, 0);
+        let posterior = Gaussian {
+            mean: Tensor::stack(&means, 0),
+            std: Tensor::stack(&stds, 0),
+        };
+        let kl = posterior.kl(&m.prior(&h));
+        (Tensor::cat(&[h, Tensor::stack(&zs, 0)], -1), kl)
+    }
+
+    /// The value head's loss on a chunk batch, `value` its `[frames, batch]` output: half the
+    /// squared distance to the lambda-returns worked out from its own detached values.
+    fn value_loss(&self, chunks: &Chunks, value: &Tensor, norm: &Normalisers) -> Tensor {
+        let estimates = Vec::<f32>::try_from(&value.detach().to_device(Device::Cpu).flatten(0, -1))
+            .expect("float values");
+        let ended = episode_ends(chunks, self.target_tolerance);
+        let scaled: Vec<f32> = chunks
+            .rewards
+            .iter()
+            .map(|&r| r * self.cfg.reward_scale as f32)
+            .collect();
+        let (targets, weights) = lambda_returns(
+            &estimates,
+            &scaled,
+            &chunks.mask,
+            &ended,
+            chunks.batch,
+            self.cfg.discount as f32,
+            self.cfg.value_lambda as f32,
+        );
+        let shape = [chunks.frames as i64, chunks.batch as i64];
+        let put = |data: &[f32]| Tensor::from_slice(data).view(shape).to_device(self.device);
+        let weights = put(&weights);
+        ((value - put(&targets)).square() * 0.5 * &weights).sum(Kind::Float) / norm.value_frames
     }
 }
 
@@ -568,7 +760,7 @@ mod tests {
             let grads = Tensor::run_backward(&[&scalar], &vars, false, false);
             (features.detach(), kl.detach(), grads)
         };
-        let (features, kl, grads) = pass(trainer.filter(&obs, &actions, &noise));
+        let (features, kl, grads) = pass(trainer.objective().filter(&obs, &actions, &noise));
         let (features_ref, kl_ref, grads_ref) = pass(filter_frame_by_frame(
             &trainer.model,
             &obs,
@@ -593,6 +785,54 @@ mod tests {
                 "{name}: {} of {scale}",
                 gap(g, g_ref)
             );
+        }
+    }
+
+    #[test]
+    fn a_step_split_over_threads_gives_the_one_thread_gradient_and_losses() {
+        let replay = toy_replay();
+        // The value head too, so its share of the loss is split as well.
+        let cfg = |train_threads| PlanetConfig {
+            train_threads,
+            terminal_value: true,
+            ..small()
+        };
+        let env = EnvConfig::default();
+        let mut one = ModelTrainer::new(&cfg(1), &env, 5, Device::Cpu);
+        // 8 sequences over 3 threads: shares of 2, 3 and 3.
+        let mut three = ModelTrainer::new(&cfg(3), &env, 5, Device::Cpu);
+        assert_eq!(three.replicas.len(), 2);
+        assert_eq!(parameters(&one), parameters(&three));
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let gap = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]);
+        // Two steps: the second shows the replicas start from the stepped model.
+        for step in 0..2 {
+            let chunks = replay.sample(8, 10, &mut rng);
+            let noise = one.posterior_noise(&chunks);
+            let a = one.train_with_noise(&chunks, &noise);
+            let b = three.train_with_noise(&chunks, &noise);
+            for (x, y) in [
+                (a.observation_loss, b.observation_loss),
+                (a.reward_loss, b.reward_loss),
+                (a.kl_loss, b.kl_loss),
+                (a.kl, b.kl),
+                (a.grad_norm, b.grad_norm),
+                (a.value_loss.unwrap(), b.value_loss.unwrap()),
+            ] {
+                assert!(
+                    (x - y).abs() <= 1e-5 * x.abs().max(1.0),
+                    "step {step}: {a:?} {b:?}"
+                );
+            }
+            for (p, q) in one.params.iter().zip(&three.params) {
+                let (g, h) = (p.grad(), q.grad());
+                let scale = g.abs().max().double_value(&[]);
+                assert!(
+                    gap(&g, &h) <= 1e-4 * scale.max(1e-6),
+                    "step {step}: {}",
+                    gap(&g, &h)
+                );
+            }
         }
     }
 

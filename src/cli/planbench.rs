@@ -334,11 +334,12 @@ fn train_steps(config: &Config, steps: usize) -> anyhow::Result<()> {
     let seconds = start.elapsed().as_secs_f64();
     println!(
         "{{\"implementation\": \"armprior (tch)\", \"batch\": {}, \"chunk\": {}, \
-         \"threads\": {}, \"steps\": {steps}, \"seconds\": {seconds:.4}, \
-         \"steps_per_second\": {:.3}}}",
+         \"threads\": {}, \"train_threads\": {}, \"steps\": {steps}, \
+         \"seconds\": {seconds:.4}, \"steps_per_second\": {:.3}}}",
         p.batch_size,
         p.chunk_length,
         config.train.torch_threads,
+        p.train_threads,
         steps as f64 / seconds
     );
     Ok(())

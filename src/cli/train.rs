@@ -27,7 +27,7 @@ use super::ConfigArgs;
 pub struct TrainArgs {
     #[command(flatten)]
     pub config: ConfigArgs,
-    /// Environment steps over all actors [config: train.steps, default 60000; PlaNet 15000].
+    /// Environment steps over all actors [config: train.steps, default 60000; PlaNet 18000].
     #[arg(long)]
     pub steps: Option<u64>,
     /// Actors (each simulating train.arms_per_actor arms) [config: train.actors, default 4;

@@ -66,7 +66,7 @@ pub struct ReproduceArgs {
     /// Environment steps of each SAC trial [default: train.steps, 60000; quick 1200].
     #[arg(long)]
     pub sac_steps: Option<u64>,
-    /// Environment steps of each PlaNet model [default: train.steps for PlaNet, 15000;
+    /// Environment steps of each PlaNet model [default: train.steps for PlaNet, 18000;
     /// quick 600].
     #[arg(long)]
     pub planet_steps: Option<u64>,
@@ -78,8 +78,9 @@ pub struct ReproduceArgs {
     /// Trials at once [default: one per core].
     #[arg(long)]
     pub parallel: Option<usize>,
-    /// libtorch threads of each trial (its `train.torch_threads` and `eval.workers`)
-    /// [default: the cores shared out between the --parallel trials, at least 1]. Give 1
+    /// libtorch threads of each trial (its `eval.workers`, and SAC's `train.torch_threads` or
+    /// PlaNet's `planet.train_threads`) [default: the cores shared out between the --parallel
+    /// trials, at least 1]. Give 1
     /// when another reproduction, sweep or run shares the machine (`armprior sweep --help`).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -307,7 +308,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
     let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
     let backend = args.backend.unwrap_or_default();
     let threads = crate::sweep::resolve_threads(args.threads, parallel, backend)?;
-    // Full size, each sweep's base is its algorithm's defaults (PlaNet: 15k steps planned
+    // Full size, each sweep's base is its algorithm's defaults (PlaNet: 18k steps planned
     // with iCEM, README "PlaNet results"); --quick swaps in the tiny presets.
     let preset = |quick: &str, algo: Algo, what: &str| -> anyhow::Result<Config> {
         Ok(if args.quick {
@@ -343,8 +344,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
     let sweeps = [model_free, model_based].map(|mut base| {
         // The paper's task: torque control, and nothing in the reward but the trial's cost.
         base.env.control = ControlMode::Torque;
-        base.train.torch_threads = threads;
-        base.eval.workers = threads as usize;
+        crate::sweep::give_threads(&mut base, threads);
         SweepSpec {
             costs: costs.clone(),
             weights: PAPER_WEIGHTS.to_vec(),

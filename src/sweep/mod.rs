@@ -80,8 +80,9 @@ pub struct SweepArgs {
     /// thread].
     #[arg(long)]
     pub parallel: Option<usize>,
-    /// libtorch threads of each trial (its `train.torch_threads` and `eval.workers`) [spec:
-    /// threads; default: the cores shared out between the --parallel trials, at least 1].
+    /// libtorch threads of each trial (its `eval.workers`, and SAC's `train.torch_threads` or
+    /// PlaNet's `planet.train_threads`) [spec: threads; default: the cores shared out between
+    /// the --parallel trials, at least 1].
     /// Give 1 when another sweep or run shares the machine: libtorch's OpenMP threads spin
     /// while they wait, and a machine with more threads than cores slows every trial.
     #[arg(long)]
@@ -201,8 +202,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         if let Some(steps) = args.steps {
             config.train.steps = steps;
         }
-        config.train.torch_threads = threads;
-        config.eval.workers = threads as usize;
+        give_threads(config, threads);
     })
     .context("the base config")?;
     let spec = SweepSpec {
@@ -226,6 +226,21 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
 /// A trial's libtorch threads: `given` (`--threads`), else the cores shared out between the
 /// `parallel` trials at once. Warns when a local sweep's own trials would want more threads
 /// than the machine has cores.
+/// Gives a trial its `threads`: the evaluation's workers, and SAC's libtorch intra-op threads
+/// or a PlaNet training step's threads (`planet.train_threads`, at most its batch) with one
+/// intra-op thread each. Two training threads with two intra-op threads each train at 0.61x
+/// of two with one (OpenMP spins while it waits; docs/benchmarks.md).
+pub(crate) fn give_threads(config: &mut Config, threads: i32) {
+    config.eval.workers = threads as usize;
+    match config.train.algo {
+        Algo::Sac => config.train.torch_threads = threads,
+        Algo::Planet => {
+            config.train.torch_threads = 1;
+            config.planet.train_threads = (threads as usize).clamp(1, config.planet.batch_size);
+        }
+    }
+}
+
 pub(crate) fn resolve_threads(
     given: Option<usize>,
     parallel: usize,

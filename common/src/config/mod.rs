@@ -524,6 +524,16 @@ pub struct PlanetConfig {
     /// learning rate decayed at the end"). A run resumed for more steps decays toward its
     /// new end, from a rate that is whole again where that end is far enough.
     pub lr_decay_fraction: f64,
+    /// Threads a model training step splits its batch over: each computes the loss and the
+    /// gradient of its share of the sequences on its own copy of the model, and the
+    /// gradients are summed, so the step is the one-thread step up to the order of the float
+    /// sums. The frame-by-frame recursion is a long chain of small ops that one intra-op
+    /// pool cannot spread (`train.torch_threads = 2` does not help), and this can: two
+    /// threads train 1.47x as many steps a second as one on 2 cores here, and a run alone
+    /// takes about a sixth less time (docs/benchmarks.md). Keep `train.torch_threads` at 1
+    /// beside it: two of each run at 0.61x of two threads alone. At least 1 and at most
+    /// `batch_size`. Default `2` (the paper: one).
+    pub train_threads: usize,
     /// Adam epsilon. Default `1e-4`.
     pub adam_eps: f64,
     /// Gradients are rescaled to at most this global norm. Default `1000`.
@@ -638,6 +648,7 @@ impl Default for PlanetConfig {
             chunk_length: 25,
             lr: 1e-3,
             lr_decay_fraction: 0.2,
+            train_threads: 2,
             adam_eps: 1e-4,
             grad_clip: 1000.0,
             learning_starts: 2_000,
@@ -964,19 +975,21 @@ impl Default for TrainConfig {
 
 impl TrainConfig {
     /// The defaults of a run of `algo`. SAC's are [`TrainConfig::default`]; PlaNet's budget is
-    /// its own, because each of its environment steps is planned and each is followed by a
-    /// model training step: 15000 steps (within 15 minutes on 2 cores here, README "PlaNet
-    /// results"), one actor (the model trainer, not collection, sets the pace), an
-    /// evaluation and a checkpoint every 5000.
+    /// its own, because each of its environment steps is planned and each is followed by half
+    /// a model training step: 18000 steps (about 13 minutes alone on 2 cores here with the
+    /// training step on two threads; at 15000, five of eight runs ended at 95% or more, at
+    /// 18000 three of three at 100%: docs/results.md, "Three thousand more steps"), one actor
+    /// (the model trainer, not collection, sets the pace), an evaluation every 3000 and a
+    /// checkpoint every 6000.
     pub fn defaults_for(algo: Algo) -> Self {
         match algo {
             Algo::Sac => Self::default(),
             Algo::Planet => Self {
                 algo,
-                steps: 15_000,
+                steps: 18_000,
                 actors: 1,
-                eval_period: 5_000,
-                checkpoint_period: 5_000,
+                eval_period: 3_000,
+                checkpoint_period: 6_000,
                 ..Self::default()
             },
         }
@@ -1065,10 +1078,10 @@ mod tests {
     fn a_planet_run_takes_planet_budget_defaults_unless_the_file_sets_them() {
         // By the document's algo, and by a command line's --algo over a SAC document.
         let c = Config::parse("[train]\nalgo = \"planet\"\nactors = 3\n", None).unwrap();
-        assert_eq!((c.train.steps, c.train.actors), (15_000, 3));
+        assert_eq!((c.train.steps, c.train.actors), (18_000, 3));
         assert_eq!(
             (c.train.eval_period, c.train.checkpoint_period),
-            (5_000, 5_000)
+            (3_000, 6_000)
         );
         let c = Config::parse("[train]\nsteps = 900\n", Some(Algo::Planet)).unwrap();
         assert_eq!((c.train.steps, c.train.actors), (900, 1));

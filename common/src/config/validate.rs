@@ -280,6 +280,14 @@ impl PlanetConfig {
         at_least_one("planet.chunk_length", self.chunk_length as u64)?;
         positive("planet.lr", self.lr)?;
         in_range("planet.lr_decay_fraction", self.lr_decay_fraction, 0.0, 1.0)?;
+        at_least_one("planet.train_threads", self.train_threads as u64)?;
+        if self.train_threads > self.batch_size {
+            return Err(Error::Config(format!(
+                "planet.train_threads = {}: at most planet.batch_size = {} (each thread takes \
+                 a share of the batch's sequences)",
+                self.train_threads, self.batch_size
+            )));
+        }
         positive("planet.adam_eps", self.adam_eps)?;
         positive("planet.grad_clip", self.grad_clip)?;
         positive("planet.update_to_data_ratio", self.update_to_data_ratio)?;
@@ -494,6 +502,11 @@ mod tests {
         refused(
             "[planet]\nlr_decay_fraction = nan\n",
             "planet.lr_decay_fraction = NaN",
+        );
+        refused("[planet]\ntrain_threads = 0\n", "planet.train_threads = 0");
+        refused(
+            "[planet]\nbatch_size = 4\ntrain_threads = 5\n",
+            "planet.train_threads = 5: at most planet.batch_size = 4",
         );
         refused("[planet]\nnoise_beta = -0.5\n", "planet.noise_beta = -0.5");
         refused("[planet]\nnoise_beta = nan\n", "planet.noise_beta = NaN");
