@@ -66,6 +66,18 @@ impl TrainStats {
         }
         named
     }
+
+    /// The stats of two shares of one batch (each divided by the batch's counts): their sum.
+    fn add(&mut self, share: &TrainStats) {
+        self.observation_loss += share.observation_loss;
+        self.reward_loss += share.reward_loss;
+        self.kl_loss += share.kl_loss;
+        self.kl += share.kl;
+        self.value_loss = match (self.value_loss, share.value_loss) {
+            (Some(a), Some(b)) => Some(a + b),
+            (a, b) => a.or(b),
+        };
+    }
 }
 
 /// The world model with its optimiser.
@@ -150,20 +162,6 @@ struct Objective<'a> {
     cfg: &'a PlanetConfig,
     device: Device,
     target_tolerance: f64,
-}
-
-impl TrainStats {
-    /// The stats of two shares of one batch (each divided by the batch's counts): their sum.
-    fn add(&mut self, share: &TrainStats) {
-        self.observation_loss += share.observation_loss;
-        self.reward_loss += share.reward_loss;
-        self.kl_loss += share.kl_loss;
-        self.kl += share.kl;
-        self.value_loss = match (self.value_loss, share.value_loss) {
-            (Some(a), Some(b)) => Some(a + b),
-            (a, b) => a.or(b),
-        };
-    }
 }
 
 impl ModelTrainer {
