@@ -529,9 +529,10 @@ pub struct PlanetConfig {
     /// gradients are summed, so the step is the one-thread step up to the order of the float
     /// sums. The frame-by-frame recursion is a long chain of small ops that one intra-op
     /// pool cannot spread (`train.torch_threads = 2` does not help), and this can: two
-    /// threads train 1.47x as many steps a second as one on 2 cores here, and a run alone
-    /// takes about a sixth less time (docs/benchmarks.md). Keep `train.torch_threads` at 1
-    /// beside it: two of each run at 0.61x of two threads alone. At least 1 and at most
+    /// threads train 1.47x as many steps a second as one on 2 cores here (docs/benchmarks.md),
+    /// and a default run alone takes a fifth less time (752 s against 962 s; docs/results.md,
+    /// "Three thousand more steps"). Keep `train.torch_threads` at 1 beside it: two of each
+    /// run at 0.61x of two threads alone. On a GPU give 1. At least 1 and at most
     /// `batch_size`. Default `2` (the paper: one).
     pub train_threads: usize,
     /// Adam epsilon. Default `1e-4`.
