@@ -805,10 +805,16 @@ mod tests {
         let gap = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]);
         // Two steps: the second shows the replicas start from the stepped model.
         for step in 0..2 {
-            let chunks = replay.sample(8, 10, &mut rng);
+            let mut chunks = replay.sample(8, 10, &mut rng);
+            // The toy's hand sits on its target, which would end every frame and leave the
+            // value nothing to fit: put the target away from it.
+            for frame in chunks.obs.chunks_mut(OBS_DIM) {
+                frame[layout::TARGET.start] = 1.0;
+            }
             let noise = one.posterior_noise(&chunks);
             let a = one.train_with_noise(&chunks, &noise);
             let b = three.train_with_noise(&chunks, &noise);
+            assert!(a.value_loss.unwrap() > 0.0, "step {step}: {a:?}");
             for (x, y) in [
                 (a.observation_loss, b.observation_loss),
                 (a.reward_loss, b.reward_loss),
