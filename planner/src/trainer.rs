@@ -129,17 +129,23 @@ struct Normalisers {
 }
 
 impl Normalisers {
-    fn of(chunks: &Chunks, target_tolerance: f64) -> Self {
+    /// The counts of `chunks`; the value's only where the model has a value head
+    /// (`value_tolerance`, the target tolerance that ends an episode), 1 otherwise.
+    fn of(chunks: &Chunks, value_tolerance: Option<f64>) -> Self {
         let count = |mask: &[f32]| mask.iter().map(|&m| f64::from(m)).sum::<f64>().max(1.0);
-        let ended = episode_ends(chunks, target_tolerance);
-        // The value's weights depend only on the mask and the episode ends, not on the values.
-        let zeros = vec![0.0; chunks.frames * chunks.batch];
-        let (_, weights) =
-            lambda_returns(&zeros, &zeros, &chunks.mask, &ended, chunks.batch, 1.0, 1.0);
+        let value_frames = value_tolerance.map_or(1.0, |tolerance| {
+            // The value's weights depend only on the mask and the episode ends, not on the
+            // values.
+            let ended = episode_ends(chunks, tolerance);
+            let zeros = vec![0.0; chunks.frames * chunks.batch];
+            let (_, weights) =
+                lambda_returns(&zeros, &zeros, &chunks.mask, &ended, chunks.batch, 1.0, 1.0);
+            count(&weights)
+        });
         Self {
             frames: count(&chunks.mask),
             reward_frames: count(&chunks.reward_mask),
-            value_frames: count(&weights),
+            value_frames,
         }
     }
 }
@@ -221,7 +227,7 @@ impl ModelTrainer {
 
     /// The loss of a batch of chunks and its parts (with gradients attached to the loss).
     pub fn loss(&self, chunks: &Chunks) -> (Tensor, TrainStats) {
-        let norm = Normalisers::of(chunks, self.target_tolerance);
+        let norm = self.normalisers(chunks);
         self.objective()
             .loss(chunks, &self.posterior_noise(chunks), &norm)
     }
@@ -234,6 +240,12 @@ impl ModelTrainer {
             self.model.sizes.stochastic,
         ];
         Tensor::randn(shape, (Kind::Float, self.device))
+    }
+
+    /// What a step on `chunks` divides its sums by (see [`Normalisers`]).
+    fn normalisers(&self, chunks: &Chunks) -> Normalisers {
+        let with_value = self.model.sizes.value;
+        Normalisers::of(chunks, with_value.then_some(self.target_tolerance))
     }
 
     fn objective(&self) -> Objective<'_> {
@@ -259,7 +271,7 @@ impl ModelTrainer {
 
     /// [`Self::train_on`] with the posterior's noise given (see [`Objective::loss`]).
     fn train_with_noise(&mut self, chunks: &Chunks, noise: &Tensor) -> TrainStats {
-        let norm = Normalisers::of(chunks, self.target_tolerance);
+        let norm = self.normalisers(chunks);
         self.adam.zero_grad();
         let mut stats = if self.replicas.is_empty() {
             let (loss, stats) = self.objective().loss(chunks, noise, &norm);
