@@ -4,11 +4,12 @@
 //! Why by hand: SAC's update at the paper's sizes (2x128 MLPs, batch 256) is a few hundred
 //! small libtorch ops, and at ~5 us of dispatch each the per-op overhead cost as much as the
 //! arithmetic. libtorch's fused Adam and its `_foreach_*` ops would cut it, but tch binds
-//! neither. So every parameter here is a leaf *view* of one contiguous buffer: the gradients
-//! come back from `autograd.grad` (`Tensor::run_backward`) as one list, are concatenated
-//! once, and Adam, Polyak averaging, zeroing and copying are each one op over the whole
-//! network, however many layers it has. `adam.rs` stays for PlaNet, whose GRU lives in a
-//! `VarStore`.
+//! neither. So every parameter here is a leaf *view* of one contiguous buffer, and so is
+//! every parameter's gradient in a [`FlatGrad`], which SAC's hand-written backward passes
+//! write into (or `autograd.grad` gives them as one list, [`FlatParams::grad_of`], the
+//! reference its tests check against); Adam, Polyak averaging, zeroing and copying are each
+//! one op over the whole network, however many layers it has. `adam.rs` stays for PlaNet,
+//! whose GRU lives in a `VarStore`.
 //!
 //! Adam (Kingma & Ba, 2015), as PyTorch's `torch.optim.Adam` computes it, per element:
 //! m <- b1 m + (1 - b1) g;  v <- b2 v + (1 - b2) g^2;
@@ -148,6 +149,17 @@ impl FlatParams {
         self.flat_grad(&grads)
     }
 
+    /// A zeroed gradient buffer laid out as these parameters, for a hand-written backward.
+    pub fn grad_buffer(&self) -> FlatGrad {
+        let flat = self.flat.zeros_like();
+        let views = self.named(&flat, "").into_iter().map(|(_, v)| v).collect();
+        FlatGrad {
+            flat,
+            names: self.specs.iter().map(|s| s.name.clone()).collect(),
+            views,
+        }
+    }
+
     /// `self <- self + weight (source - self)`, in place (Polyak averaging).
     pub fn lerp_from(&mut self, source: &FlatParams, weight: f64) {
         tch::no_grad(|| {
@@ -193,6 +205,33 @@ impl FlatParams {
     pub fn load(&mut self, saved: &HashMap<String, Tensor>, path: &Path) -> Result<()> {
         let target = self.flat.shallow_clone();
         copy_named(self.named(&target, ""), saved, path)
+    }
+}
+
+/// A gradient laid out as a [`FlatParams`]: one flat buffer and a view of it per parameter.
+/// SAC's hand-written backward passes (`sac::update`) write each parameter's gradient into
+/// its view with libtorch's `*_out` ops, so a gradient costs no allocation and no
+/// concatenation, and Adam reads [`Self::flat`].
+pub struct FlatGrad {
+    flat: Tensor,
+    names: Vec<String>,
+    views: Vec<Tensor>,
+}
+
+impl FlatGrad {
+    /// The view of the parameter named `name`.
+    pub fn get(&self, name: &str) -> &Tensor {
+        let i = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .unwrap_or_else(|| panic!("no parameter {name}"));
+        &self.views[i]
+    }
+
+    /// The whole gradient, in the parameters' flat order.
+    pub fn flat(&self) -> &Tensor {
+        &self.flat
     }
 }
 
@@ -262,7 +301,7 @@ impl FlatAdam {
         }
     }
 
-    /// One step from the flat gradient `grad` ([`FlatParams::grad_of`]).
+    /// One step from the flat gradient `grad` ([`FlatGrad::flat`] or [`FlatParams::grad_of`]).
     pub fn step(&mut self, params: &mut FlatParams, grad: &Tensor) {
         let AdamConfig {
             lr,

@@ -14,8 +14,13 @@
 //!   the exported policy stays the plain MLP actors run in pure Rust.
 //!
 //! Speed (docs/benchmarks.md, `bench/compare_sac_update.sh`): the parameters of each network
-//! live in one flat buffer (`crate::flat`), gradients come from `autograd.grad` for exactly
-//! the network being stepped, and Adam, Polyak averaging and the temperature cost a few ops.
+//! live in one flat buffer (`crate::flat`); the forward passes keep what their backward needs
+//! and the gradients are written by hand, straight into a flat gradient buffer
+//! (`Critics::backward`, `Actor::backward`, `Normalised::backward`), with no autograd graph;
+//! Adam, Polyak averaging and the temperature cost a few ops. Why by hand: at these sizes
+//! building and walking libtorch's graph cost as much as a third of the critic's pass
+//! (docs/design.md, "The SAC update's speed"). A unit test holds every parameter's gradient
+//! to autograd's on the same forward pass, for both variants.
 
 use std::path::Path;
 
@@ -24,11 +29,15 @@ use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::policy_net::{DenseLayer, PolicyWeights};
 use tch::{Kind, Tensor};
 
-use crate::flat::{read_named, AdamConfig, FlatAdam, FlatParams, Init, ParamSpec, ScalarAdam};
+use crate::flat::{
+    read_named, AdamConfig, FlatAdam, FlatGrad, FlatParams, Init, ParamSpec, ScalarAdam,
+};
 use crate::sac::replay::Batch;
 use crate::{Error, Result};
 
 const LOG_2PI: f64 = 1.837_877_066_409_345_5;
+/// Keeps log(1 - tanh(u)^2) finite where the tanh saturates.
+const SQUASH_EPS: f64 = 1e-6;
 const A: i64 = ACTION_DIM as i64;
 const CRITIC_IN: i64 = (OBS_DIM + ACTION_DIM) as i64;
 
@@ -89,42 +98,115 @@ struct Actor {
     bounds: [f64; 2],
 }
 
+/// A reparameterised sample of the actor and what its backward needs.
+struct ActorSample {
+    h1: Tensor,
+    h2: Tensor,
+    /// tanh of the head's raw log-std outputs.
+    t: Tensor,
+    std: Tensor,
+    eps: Tensor,
+    /// a = tanh(mean + std eps), `[n, A]`.
+    action: Tensor,
+    /// log pi(a|s), summed over the action's dimensions, `[n, 1]`.
+    log_prob: Tensor,
+}
+
 impl Actor {
     /// The parameters actors and evaluators get: the average if there is one.
     fn exported(&self) -> &FlatParams {
         self.average.as_ref().unwrap_or(&self.params)
     }
 
-    /// Mean and log standard deviation of the pre-tanh Gaussian.
-    fn distribution(&self, obs: &Tensor) -> (Tensor, Tensor) {
-        self.distribution_of(&self.params, obs)
+    /// The two hidden layers of `p` on `obs` and the head's outputs (mean, then raw log-std).
+    fn layers(p: &FlatParams, obs: &Tensor) -> (Tensor, Tensor, Tensor) {
+        let h1 = p.get("fc1.b").addmm(obs, p.get("fc1.w")).relu();
+        let h2 = p.get("fc2.b").addmm(&h1, p.get("fc2.w")).relu();
+        let out = p.get("head.b").addmm(&h2, p.get("head.w"));
+        (h1, h2, out)
     }
 
-    fn distribution_of(&self, p: &FlatParams, obs: &Tensor) -> (Tensor, Tensor) {
-        let h = p.get("fc1.b").addmm(obs, p.get("fc1.w")).relu();
-        let h = p.get("fc2.b").addmm(&h, p.get("fc2.w")).relu();
-        let out = p.get("head.b").addmm(&h, p.get("head.w"));
+    /// (k, c) of log_std = tanh(raw) k + c, which squashes log_std smoothly into [lo, hi] (as
+    /// CleanRL does): lo + (hi - lo)(tanh(raw) + 1)/2, so k = (hi - lo)/2 and c = lo + k.
+    fn log_std_squash(&self) -> (f64, f64) {
         let [lo, hi] = self.bounds;
-        // Squash log_std smoothly into [lo, hi] (as CleanRL does):
-        // lo + (hi - lo)(tanh(raw) + 1)/2 = tanh(raw) k + (lo + k), k = (hi - lo)/2.
         let k = 0.5 * (hi - lo);
-        let log_std = out.narrow(1, A, A).tanh() * k + (lo + k);
-        (out.narrow(1, 0, A), log_std)
+        (k, lo + k)
     }
 
-    /// A reparameterised sample a = tanh(u) and its log-probability (summed over dims),
-    /// including the tanh change of variables log(1 - tanh(u)^2).
-    fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
-        let (mean, log_std) = self.distribution(obs);
+    /// Mean and log standard deviation of the pre-tanh Gaussian of the parameters `p`.
+    fn distribution_of(&self, p: &FlatParams, obs: &Tensor) -> (Tensor, Tensor) {
+        let (_, _, out) = Self::layers(p, obs);
+        let (k, c) = self.log_std_squash();
+        (out.narrow(1, 0, A), out.narrow(1, A, A).tanh() * k + c)
+    }
+
+    /// A reparameterised sample a = tanh(u), u = mean + std eps, and its log-probability
+    /// (summed over dims), including the tanh change of variables log(1 - tanh(u)^2).
+    fn sample(&self, obs: &Tensor) -> ActorSample {
+        let (h1, h2, out) = Self::layers(&self.params, obs);
+        let (k, c) = self.log_std_squash();
+        let mean = out.narrow(1, 0, A);
+        let t = out.narrow(1, A, A).tanh();
+        let log_std = &t * k + c;
+        let std = log_std.exp();
         let eps = mean.randn_like();
-        let action = mean.addcmul(&log_std.exp(), &eps).tanh();
-        let squash = (-action.square() + (1.0 + 1e-6)).log();
+        let action = mean.addcmul(&std, &eps).tanh();
+        let squash = (-action.square() + (1.0 + SQUASH_EPS)).log();
         let log_prob = (eps.square() * -0.5 - log_std - squash).sum_dim_intlist(
             [1i64].as_slice(),
             true,
             Kind::Float,
         ) - (0.5 * LOG_2PI * A as f64);
-        (action, log_prob)
+        ActorSample {
+            h1,
+            h2,
+            t,
+            std,
+            eps,
+            action,
+            log_prob,
+        }
+    }
+
+    /// Writes into `grad` the gradient of the actor's loss, mean(alpha log pi - min Q) over
+    /// the n rows of `obs`, given the sample it was computed from and `g_action`, the loss's
+    /// gradient in the action through the critics (`[n, A]`). With w = alpha / n:
+    ///
+    /// - dL/da = g_action + w 2a / (1 - a^2 + 1e-6)     (log pi's -log(1 - a^2 + 1e-6))
+    /// - dL/du = dL/da (1 - a^2), and dL/dmean = dL/du  (a = tanh(u), u = mean + std eps)
+    /// - dL/dlog_std = dL/du std eps - w                (and log pi's -log_std)
+    /// - dL/draw = dL/dlog_std k (1 - tanh(raw)^2)      (log_std = tanh(raw) k + c)
+    ///
+    /// then back through the head and the two ReLU layers.
+    fn backward(
+        &self,
+        obs: &Tensor,
+        s: &ActorSample,
+        g_action: &Tensor,
+        alpha: f64,
+        grad: &FlatGrad,
+    ) {
+        let p = &self.params;
+        let w = alpha / obs.size()[0] as f64;
+        let (k, _) = self.log_std_squash();
+        let a = &s.action;
+        let one_minus_a2 = -a.square() + 1.0;
+        let g_a = g_action + a * (2.0 * w) / (&one_minus_a2 + SQUASH_EPS);
+        let g_u = g_a * one_minus_a2;
+        let g_log_std = &g_u * &s.std * &s.eps - w;
+        let g_raw = g_log_std * (-s.t.square() + 1.0) * k;
+        let g_out = Tensor::cat(&[&g_u, &g_raw], 1);
+        let rows = [0i64];
+        let _ = s.h2.tr().mm_out(grad.get("head.w"), &g_out);
+        let _ = g_out.sum_intlist_out(grad.get("head.b"), rows.as_slice(), false, Kind::Float);
+        let g2 =
+            s.h2.threshold_backward(&g_out.mm(&p.get("head.w").tr()), 0.0);
+        let _ = s.h1.tr().mm_out(grad.get("fc2.w"), &g2);
+        let _ = g2.sum_intlist_out(grad.get("fc2.b"), rows.as_slice(), false, Kind::Float);
+        let g1 = s.h1.threshold_backward(&g2.mm(&p.get("fc2.w").tr()), 0.0);
+        let _ = obs.tr().mm_out(grad.get("fc1.w"), &g1);
+        let _ = g1.sum_intlist_out(grad.get("fc1.b"), rows.as_slice(), false, Kind::Float);
     }
 }
 
@@ -142,6 +224,100 @@ enum NormMode {
     Eval,
 }
 
+/// The critics' layers, in order; each but the last is followed by a ReLU.
+const CRITIC_LAYERS: [&str; 3] = ["fc1", "fc2", "out"];
+
+/// How a critic layer's input was normalised, as its backward needs it.
+enum Normalised {
+    /// Not at all (the paper's SAC).
+    None,
+    /// By the running statistics (CrossQ's actor update): h = x k + c.
+    Affine { k: Tensor },
+    /// By the batch's statistics (CrossQ's critic update): h = (x - mean) k + c with
+    /// k = inv_std r scale and c = d scale + shift, where r and d are renormalisation's
+    /// constants (absent, i.e. 1 and 0, before `crossq.warmup_updates`).
+    Batch {
+        centred: Tensor,
+        inv_std: Tensor,
+        k: Tensor,
+        r: Option<Tensor>,
+        d: Option<Tensor>,
+    },
+}
+
+impl Normalised {
+    /// From `g_h`, the gradient in the normalised input, the gradient in the raw input when
+    /// `want_input`; with `params` (gradient buffer, layer index), a batch normalisation also
+    /// writes its scale's and shift's gradients.
+    fn backward(
+        &self,
+        g_h: Tensor,
+        params: Option<(&FlatGrad, usize)>,
+        want_input: bool,
+    ) -> Option<Tensor> {
+        match self {
+            Normalised::None => want_input.then_some(g_h),
+            Normalised::Affine { k } => want_input.then(|| g_h * k),
+            Normalised::Batch {
+                centred,
+                inv_std,
+                k,
+                r,
+                d,
+            } => {
+                let rows = |t: &Tensor| t.sum_dim_intlist([1i64].as_slice(), true, Kind::Float);
+                let g_sum = rows(&g_h);
+                let g_centred = rows(&(&g_h * centred));
+                if let Some((grad, i)) = params {
+                    // h = (x - mean) inv_std r scale + d scale + shift.
+                    let g_scale = &g_centred * inv_std;
+                    let g_scale = match r {
+                        Some(r) => g_scale * r,
+                        None => g_scale,
+                    };
+                    let g_scale = match d {
+                        Some(d) => g_scale + &g_sum * d,
+                        None => g_scale,
+                    };
+                    // (copy_ takes &mut; a shallow clone is the same view.)
+                    grad.get(&format!("bn{i}.scale"))
+                        .shallow_clone()
+                        .copy_(&g_scale);
+                    grad.get(&format!("bn{i}.shift"))
+                        .shallow_clone()
+                        .copy_(&g_sum);
+                }
+                if !want_input {
+                    return None;
+                }
+                // Batch normalisation's backward over the batch's N rows (their mean and
+                // biased variance): dx = k (g - mean(g) - xhat mean(g xhat)), with
+                // xhat = (x - mean) inv_std, written as g k + a + (x - mean) b for the
+                // small [2, 1, f] factors a and b, so the big tensor sees two passes.
+                let n = centred.size()[1] as f64;
+                let a = k * &g_sum * (-1.0 / n);
+                let b = k * inv_std.square() * &g_centred * (-1.0 / n);
+                Some(a.addcmul(&g_h, k).addcmul_(centred, &b))
+            }
+        }
+    }
+}
+
+/// One critic layer's input, as a pass saw it.
+struct LayerInput {
+    /// What came in: the previous layer's ReLU output, or the expanded [obs, a].
+    raw: Tensor,
+    /// What the layer's matmul read: `raw` normalised, or `raw` itself.
+    h: Tensor,
+    norm: Normalised,
+}
+
+/// A pass of both critics: Q `[2, N, 1]` and what its backward needs.
+struct CriticPass {
+    layers: Vec<LayerInput>,
+    q: Tensor,
+}
+
 /// The twin critics, batched, and what the variant adds: target copies (`sac`) or running
 /// statistics (`crossq`).
 struct Critics {
@@ -151,28 +327,81 @@ struct Critics {
 }
 
 impl Critics {
-    /// Q of both critics, `[2, n, 1]`, for inputs `x = [obs, action]` of `[n, OBS + A]`.
+    /// Both critics on inputs `x = [obs, action]` of `[N, OBS + A]`.
     fn forward(
         p: &FlatParams,
         x: &Tensor,
         mut norm: Option<(&mut [Renorm], NormMode, &Bn)>,
-    ) -> Tensor {
+    ) -> CriticPass {
         let n = x.size()[0];
-        let mut h = x.unsqueeze(0).expand([2, n, CRITIC_IN], false);
-        for (i, layer) in ["fc1", "fc2", "out"].into_iter().enumerate() {
-            if let Some((stats, mode, bn)) = norm.as_mut() {
-                let scale = p.get(&format!("bn{i}.scale"));
-                let shift = p.get(&format!("bn{i}.shift"));
-                h = bn.apply(&h, &mut stats[i], *mode, scale, shift);
-            }
-            h = p
-                .get(&format!("{layer}.b"))
-                .baddbmm(&h, p.get(&format!("{layer}.w")), 1.0, 1.0);
-            if layer != "out" {
-                h = h.relu();
-            }
+        let mut raw = x.unsqueeze(0).expand([2, n, CRITIC_IN], false);
+        let mut layers = Vec::with_capacity(CRITIC_LAYERS.len());
+        for (i, layer) in CRITIC_LAYERS.into_iter().enumerate() {
+            let (h, normalised) = match norm.as_mut() {
+                Some((stats, mode, bn)) => {
+                    let scale = p.get(&format!("bn{i}.scale"));
+                    let shift = p.get(&format!("bn{i}.shift"));
+                    bn.apply(&raw, &mut stats[i], *mode, scale, shift)
+                }
+                None => (raw.shallow_clone(), Normalised::None),
+            };
+            let out =
+                p.get(&format!("{layer}.b"))
+                    .baddbmm(&h, p.get(&format!("{layer}.w")), 1.0, 1.0);
+            layers.push(LayerInput {
+                raw,
+                h,
+                norm: normalised,
+            });
+            raw = if layer == "out" { out } else { out.relu() };
         }
-        h
+        CriticPass { layers, q: raw }
+    }
+
+    /// The backward of `pass`, given `dq`, the loss's gradient in `pass.q`: every parameter's
+    /// gradient into `grad` when given (a pass that normalised by the batch or not at all),
+    /// and with `input` the gradient in x, summed over both critics (`[N, OBS + A]`).
+    fn backward(
+        p: &FlatParams,
+        pass: &CriticPass,
+        dq: Tensor,
+        grad: Option<&FlatGrad>,
+        input: bool,
+    ) -> Option<Tensor> {
+        let rows = [1i64];
+        let mut g = dq;
+        for (i, layer) in CRITIC_LAYERS.into_iter().enumerate().rev() {
+            let li = &pass.layers[i];
+            debug_assert!(
+                grad.is_none() || !matches!(li.norm, Normalised::Affine { .. }),
+                "the running statistics' pass is not the critics' to train on"
+            );
+            if let Some(grad) = grad {
+                let _ =
+                    li.h.transpose(1, 2)
+                        .bmm_out(grad.get(&format!("{layer}.w")), &g);
+                let _ = g.sum_intlist_out(
+                    grad.get(&format!("{layer}.b")),
+                    rows.as_slice(),
+                    true,
+                    Kind::Float,
+                );
+            }
+            let want_input = i > 0 || input;
+            let norm_params = grad
+                .filter(|_| matches!(li.norm, Normalised::Batch { .. }))
+                .map(|grad| (grad, i));
+            if !want_input && norm_params.is_none() {
+                return None;
+            }
+            let g_h = g.bmm(&p.get(&format!("{layer}.w")).transpose(1, 2));
+            let g_raw = li.norm.backward(g_h, norm_params, want_input)?;
+            if i == 0 {
+                return Some(g_raw.sum_dim_intlist([0i64].as_slice(), false, Kind::Float));
+            }
+            g = li.raw.threshold_backward(&g_raw, 0.0);
+        }
+        None
     }
 }
 
@@ -188,10 +417,11 @@ struct Bn {
 }
 
 impl Bn {
-    /// `scale * normalise(x) + shift`, normalised over the batch dimension of `[2, n, f]`.
-    /// Written as `(x - mean) k + c` with the small `[2, 1, f]` factors folded first, so the
-    /// big tensor sees two passes; mean and variance are plain reductions (libtorch's
-    /// Welford `var_mean` along a strided dimension took a fifth of the update).
+    /// `scale * normalise(x) + shift`, normalised over the batch dimension of `[2, n, f]`,
+    /// and what its backward needs. Written as `(x - mean) k + c` with the small `[2, 1, f]`
+    /// factors folded first, so the big tensor sees two passes; mean and variance are plain
+    /// reductions (libtorch's Welford `var_mean` along a strided dimension took a fifth of
+    /// the update).
     fn apply(
         &self,
         x: &Tensor,
@@ -199,10 +429,11 @@ impl Bn {
         mode: NormMode,
         scale: &Tensor,
         shift: &Tensor,
-    ) -> Tensor {
+    ) -> (Tensor, Normalised) {
         if mode == NormMode::Eval {
             let k = scale * (&stats.var + self.eps).rsqrt();
-            return (shift - &stats.mean * &k).addcmul(x, &k);
+            let h = (shift - &stats.mean * &k).addcmul(x, &k);
+            return (h, Normalised::Affine { k });
         }
         let mean = x.mean_dim([1i64].as_slice(), true, Kind::Float);
         let centred = x - &mean;
@@ -210,7 +441,7 @@ impl Bn {
             .square()
             .mean_dim([1i64].as_slice(), true, Kind::Float);
         let inv_std = (&var + self.eps).rsqrt();
-        let (k, c) = if self.updates >= self.warmup {
+        let (k, c, r, d) = if self.updates >= self.warmup {
             // Renormalise toward the running statistics; r and d carry no gradient.
             let (r, d) = tch::no_grad(|| {
                 let running_std = (&stats.var + self.eps).sqrt();
@@ -220,9 +451,9 @@ impl Bn {
                     ((mean.detach() - &stats.mean) / running_std).clamp(-self.d_max, self.d_max);
                 (r, d)
             });
-            (inv_std * r * scale, d * scale + shift)
+            (&inv_std * &r * scale, &d * scale + shift, Some(r), Some(d))
         } else {
-            (inv_std * scale, shift.shallow_clone())
+            (&inv_std * scale, shift.shallow_clone(), None, None)
         };
         // Running statistics with the unbiased variance, as torch's batch norm keeps them.
         tch::no_grad(|| {
@@ -231,8 +462,25 @@ impl Bn {
             let unbiased = var.detach() * (n / (n - 1.0).max(1.0));
             let _ = stats.var.lerp_(&unbiased, self.momentum);
         });
-        c.addcmul(&centred, &k)
+        let h = c.addcmul(&centred, &k);
+        let normalised = Normalised::Batch {
+            centred,
+            inv_std,
+            k,
+            r,
+            d,
+        };
+        (h, normalised)
     }
+}
+
+/// A batch on the learner's device.
+struct BatchTensors {
+    obs: Tensor,
+    actions: Tensor,
+    rewards: Tensor,
+    next_obs: Tensor,
+    discount: Tensor,
 }
 
 /// Losses and temperature of one update, for the live metrics.
@@ -258,6 +506,9 @@ pub struct Sac {
     actor_opt: FlatAdam,
     critic_opt: FlatAdam,
     alpha_opt: ScalarAdam,
+    /// Where the hand-written backward passes write each network's gradient.
+    actor_grad: FlatGrad,
+    critic_grad: FlatGrad,
     policy_delay: u64,
     last: UpdateStats,
     updates: u64,
@@ -317,6 +568,8 @@ impl Sac {
             cfg: cfg.clone(),
             actor_opt: FlatAdam::new(&actor.params, adam(cfg.actor_lr)),
             critic_opt: FlatAdam::new(&params, adam(cfg.critic_lr)),
+            actor_grad: actor.params.grad_buffer(),
+            critic_grad: params.grad_buffer(),
             alpha_opt: ScalarAdam::new(adam(cfg.alpha_lr)),
             actor,
             critics: Critics {
@@ -341,90 +594,154 @@ impl Sac {
         self.log_alpha.exp()
     }
 
-    /// One update on `batch`.
+    /// One update on `batch`. Every gradient is written by hand (`Critics::backward`,
+    /// `Actor::backward`; a unit test holds each to autograd's): at these sizes libtorch's
+    /// autograd graph cost as much as a third of the update (docs/design.md).
     pub fn update(&mut self, batch: &Batch) -> UpdateStats {
-        let n = batch.size as i64;
-        let device = self.device;
-        let put =
-            |data: &[f32], width: i64| Tensor::from_slice(data).view([n, width]).to_device(device);
-        let obs = put(&batch.obs, OBS_DIM as i64);
-        let actions = put(&batch.actions, A);
-        let rewards = put(&batch.rewards, 1) * self.cfg.reward_scale;
-        let next_obs = put(&batch.next_obs, OBS_DIM as i64);
-        // gamma^k, or 0 where the episode ended within the k steps of the target (success, and
-        // the time limit unless sac.bootstrap_truncated): the replay works it out.
-        let discount = put(&batch.discount, 1);
-        let alpha = self.alpha();
-
-        let (next_action, next_log_prob) = tch::no_grad(|| self.actor.sample(&next_obs));
-        let input = Tensor::cat(&[&obs, &actions], 1);
-        let (q, target) = match &self.critics.target {
-            // The paper's SAC: the soft Bellman target from the target critics.
-            Some(target_params) => {
-                let next_q = tch::no_grad(|| {
-                    let next_input = Tensor::cat(&[&next_obs, &next_action], 1);
-                    Critics::forward(target_params, &next_input, None).amin(0, false)
-                });
-                let q = Critics::forward(&self.critics.params, &input, None);
-                (q, next_q)
+        tch::no_grad(|| {
+            let t = self.tensors(batch);
+            let alpha = self.alpha();
+            let (critic_loss, pass, dq) = self.critic_loss(&t, alpha);
+            Critics::backward(
+                &self.critics.params,
+                &pass,
+                dq,
+                Some(&self.critic_grad),
+                false,
+            );
+            drop(pass);
+            self.critic_opt
+                .step(&mut self.critics.params, self.critic_grad.flat());
+            if let Some(bn) = self.bn.as_mut() {
+                bn.updates += 1;
             }
-            // CrossQ: current and next state-actions in one pass through the online critics,
-            // the next half detached.
-            None => {
-                let next_input = Tensor::cat(&[&next_obs, &next_action], 1);
-                let joint = Tensor::cat(&[&input, &next_input], 0);
-                let bn = self.bn.as_ref().expect("crossq has its normalisation");
-                let both = Critics::forward(
-                    &self.critics.params,
-                    &joint,
-                    Some((&mut self.critics.renorm, NormMode::Train, bn)),
-                );
-                let next_q = both.narrow(1, n, n).detach().amin(0, false);
-                (both.narrow(1, 0, n), next_q)
-            }
-        };
-        let target = rewards + discount * (target - next_log_prob * alpha);
-        // mean over both critics = half the sum of each critic's mean.
-        let critic_loss = (q - target.unsqueeze(0)).square().mean(Kind::Float) * 2.0;
-        let grad = self.critics.params.grad_of(&critic_loss);
-        self.critic_opt.step(&mut self.critics.params, &grad);
-        if let Some(bn) = self.bn.as_mut() {
-            bn.updates += 1;
-        }
-        self.last.critic_loss = critic_loss.double_value(&[]);
+            self.last.critic_loss = critic_loss.double_value(&[]);
 
-        if self.updates.is_multiple_of(self.policy_delay) {
-            self.update_actor(&obs, alpha);
-        }
-        if let Some(target) = self.critics.target.as_mut() {
-            // Polyak averaging, t <- t + tau (s - t), in place over the whole network.
-            target.lerp_from(&self.critics.params, self.cfg.tau);
-        }
+            if self.updates.is_multiple_of(self.policy_delay) {
+                self.update_actor(&t.obs, alpha);
+            }
+            if let Some(target) = self.critics.target.as_mut() {
+                // Polyak averaging, t <- t + tau (s - t), in place over the whole network.
+                target.lerp_from(&self.critics.params, self.cfg.tau);
+            }
+        });
         self.updates += 1;
         self.last.alpha = self.alpha();
         self.last
     }
 
-    /// The actor (maximise min Q - alpha log pi on fresh reparameterised actions) and the
-    /// temperature (move the policy's entropy toward the target).
-    fn update_actor(&mut self, obs: &Tensor, alpha: f64) {
-        let (pi_action, log_prob) = self.actor.sample(obs);
-        let pi_input = Tensor::cat(&[obs, &pi_action], 1);
+    /// The batch as tensors on the learner's device, rewards scaled.
+    fn tensors(&self, batch: &Batch) -> BatchTensors {
+        let n = batch.size as i64;
+        let device = self.device;
+        let put =
+            |data: &[f32], width: i64| Tensor::from_slice(data).view([n, width]).to_device(device);
+        BatchTensors {
+            obs: put(&batch.obs, OBS_DIM as i64),
+            actions: put(&batch.actions, A),
+            rewards: put(&batch.rewards, 1) * self.cfg.reward_scale,
+            next_obs: put(&batch.next_obs, OBS_DIM as i64),
+            // gamma^k, or 0 where the episode ended within the k steps of the target (success,
+            // and the time limit unless sac.bootstrap_truncated): the replay works it out.
+            discount: put(&batch.discount, 1),
+        }
+    }
+
+    /// The critics' loss on a batch (the soft Bellman error of both), the pass it came from,
+    /// and the loss's gradient in the pass's Q for the backward.
+    fn critic_loss(&mut self, t: &BatchTensors, alpha: f64) -> (Tensor, CriticPass, Tensor) {
+        let n = t.obs.size()[0];
+        let next = tch::no_grad(|| self.actor.sample(&t.next_obs));
+        let input = Tensor::cat(&[&t.obs, &t.actions], 1);
+        let (pass, q, next_q) = match &self.critics.target {
+            // The paper's SAC: the soft Bellman target from the target critics.
+            Some(target_params) => {
+                let next_q = tch::no_grad(|| {
+                    let next_input = Tensor::cat(&[&t.next_obs, &next.action], 1);
+                    Critics::forward(target_params, &next_input, None)
+                        .q
+                        .amin(0, false)
+                });
+                let pass = Critics::forward(&self.critics.params, &input, None);
+                let q = pass.q.shallow_clone();
+                (pass, q, next_q)
+            }
+            // CrossQ: current and next state-actions in one pass through the online critics,
+            // the next half detached.
+            None => {
+                let next_input = Tensor::cat(&[&t.next_obs, &next.action], 1);
+                let joint = Tensor::cat(&[&input, &next_input], 0);
+                let bn = self.bn.as_ref().expect("crossq has its normalisation");
+                let pass = Critics::forward(
+                    &self.critics.params,
+                    &joint,
+                    Some((&mut self.critics.renorm, NormMode::Train, bn)),
+                );
+                let next_q = pass.q.narrow(1, n, n).detach().amin(0, false);
+                let q = pass.q.narrow(1, 0, n);
+                (pass, q, next_q)
+            }
+        };
+        let target = &t.rewards + &t.discount * (next_q - next.log_prob * alpha);
+        let diff = q - target.unsqueeze(0);
+        // mean over both critics = half the sum of each critic's mean.
+        let loss = diff.square().mean(Kind::Float) * 2.0;
+        // Its gradient in Q is 2 diff / n; zero in the (detached) next half of CrossQ's pass.
+        let g = diff * (2.0 / n as f64);
+        let dq = if pass.q.size()[1] > n {
+            Tensor::cat(&[&g, &g.zeros_like()], 1)
+        } else {
+            g
+        };
+        (loss, pass, dq)
+    }
+
+    /// The actor's loss, mean(alpha log pi - min Q) on fresh reparameterised actions, the
+    /// sample and the critics' pass it came from, and the loss's gradient in that pass's Q.
+    fn actor_loss(
+        &mut self,
+        obs: &Tensor,
+        alpha: f64,
+    ) -> (Tensor, ActorSample, CriticPass, Tensor) {
+        let n = obs.size()[0] as f64;
+        let sample = self.actor.sample(obs);
+        let pi_input = Tensor::cat(&[obs, &sample.action], 1);
         let norm = self
             .bn
             .as_ref()
             .map(|bn| (&mut self.critics.renorm[..], NormMode::Eval, bn));
-        let q_pi = Critics::forward(&self.critics.params, &pi_input, norm).amin(0, false);
-        let actor_loss = (&log_prob * alpha - q_pi).mean(Kind::Float);
-        let grad = self.actor.params.grad_of(&actor_loss);
-        self.actor_opt.step(&mut self.actor.params, &grad);
+        let pass = Critics::forward(&self.critics.params, &pi_input, norm);
+        let q_min = pass.q.amin(0, true);
+        let loss = (&sample.log_prob * alpha - q_min.squeeze_dim(0)).mean(Kind::Float);
+        // -1/n on each row's smaller critic; ties split evenly, as autograd's amin does.
+        let is_min = pass.q.eq_tensor(&q_min).to_kind(Kind::Float);
+        let dq =
+            &is_min / is_min.sum_dim_intlist([0i64].as_slice(), true, Kind::Float) * (-1.0 / n);
+        (loss, sample, pass, dq)
+    }
+
+    /// The actor (maximise min Q - alpha log pi on fresh reparameterised actions) and the
+    /// temperature (move the policy's entropy toward the target).
+    fn update_actor(&mut self, obs: &Tensor, alpha: f64) {
+        let (actor_loss, sample, pass, dq) = self.actor_loss(obs, alpha);
+        let g_input = Critics::backward(&self.critics.params, &pass, dq, None, true)
+            .expect("the critics' backward gives the input's gradient when asked");
+        self.actor.backward(
+            obs,
+            &sample,
+            &g_input.narrow(1, OBS_DIM as i64, A),
+            alpha,
+            &self.actor_grad,
+        );
+        self.actor_opt
+            .step(&mut self.actor.params, self.actor_grad.flat());
         if let Some(average) = self.actor.average.as_mut() {
             average.lerp_from(&self.actor.params, self.cfg.policy_average);
         }
 
         // alpha_loss = -mean(exp(log_alpha) (log pi + target)); its gradient in log_alpha is
         // the same expression, so plain f64 does it.
-        let mean_log_prob = log_prob.detach().mean(Kind::Float).double_value(&[]);
+        let mean_log_prob = sample.log_prob.mean(Kind::Float).double_value(&[]);
         let alpha_loss = -alpha * (mean_log_prob + self.target_entropy);
         self.log_alpha = self.alpha_opt.step(self.log_alpha, alpha_loss);
         self.last.actor_loss = actor_loss.double_value(&[]);
@@ -871,6 +1188,74 @@ mod tests {
                 values(sac.actor.params.flat()),
                 values(restored.actor.params.flat())
             );
+        }
+    }
+
+    /// Autograd's gradient of `loss` in each parameter of `p` beside the hand-written one in
+    /// `grad`: every parameter within 1e-4 of its own gradient's scale, and none all zero.
+    fn assert_same_gradients(what: &str, p: &FlatParams, loss: &Tensor, grad: &FlatGrad) {
+        let want = Tensor::run_backward(&[loss], p.params(), false, false);
+        for ((name, _), want) in p.named_params().iter().zip(&want) {
+            let want = values(want);
+            let got = values(grad.get(name));
+            let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0, "{what}: {name} has no gradient to compare");
+            let worst = want
+                .iter()
+                .zip(&got)
+                .fold(0.0f64, |m, (w, g)| m.max((w - g).abs()));
+            assert!(
+                worst <= 1e-4 * scale,
+                "{what}: {name} differs from autograd by {worst:.3e} (scale {scale:.3e})"
+            );
+        }
+    }
+
+    #[test]
+    fn the_hand_written_backward_gives_autograd_gradients_for_both_variants() {
+        let _rng = lock();
+        // CrossQ before its renormalisation starts (plain batch norm: r and d absent) and after
+        // it (r and d away from 1 and 0, from running statistics three updates old).
+        for (variant, warmup) in [
+            (SacVariant::Sac, 0),
+            (SacVariant::Crossq, 100),
+            (SacVariant::Crossq, 2),
+        ] {
+            let mut cfg = SacConfig {
+                variant,
+                ..SacConfig::default()
+            };
+            cfg.crossq.warmup_updates = warmup;
+            let what = format!("{variant}, warm-up {warmup}");
+            let mut sac = Sac::new(&cfg, 13, tch::Device::Cpu).unwrap();
+            // A few updates first, so the weights, the running statistics and the ReLU
+            // patterns are not the initial ones.
+            for k in 0..3 {
+                sac.update(&batch(64, false, 20 + k));
+            }
+            let t = sac.tensors(&batch(64, false, 30));
+            let alpha = sac.alpha();
+            // The same forward pass gives both: autograd's graph and the saved activations.
+            let (loss, pass, dq) = sac.critic_loss(&t, alpha);
+            tch::no_grad(|| {
+                Critics::backward(
+                    &sac.critics.params,
+                    &pass,
+                    dq,
+                    Some(&sac.critic_grad),
+                    false,
+                )
+            });
+            assert_same_gradients(&what, &sac.critics.params, &loss, &sac.critic_grad);
+
+            let (loss, sample, pass, dq) = sac.actor_loss(&t.obs, alpha);
+            tch::no_grad(|| {
+                let g = Critics::backward(&sac.critics.params, &pass, dq, None, true).unwrap();
+                let g_action = g.narrow(1, OBS_DIM as i64, A);
+                sac.actor
+                    .backward(&t.obs, &sample, &g_action, alpha, &sac.actor_grad);
+            });
+            assert_same_gradients(&what, &sac.actor.params, &loss, &sac.actor_grad);
         }
     }
 }
