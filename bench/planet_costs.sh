@@ -13,8 +13,9 @@ out=$2
 weights=${3:-0.1 0.5}
 shift 3 || shift $#
 [[ ${1:-} == -- ]] && shift
-cargo build --release --quiet --bin armprior
-bin=${ARMPRIOR:-./target/release/armprior}   # ARMPRIOR=/tmp/armprior: a copy a rebuild leaves alone
+# ARMPRIOR=/tmp/armprior: a copy a rebuild leaves alone (and no build: the table keeps one binary)
+[[ -n ${ARMPRIOR:-} ]] || cargo build --release --quiet --bin armprior
+bin=${ARMPRIOR:-./target/release/armprior}
 mkdir -p "$out"
 settings=(none)
 for w in $weights; do
