@@ -5,6 +5,8 @@
 # Makes its own venv (bench/.venv-torch, torch 2.11.0 from PyPI) on first use.
 #
 #   bench/compare_sac_update.sh [UPDATES] [ROUNDS]
+#
+# ARMPRIOR=/tmp/armprior: time that binary, with no cargo build (a copy a rebuild leaves alone).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 updates=${1:-2000}
@@ -14,14 +16,15 @@ if [[ ! -x $venv/bin/python ]]; then
     python3 -m venv "$venv"
     "$venv/bin/pip" install --quiet torch==2.11.0 numpy==2.4.6
 fi
-cargo build --release --quiet --bin armprior
+[[ -n ${ARMPRIOR:-} ]] || cargo build --release --quiet --bin armprior
+bin=${ARMPRIOR:-./target/release/armprior}
 # The defaults of [sac] and [train]: batch 256, hidden 128, one intra-op thread.
 batch=256 hidden=128 threads=1
 results=$(mktemp)
 trap 'rm -f "$results"' EXIT
 for round in $(seq "$rounds"); do
-    ./target/release/armprior sacbench --updates "$updates" --sac-variant sac >>"$results"
-    ./target/release/armprior sacbench --updates "$updates" --sac-variant crossq >>"$results"
+    "$bin" sacbench --updates "$updates" --sac-variant sac >>"$results"
+    "$bin" sacbench --updates "$updates" --sac-variant crossq >>"$results"
     "$venv/bin/python" bench/sac_update_pytorch.py "$updates" "$batch" "$hidden" "$threads" >>"$results"
     echo "round $round/$rounds done" >&2
 done
