@@ -1,5 +1,5 @@
 //! A stop that saves: SIGTERM (what `docker compose stop` and `kill` send) makes `armprior
-//! train` take the updates it owes, checkpoint and exit 0; `--resume` then trains no step
+//! train` take the updates it owes, write its curve's row, checkpoint and exit 0; `--resume` then trains no step
 //! again and the learning curve continues.
 
 mod support;
@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 #[test]
-fn sigterm_checkpoints_and_resume_trains_no_step_twice() {
+fn sigterm_checkpoints_ends_the_curve_there_and_resume_trains_no_step_twice() {
     let dir = tempfile::tempdir().unwrap();
     // No periodic checkpoint before the signal: the only one can come from the stop.
     let config = dir.path().join("tiny.toml");
@@ -58,6 +58,9 @@ fn sigterm_checkpoints_and_resume_trains_no_step_twice() {
     assert!(at >= 1000, "{saved}");
     // Every update the data owed is in the checkpoint: UTD 1 after 400 learning-start steps.
     assert_eq!(saved["updates"].as_u64(), Some(at - 400), "{saved}");
+    // The curve ends where the checkpoint does, whether or not a row was due: a stop at the
+    // budget used to lose its row for good (role.rs, `stop_row`).
+    assert_eq!(support::curve_steps(&run).last(), Some(&at));
     assert!(stopped_in < Duration::from_secs(20), "{stopped_in:?}");
 
     // Exactly one update per step past learning_starts over both parts: no step trained

@@ -47,6 +47,8 @@ pub struct CurveWriter {
     events: EventWriter,
     stat_names: &'static [&'static str],
     path: PathBuf,
+    /// The environment steps of the last row written or kept.
+    last_step: Option<u64>,
 }
 
 impl CurveWriter {
@@ -80,6 +82,10 @@ impl CurveWriter {
         } else {
             Vec::new()
         };
+        let last_step = kept
+            .last()
+            .and_then(|row| row.first())
+            .and_then(|s| s.parse().ok());
         let file = File::create(&path).map_err(|e| csv_error(&path, e))?;
         let mut writer = csv::Writer::from_writer(file);
         let bad = |e| csv_error(&path, e);
@@ -93,7 +99,13 @@ impl CurveWriter {
             events: EventWriter::create(&out.join("tb"))?,
             stat_names,
             path,
+            last_step,
         })
+    }
+
+    /// The environment steps of the curve's last row, if it has one.
+    pub fn last_step(&self) -> Option<u64> {
+        self.last_step
     }
 
     /// Appends the row of `m` (and the latest evaluation's success rate) and flushes it.
@@ -123,6 +135,7 @@ impl CurveWriter {
             .write_record(&row)
             .map_err(|e| csv_error(path, e))?;
         self.writer.flush().map_err(|e| csv_error(path, e))?;
+        self.last_step = Some(m.env_steps);
         // Every column but the step itself, by its metrics.csv name; empty cells are absent.
         let header = header(self.stat_names);
         let scalars: Vec<(&str, f64)> = header

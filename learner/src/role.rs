@@ -283,7 +283,8 @@ pub fn run<A: Algorithm>(
     let mut span = tracing::info_span!("updates", from_step = counters.env_steps).entered();
 
     loop {
-        if stop.load(Ordering::Relaxed) {
+        let stopping = stop.load(Ordering::Relaxed);
+        if stopping {
             // The updates the data in hand owes (at most a batch's worth) go into this
             // checkpoint: a resumed run owes nothing for steps it took in before the stop.
             while scheduler.update_owed() {
@@ -294,12 +295,9 @@ pub fn run<A: Algorithm>(
                 steps = learner.counters.env_steps,
                 "learner stopped: checkpointing"
             );
+        } else if scheduler.finished(learner.counters.env_steps) {
             break;
-        }
-        if scheduler.finished(learner.counters.env_steps) {
-            break;
-        }
-        if scheduler.update_owed() {
+        } else if scheduler.update_owed() {
             let stats = learner.update(&mut rng)?;
             window.stats.add(&stats);
             if scheduler.updated(learner.algorithm.updates()) {
@@ -327,10 +325,16 @@ pub fn run<A: Algorithm>(
             scheduler.took_in(before, learner.counters.env_steps);
         }
         let due = scheduler.take_due();
-        if due.eval && learner.algorithm.updates() > 0 {
+        if due.eval && !stopping && learner.algorithm.updates() > 0 {
             publish_weights(&learner, false)?;
         }
-        if due.row {
+        // A stop ends the curve at the steps its checkpoint holds, due or not. Rows wait for
+        // the updates owed, so a stop that came between the budget's last batch and its last
+        // update used to lose the budget's row, and the resumed run, already at its budget,
+        // wrote none: a sweep's trial resumed from there ended its curve at 2820 of 3000
+        // steps (seen once in tests/sweep.rs).
+        let stop_row = stopping && curve.last_step().unwrap_or(0) < learner.counters.env_steps;
+        if due.row || stop_row {
             while let Some((_, card)) = cards.try_recv() {
                 if let Some(card) = ScorecardMessage::from_json(&card) {
                     last_eval = Some(card.success_rate);
@@ -342,6 +346,9 @@ pub fn run<A: Algorithm>(
             window = Window::starting(&learner.counters, learner.algorithm.updates());
             drop(span);
             span = tracing::info_span!("updates", from_step = learner.counters.env_steps).entered();
+        }
+        if stopping {
+            break;
         }
         if due.checkpoint {
             learner.save(options)?;
