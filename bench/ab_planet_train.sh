@@ -24,25 +24,8 @@ for round in $(seq "$rounds"); do
         bin=$before
         [[ $build == after ]] && bin=$after
         "$bin" planbench --train-only --train-steps "$steps" "$@" |
-            python3 -c 'import json, sys; print(sys.argv[1], json.load(sys.stdin)["steps_per_second"])' "$build" >>"$results"
+            python3 -c 'import json, sys; print("planet-train", sys.argv[1], json.load(sys.stdin)["steps_per_second"])' "$build" >>"$results"
     done
     echo "round $round/$rounds done" >&2
 done
-python3 - "$results" <<'PY'
-import statistics, sys
-rates = {}
-for line in open(sys.argv[1]):
-    build, rate = line.split()
-    rates.setdefault(build, []).append(float(rate))
-paired = [a / b for b, a in zip(rates["before"], rates["after"])]
-print("| build | training steps/s, best | median | rounds |")
-print("|---|---:|---:|---:|")
-for build in ("before", "after"):
-    r = rates[build]
-    print(f"| {build} | {max(r):.2f} | {statistics.median(r):.2f} | {len(r)} |")
-best = max(rates["after"]) / max(rates["before"])
-median = statistics.median(rates["after"]) / statistics.median(rates["before"])
-print(f"\nafter / before: {best:.2f}x (best), {median:.2f}x (median), "
-      f"{statistics.median(paired):.2f}x (median of the rounds' ratios, "
-      f"{min(paired):.2f}-{max(paired):.2f})")
-PY
+python3 "$(dirname "$0")/ab_summary.py" "$results" "training steps/s" 2

@@ -30,24 +30,4 @@ for round in $(seq "$rounds"); do
     done
     echo "round $round/$rounds done" >&2
 done
-python3 - "$results" <<'PY'
-import statistics, sys
-rates = {}
-for line in open(sys.argv[1]):
-    variant, build, rate = line.split()
-    rates.setdefault((variant, build), []).append(float(rate))
-print("| variant | build | updates/s, best | median | rounds |")
-print("|---|---|---:|---:|---:|")
-for variant in ("sac", "crossq"):
-    for build in ("before", "after"):
-        r = rates[(variant, build)]
-        print(f"| {variant} | {build} | {max(r):.0f} | {statistics.median(r):.0f} | {len(r)} |")
-print()
-for variant in ("sac", "crossq"):
-    b, a = rates[(variant, "before")], rates[(variant, "after")]
-    paired = [x / y for y, x in zip(b, a)]
-    print(f"{variant}: after / before {max(a) / max(b):.2f}x (best), "
-          f"{statistics.median(a) / statistics.median(b):.2f}x (median), "
-          f"{statistics.median(paired):.2f}x (median of the rounds' ratios, "
-          f"{min(paired):.2f}-{max(paired):.2f})")
-PY
+python3 "$(dirname "$0")/ab_summary.py" "$results" updates/s 0
