@@ -402,6 +402,7 @@ mod tests {
 
     #[test]
     fn params_are_views_of_one_buffer() {
+        let _rng = crate::torch_rng_lock();
         tch::manual_seed(0);
         let p = FlatParams::new(specs(), tch::Device::Cpu);
         assert_eq!(p.numel(), 8);
@@ -418,6 +419,7 @@ mod tests {
     fn flat_adam_matches_the_scalar_reference() {
         // Each element of a flat step must equal ScalarAdam (the formula in plain f64) on
         // that element alone, over several steps with changing gradients.
+        let _rng = crate::torch_rng_lock();
         tch::manual_seed(1);
         let mut p = FlatParams::new(specs(), tch::Device::Cpu);
         let cfg = AdamConfig {
@@ -458,6 +460,7 @@ mod tests {
 
     #[test]
     fn adam_state_round_trips_and_refuses_a_wrong_shape() {
+        let _rng = crate::torch_rng_lock();
         tch::manual_seed(2);
         let mut p = FlatParams::new(specs(), tch::Device::Cpu);
         let cfg = AdamConfig {

@@ -55,3 +55,13 @@ pub enum Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// libtorch's random generator is global to the process and a crate's unit tests run on
+/// parallel threads: a test that seeds it, or draws from it (a fresh network's
+/// initialisation, SAC's action noise), holds this lock for its whole length, so a seeded
+/// test gets its own draws and no other test's draws land between its seed and its use.
+#[cfg(test)]
+pub(crate) fn torch_rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
+}

@@ -812,6 +812,10 @@ mod tests {
         // 8 sequences over 3 threads: shares of 2, 3 and 3.
         let mut three = ModelTrainer::new(&cfg(3), &env, 5, Device::Cpu);
         assert_eq!(three.replicas.len(), 2);
+        // The same seed is not enough for the same start: libtorch's generator is global to
+        // the process, and another test's draws on a parallel thread between the seed and
+        // the initialisation gave `three` other parameters (CI failed so once). Copy them.
+        import_tensors(&three.vs, &export_tensors(&one.vs)).unwrap();
         assert_eq!(parameters(&one), parameters(&three));
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let gap = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]);

@@ -943,16 +943,8 @@ impl Sac {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::torch_rng_lock as lock;
     use rand::{Rng, SeedableRng};
-    use std::sync::Mutex;
-
-    /// libtorch's random generator is global to the process and tests run on parallel
-    /// threads; each test here holds this lock, so a seeded test gets its own draws.
-    static TORCH_RNG: Mutex<()> = Mutex::new(());
-
-    fn lock() -> std::sync::MutexGuard<'static, ()> {
-        TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
-    }
 
     /// A batch of `n` random transitions, every one terminal when `terminal`.
     fn batch(n: usize, terminal: bool, seed: u64) -> Batch {
