@@ -8,6 +8,12 @@
 #   VARIANT is NAME or NAME:FIELD=VALUE,FIELD=VALUE, e.g.
 #   bench/planet_knobs.sh runs/p0 out/knobs base beta4:noise_beta=4.0 top8:top_k=8
 #   SEED=1 bench/planet_knobs.sh ...   # the evaluation's seed (its planner noise), default 0
+#   GRID=1x8 bench/planet_knobs.sh ... # the test targets (`eval --grid`), default the run's grid
+#
+# Over several evaluation seeds, one OUT_DIR per seed, then bench/planet_seeds.py for the mean
+# and [min, max] of each metric and the effort per reach:
+#   for s in 0 1 2; do SEED=$s bench/planet_knobs.sh RUN out/s$s base top8:top_k=8; done
+#   python3 bench/planet_seeds.py out base top8
 #
 # The model and its world are the run's; only the search changes. A variant whose
 # scorecard is already in OUT_DIR is kept, so an interrupted table resumes.
@@ -44,7 +50,7 @@ for pair in filter(None, fields.split(",")):
 open(target, "w").write(head + marker + "\n".join(lines) + next_marker + tail)
 PY
     "$bin" eval --policy "$run" --config "$out/$name.toml" --workers 2 --seed "${SEED:-0}" \
-        --out "$out/$name" \
+        ${GRID:+--grid "$GRID"} --out "$out/$name" \
         >"$out/$name.log" 2>&1
     echo "done $name" >&2
 done
