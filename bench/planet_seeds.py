@@ -39,6 +39,8 @@ def main():
     print("|---|---|" + "---:|" * (len(head) - 2))
     for name in names:
         used = [s for s in seeds if (s / name / "scorecard.json").is_file()]
+        if not used:
+            sys.exit(f"{name}: no {name}/scorecard.json in any of {out}/s0, s1, ...")
         rows = [json.load(open(s / name / "scorecard.json"))["rows"][1] for s in used]
         episodes = [
             e
