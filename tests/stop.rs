@@ -1,6 +1,6 @@
 //! A stop that saves: SIGTERM (what `docker compose stop` and `kill` send) makes `armprior
-//! train` take the updates it owes, write its curve's row, checkpoint and exit 0; `--resume` then trains no step
-//! again and the learning curve continues.
+//! train` take the updates it owes, write its curve's row, checkpoint and exit 0; `--resume`
+//! then trains no step again and the learning curve continues.
 
 mod support;
 

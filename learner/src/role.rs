@@ -287,8 +287,10 @@ pub fn run<A: Algorithm>(
         if stopping {
             // The updates the data in hand owes (at most a batch's worth) go into this
             // checkpoint: a resumed run owes nothing for steps it took in before the stop.
+            // Their statistics go into the stop's curve row, as every update's go into its row.
             while scheduler.update_owed() {
-                learner.update(&mut rng)?;
+                let stats = learner.update(&mut rng)?;
+                window.stats.add(&stats);
                 scheduler.updated(learner.algorithm.updates());
             }
             tracing::info!(
