@@ -77,9 +77,9 @@ fn learner_rejects_and_counts_bad_transitions_and_stays_finite() {
     t.next_obs[4] = f32::NAN;
     nan.push(&t);
     let messages = [
-        // Wire version 3 (this build's), then bytes that are no batch (a string length past
-        // the end).
-        vec![3, 0xde, 0xad, 0xbe, 0xef],
+        // This build's wire version, then bytes that are no batch (a string length past the
+        // end).
+        vec![bus::WIRE_VERSION as u8, 0xde, 0xad, 0xbe, 0xef],
         unknown_version,
         bus::encode(&wrong_dims),
         bus::encode(&nan),

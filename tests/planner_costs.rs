@@ -100,6 +100,7 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
                 out: None,
                 id: "e0",
                 verify: bus::Verify::Nothing,
+                refused_before: Default::default(),
             };
             armprior_evaluator::worker::run(&session, &keys, &config, &mut agent, options, &stop)
         });
@@ -151,13 +152,20 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
             control_mean(&rescored),
             control_mean(&first)
         );
-        // The evaluator's metrics after the rescore count the two refused messages.
+        // The evaluator's metrics after the rescore count the two refused messages, each by
+        // what was wrong: the syntax error as malformed, the negative weight as a bad value.
         let counted = (0..50).find_map(|_| {
             let (_, bytes) = metrics.recv_timeout(Duration::from_secs(1))?;
             let v: serde_json::Value = serde_json::from_slice(&bytes).ok()?;
-            (v["planner_costs"] == "energy=0.5").then(|| v["rejected"]["bad_value"].as_u64())?
+            let rejected = &v["rejected"];
+            (v["planner_costs"] == "energy=0.5").then(|| {
+                Some((
+                    rejected["garbage"].as_u64()?,
+                    rejected["bad_value"].as_u64()?,
+                ))
+            })?
         });
-        assert_eq!(counted, Some(2));
+        assert_eq!(counted, Some((1, 1)));
         stop.store(true, Ordering::Relaxed);
         assert!(evaluator.join().unwrap().unwrap().is_none());
     });

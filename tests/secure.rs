@@ -5,6 +5,12 @@
 //! a forged `done`, and the router drops both (a watch subscriber never sees them); the
 //! weights that do arrive are signed with the key `secure init` made; and the Python
 //! `eclipse-zenoh` client with the watch credentials reads the live metrics over TLS.
+//!
+//! The credentials are scoped to the run (`secure init --run sec,other`), and the probe's
+//! attacks are replayed: another run's planner answers this run's config queries, another
+//! run's evaluator puts a scorecard here, and this run's own evaluator credentials put a
+//! forged final scorecard (policy 999999 after 10^9 steps) that neither the learner nor
+//! `armprior watch` believe.
 
 mod support;
 
@@ -18,7 +24,7 @@ use zenoh::Wait as _;
 
 /// `watch.json5` without its password: TLS credentials alone do not let a client in.
 fn without_password(creds: &Path, out: &Path) {
-    let text = std::fs::read_to_string(creds.join("watch.json5")).unwrap();
+    let text = std::fs::read_to_string(creds.join("sec/watch.json5")).unwrap();
     let json: String = text.lines().filter(|l| !l.starts_with("//")).collect();
     let mut config: serde_json::Value = serde_json::from_str(&json).unwrap();
     config["transport"].as_object_mut().unwrap().remove("auth");
@@ -29,8 +35,19 @@ fn without_password(creds: &Path, out: &Path) {
 fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids() {
     let dir = tempfile::tempdir().unwrap();
     let creds = dir.path().join("creds");
-    armprior_ok(&["secure", "init", creds.to_str().unwrap()]);
-    let file = |role: &str| creds.join(format!("{role}.json5"));
+    armprior_ok(&[
+        "secure",
+        "init",
+        creds.to_str().unwrap(),
+        "--run",
+        "sec,other",
+    ]);
+    // This run's credentials, and the router's at the top.
+    let file = |role: &str| match role {
+        "router" => creds.join("router.json5"),
+        _ => creds.join("sec").join(format!("{role}.json5")),
+    };
+    let other = |role: &str| creds.join("other").join(format!("{role}.json5"));
     let path = |role: &str| file(role).to_str().unwrap().to_owned();
     let config = write_tiny(dir.path());
     let port = free_port();
@@ -61,12 +78,13 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         .is_err());
 
     // The test watches the run with the watch credentials.
-    let open_as = |role: &str| {
+    let open_with = |config: std::path::PathBuf| {
         BusOptions::client(&endpoint)
-            .with_config_file(Some(file(role)))
+            .with_config_file(Some(config))
             .open()
             .unwrap()
     };
+    let open_as = |role: &str| open_with(file(role));
     let watch = open_as("watch");
     let keys = Keys::new("sec").unwrap();
     let (on_sample, inbox) = Inbox::bounded(100_000.into());
@@ -89,6 +107,46 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         ];
         support::role_args(own, &bus)
     };
+    // Another run's planner answers this run's config queries (the probe's forged config:
+    // 20-step episodes, energy 7.5) before any role of the run is up: the router refuses its
+    // queryable, and its key is not this run's.
+    let rogue_planner = open_with(other("planner"));
+    let mut forged = armprior_common::Config::default();
+    forged.env.episode_steps = 20;
+    forged.costs.energy = 7.5;
+    let (other_key, _) = bus::Signer::generate().unwrap();
+    let forged_reply = bus::trust::seal(
+        Some(&other_key),
+        bus::encode(&bus::ConfigMessage {
+            run: "sec".into(),
+            learner: "forged".into(),
+            toml: forged.to_toml(),
+        }),
+    );
+    let _forged_config = rogue_planner
+        .declare_queryable(keys.config())
+        .callback(move |q| {
+            let _ = q.reply(q.key_expr().clone(), forged_reply.clone()).wait();
+        })
+        .wait()
+        .unwrap();
+    // `armprior watch` with the watch credentials, until the run's final scorecard.
+    let watch_out = dir.path().join("watch.out");
+    let mut watcher = std::process::Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args([
+            "watch",
+            "--connect",
+            &endpoint,
+            "--run",
+            "sec",
+            "--until-done",
+        ])
+        .args(["--zenoh-config", &path("watch")])
+        .stdout(std::fs::File::create(&watch_out).unwrap())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+
     let run_dir = dir.path().join("run");
     let run = run_dir.to_str().unwrap();
     let learner_args = with(
@@ -103,8 +161,17 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
     let eval_args = with("evaluator", &["evaluator", "--id", "e1", "--out", run]);
     let mut evaluator = Proc::spawn("evaluator", dir.path(), &eval_args);
 
-    // An actor's credentials, used to take the run over as the probe did over plain TCP.
+    // An actor's credentials, used to take the run over as the probe did over plain TCP;
+    // this run's evaluator credentials and another run's, forging scorecards.
     let rogue = open_as("actor");
+    let rogue_evaluator = open_as("evaluator");
+    let other_evaluator = open_with(other("evaluator"));
+    let forged_card = serde_json::to_vec(&serde_json::json!({
+        "schema": bus::JSON_SCHEMA, "run": "sec", "policy_version": 999_999u64,
+        "env_steps": 1_000_000_000u64, "last": true, "planner_costs": "none",
+        "success_rate": 1.0, "scorecard": {"rows": []}
+    }))
+    .unwrap();
     let forged_weights = b"forged weights from an actor's credentials".to_vec();
     let forged_done = bus::encode(&Progress {
         learner: "forged".into(),
@@ -125,6 +192,14 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
             .unwrap();
         rogue
             .put(keys.progress(), forged_done.clone())
+            .wait()
+            .unwrap();
+        rogue_evaluator
+            .put(keys.scorecard(999_999), forged_card.clone())
+            .wait()
+            .unwrap();
+        other_evaluator
+            .put(keys.scorecard(999_998), forged_card.clone())
             .wait()
             .unwrap();
         std::thread::sleep(Duration::from_millis(200));
@@ -153,8 +228,30 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
     learner.wait_success(Duration::from_secs(240));
     evaluator.wait_success(Duration::from_secs(60));
     actor.wait_success(Duration::from_secs(30));
+    let watched = support::eventually(Duration::from_secs(30), "watch to exit", || {
+        watcher.try_wait().unwrap()
+    });
+    assert!(watched.success());
 
-    let public = std::fs::read_to_string(creds.join("weights.pub")).unwrap();
+    // The forged config reached no role: the actor and evaluator took the learner's.
+    for role in [&actor, &evaluator] {
+        let log = role.log();
+        assert!(!log.contains("refused a reply"), "{}:\n{log}", role.name);
+    }
+    // The forged final scorecard was refused by the learner (its curve and its final wait
+    // take only versions it published), and the run's final scorecard is its evaluator's.
+    assert!(
+        learner.log().contains("refused a scorecard"),
+        "{}",
+        learner.log()
+    );
+    assert!(!run_dir.join("scorecards/999999.json").exists());
+    // watch never showed it, and exited on the real final scorecard.
+    let watched = std::fs::read_to_string(&watch_out).unwrap();
+    assert!(!watched.contains("policy 999999"), "{watched}");
+    assert!(watched.contains("(final)"), "{watched}");
+
+    let public = std::fs::read_to_string(creds.join("sec/weights.pub")).unwrap();
     let verify = bus::Verify::SignedBy(PublicKey::from_hex(public.trim()).unwrap());
     let (mut signed_weights, mut progress, mut metrics) = (0, 0, 0);
     while let Some((key, bytes)) = inbox.try_recv() {
@@ -165,6 +262,12 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         assert_ne!(
             bytes, forged_done,
             "a forged done reached a subscriber on {key}"
+        );
+        // Another run's evaluator cannot put here; this run's can (and is not believed).
+        assert_ne!(
+            key,
+            keys.scorecard(999_998),
+            "another run's evaluator put {key}"
         );
         if key == keys.weights(armprior_common::Algo::Sac) {
             let body = verify
@@ -187,6 +290,13 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
     .unwrap();
     assert_eq!(counters["env_steps"], 1500);
     assert!(run_dir.join("scorecard.json").is_file());
-    bus::close(&rogue);
-    bus::close(&watch);
+    for session in [
+        &rogue,
+        &rogue_evaluator,
+        &other_evaluator,
+        &rogue_planner,
+        &watch,
+    ] {
+        bus::close(session);
+    }
 }

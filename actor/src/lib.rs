@@ -48,6 +48,9 @@ pub struct ActorOptions {
     pub first_episode: u64,
     /// What weights must be signed with.
     pub verify: bus::Verify,
+    /// Messages refused before the actor began (replies to its config query), counted in
+    /// its metrics with the rest.
+    pub refused_before: RejectCounts,
 }
 
 /// The longest actor name: with `.` and a 32-digit session id it makes one 64-character chunk.
@@ -196,7 +199,7 @@ pub fn run(
         agent.reset(i, arm.seed);
     }
     let mut report = ActorReport::default();
-    let mut rejected = RejectCounts::default();
+    let mut rejected = options.refused_before;
     let mut flow = FlowControl::default();
     let mut seq = 0u64;
     let mut sent = 0u64;

@@ -82,6 +82,7 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
         id: "a0".into(),
         first_episode: 0,
         verify: Verify::SignedBy(key.public_key()),
+        refused_before: Default::default(),
     };
     std::thread::scope(|s| {
         let actor = s.spawn(|| {

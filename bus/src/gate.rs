@@ -73,6 +73,18 @@ impl Learners {
         set.live.contains(learner) || set.latest.as_deref() == Some(learner)
     }
 
+    /// Waits up to `wait` for `learner` to be believed; whether it is.
+    pub fn wait_until_live(&self, learner: &str, wait: Duration) -> bool {
+        let deadline = Instant::now() + wait;
+        while !self.is_live(learner) {
+            if Instant::now() >= deadline {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        true
+    }
+
     /// Waits up to `wait` for a learner to be known; whether one is.
     pub fn wait_for_one(&self, wait: Duration) -> bool {
         let deadline = Instant::now() + wait;

@@ -52,6 +52,28 @@ impl Keys {
         format!("armprior/{}/learner/progress", self.run)
     }
 
+    /// The learner's latest published versions ([`crate::published::PublishedVersions`]):
+    /// what scorecards are checked against.
+    pub fn published(&self) -> String {
+        format!("armprior/{}/learner/published", self.run)
+    }
+
+    /// Everything the learner role puts under `learner/` (progress, published versions).
+    pub fn all_learner(&self) -> String {
+        format!("armprior/{}/learner/*", self.run)
+    }
+
+    /// Both algorithms' weights keys, `armprior/<run>/weights/*`.
+    pub fn all_weights(&self) -> String {
+        format!("armprior/{}/weights/*", self.run)
+    }
+
+    /// Where zenoh-ext keeps the weights' late-joiner cache and publisher detection: a
+    /// verbatim chunk (`@adv`) that `**` does not match, so an ACL names it apart.
+    pub fn weights_cache(&self) -> String {
+        format!("armprior/{}/weights/*/@adv/**", self.run)
+    }
+
     pub fn metrics(&self, role: &str, id: &str) -> String {
         format!("armprior/{}/metrics/{role}/{id}", self.run)
     }
@@ -85,6 +107,16 @@ impl Keys {
 
 /// Every run's scorecards, `armprior/*/scorecards/*`: what a sweep collects from its trials.
 pub const EVERY_RUNS_SCORECARDS: &str = "armprior/*/scorecards/*";
+/// Every run's published versions: what a sweep checks its trials' scorecards against.
+pub const EVERY_RUNS_PUBLISHED: &str = "armprior/*/learner/published";
+
+impl Keys {
+    /// The keys of every run (`armprior/*/...`): patterns for an access-control list that is
+    /// not scoped to runs, never keys to put on.
+    pub fn every_run() -> Self {
+        Self { run: "*".into() }
+    }
+}
 
 /// The live table of sweep `name`, `armprior-sweep/<name>/table`: apart from the runs'
 /// `armprior/<run>/**`, so no run name can collide with it.
@@ -101,19 +133,26 @@ pub fn name_hash(s: &str) -> u32 {
     })
 }
 
-/// Checks that `s` can stand as one key chunk (run names, actor ids).
+/// Checks that `s` can stand as one key chunk (run names, actor ids) and as one folder name:
+/// a run's name is also its folder's (`runs/<run>`), so `.` and `..`, which are key chunks
+/// but name the folder itself or the one above, are refused with every name holding `/`.
 pub fn chunk(what: &str, s: &str) -> Result<()> {
     let ok = !s.is_empty()
         && s.len() <= 64
         && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
-    if ok {
-        Ok(())
-    } else {
-        Err(Error::Invalid(format!(
+    if !ok {
+        return Err(Error::Invalid(format!(
             "{what} {s:?}: use 1 to 64 letters, digits, '-', '_' or '.'"
-        )))
+        )));
     }
+    if s.chars().all(|c| c == '.') {
+        return Err(Error::Invalid(format!(
+            "{what} {s:?}: a name of dots alone names a folder of the path, not a run; \
+             give it a letter or digit"
+        )));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -123,7 +162,19 @@ mod tests {
     #[test]
     fn keys_refuse_names_that_are_not_one_chunk() {
         assert!(Keys::new("exp-1.a_b").is_ok());
-        for bad in ["", "a/b", "a*", "x y", &"r".repeat(65)] {
+        // Dots beside a letter stay a plain folder name.
+        assert!(Keys::new(".hidden").is_ok() && Keys::new("a..b").is_ok());
+        for bad in [
+            "",
+            "a/b",
+            "a*",
+            "x y",
+            &"r".repeat(65),
+            ".",
+            "..",
+            "...",
+            "../x",
+        ] {
             assert!(Keys::new(bad).is_err(), "{bad:?}");
         }
         let keys = Keys::new("r1").unwrap();

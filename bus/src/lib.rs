@@ -10,7 +10,8 @@
 //! | `armprior/<run>/weights/planet` | [`ModelMessage`], postcard, [sealed](trust::Sealed), cached for late joiners | PlaNet model trainer |
 //! | `armprior/<run>/planner/costs` | JSON `CostWeights` | an operator (anyone on a plain bus): the decision-time costs of planning actors and evaluators |
 //! | `armprior/<run>/learner/progress` | [`Progress`], postcard | learner |
-//! | `armprior/<run>/config` | the resolved config, TOML (a queryable) | learner |
+//! | `armprior/<run>/learner/published` | [`PublishedVersions`], postcard: the latest versions published, what scorecards are checked against | learner |
+//! | `armprior/<run>/config` | [`ConfigMessage`] (the resolved config, TOML, with the run and the learner's session), postcard, [sealed](trust::Sealed) (a queryable) | learner |
 //! | `armprior/<run>/metrics/<role>/<id>` | JSON [`LearnerMetrics`], [`ActorMetrics`], [`EvaluatorMetrics`] | every role |
 //! | `armprior/<run>/scorecards/<policy_version>` | JSON [`ScorecardMessage`] | evaluators |
 //! | `armprior/<run>/alive/<role>/<id>` | liveliness token (a learner's id is its session id) | every role |
@@ -37,6 +38,7 @@ pub mod keys;
 pub mod log;
 pub mod messages;
 pub mod publish;
+pub mod published;
 pub mod secure;
 pub mod session;
 pub mod trust;
@@ -49,15 +51,16 @@ pub use inbox::{
     subscribe, subscribe_weights, watch_alive, watch_role, watch_role_with, Envelope, Inbox,
     InboxLimits, Roster, Subscription,
 };
-pub use keys::{chunk, name_hash, sweep_table, Keys, EVERY_RUNS_SCORECARDS};
+pub use keys::{chunk, name_hash, sweep_table, Keys, EVERY_RUNS_PUBLISHED, EVERY_RUNS_SCORECARDS};
 pub use log::RefusalLog;
 pub use messages::{
-    ActorMetrics, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage, NamedTensor,
-    Progress, ScorecardMessage, Stamp, Stamped, SweepTable, SweepTrialStatus, TransitionBatch,
-    WeightsMessage,
+    ActorMetrics, ConfigMessage, EpisodeSummary, EvaluatorMetrics, LearnerMetrics, ModelMessage,
+    NamedTensor, Progress, ScorecardMessage, Stamp, Stamped, SweepTable, SweepTrialStatus,
+    TransitionBatch, WeightsMessage,
 };
 pub use publish::{alive, publisher, put_json, put_json_reliable, Publisher, WeightsPublisher};
-pub use session::{close, fetch_config, serve_config, BusOptions, Mode};
+pub use published::{Ledger, PublishedVersion, PublishedVersions, Verdict};
+pub use session::{close, fetch_config, serve_config, BusOptions, FetchedConfig, Mode};
 pub use trust::{PublicKey, Signer, Trust, Verify};
 pub use wire::{
     decode, decode_cost_weights, encode, to_json, Reject, RejectCounts, JSON_SCHEMA, WIRE_VERSION,

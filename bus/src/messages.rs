@@ -266,6 +266,19 @@ impl Stamped for ModelMessage {
     }
 }
 
+/// The learner's answer to a config query on `armprior/<run>/config`, postcard, sealed
+/// ([`crate::trust::Sealed`]) and signed with the run's key where the learner has one: the
+/// run it is for and the learner session that serves it travel inside the signature, so a
+/// receiver takes it only for its own run and only from a live learner.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConfigMessage {
+    pub run: String,
+    /// The serving learner's Zenoh session id.
+    pub learner: String,
+    /// The resolved config, TOML.
+    pub toml: String,
+}
+
 /// Live metrics of the learner, JSON on `armprior/<run>/metrics/learner/<id>`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LearnerMetrics {

@@ -8,7 +8,11 @@ use armprior_common::{Config, Validated};
 use zenoh::Wait as _;
 
 use crate::error::zenoh_error;
+use crate::gate::{session_id, Learners};
 use crate::keys::Keys;
+use crate::messages::ConfigMessage;
+use crate::trust::{Signer, Verify};
+use crate::wire::{Reject, RejectCounts};
 use crate::{Error, Result};
 
 /// The endpoints and mode of a Zenoh session.
@@ -134,19 +138,26 @@ impl BusOptions {
     }
 }
 
-/// Answers queries on `keys.config()` with `config` as TOML, while the returned queryable
-/// lives.
+/// Answers queries on `keys.config()` with `config` in a [`ConfigMessage`] naming the run and
+/// this session, sealed and signed by `signer` where there is one, while the returned
+/// queryable lives.
 pub fn serve_config(
     session: &zenoh::Session,
     keys: &Keys,
     config: &Config,
+    signer: Option<&Signer>,
 ) -> Result<zenoh::query::Queryable<()>> {
-    let toml = config.to_toml();
+    let message = ConfigMessage {
+        run: keys.run().to_owned(),
+        learner: session_id(session),
+        toml: config.to_toml(),
+    };
+    let sealed = crate::trust::seal(signer, crate::wire::encode(&message));
     let key = keys.config();
     session
         .declare_queryable(&key)
         .callback(move |query| {
-            if let Err(e) = query.reply(query.key_expr().clone(), toml.clone()).wait() {
+            if let Err(e) = query.reply(query.key_expr().clone(), sealed.clone()).wait() {
                 tracing::warn!("answering a config query: {e}");
             }
         })
@@ -156,30 +167,89 @@ pub fn serve_config(
         )))
 }
 
-/// The run's config from its learner, asking until one answers or `wait` has passed.
+/// The run's config as [`fetch_config`] took it.
+#[derive(Debug)]
+pub struct FetchedConfig {
+    pub config: Validated<Config>,
+    /// The learner session that served it.
+    pub learner: String,
+    /// Replies refused before it, by kind: unsigned or signed by another key, for another
+    /// run, from a session that is no live learner of the run, or not a config at all.
+    pub refused: RejectCounts,
+}
+
+/// How long a reply from a session not yet known as a learner waits for that session's
+/// liveliness token before it is refused: the learner serves its config a moment before its
+/// token is up.
+const TOKEN_GRACE: Duration = Duration::from_secs(3);
+
+/// The run's config from its learner, asking until a reply passes or `wait` has passed.
+/// A reply is taken only if `verify` opens it (signed by the run's key where the role holds
+/// one), it names this run, and it comes from a live learner session of the run; any other
+/// reply is counted, skipped and named in the error should no good one come.
 pub fn fetch_config(
     session: &zenoh::Session,
     keys: &Keys,
+    verify: Verify,
     wait: Duration,
-) -> Result<Validated<Config>> {
+) -> Result<FetchedConfig> {
+    let learners = Learners::watch(session, keys)?;
     let deadline = Instant::now() + wait;
+    let mut refused = RejectCounts::default();
+    let mut last_refusal = None;
     loop {
+        // Every queryable on the key answers and every reply is read: Zenoh's defaults ask
+        // only the best-matching queryable and keep one reply per key, so a forger's reply
+        // could be the only one heard.
         let replies = session
             .get(keys.config())
+            .target(zenoh::query::QueryTarget::All)
+            .consolidation(zenoh::query::ConsolidationMode::None)
             .timeout(Duration::from_secs(2))
             .wait()
             .map_err(zenoh_error(format!("querying {}", keys.config())))?;
         while let Ok(reply) = replies.recv() {
-            if let Ok(sample) = reply.result() {
-                let text = String::from_utf8_lossy(&sample.payload().to_bytes()).into_owned();
-                return Config::from_toml(&text)
-                    .map_err(|e| Error::Invalid(format!("the learner's config: {e}")));
+            let Ok(sample) = reply.result() else { continue };
+            match open_config(&sample.payload().to_bytes(), keys, verify, &learners) {
+                Ok(message) => {
+                    let config = Config::from_toml(&message.toml)
+                        .map_err(|e| Error::Invalid(format!("the learner's config: {e}")))?;
+                    if refused.total() > 0 {
+                        tracing::warn!(
+                            refused = refused.total(),
+                            "took the run's config from learner {} after refusing replies \
+                             ({})",
+                            message.learner,
+                            refused.summary()
+                        );
+                    }
+                    return Ok(FetchedConfig {
+                        config,
+                        learner: message.learner,
+                        refused,
+                    });
+                }
+                Err(reject) => {
+                    tracing::warn!("refused a reply to the config query: {reject}");
+                    refused.count(&reject);
+                    last_refusal = Some(reject);
+                }
             }
         }
         if Instant::now() >= deadline {
+            let what = match &last_refusal {
+                None => String::new(),
+                Some(last) => format!(
+                    "; refused {} repl{} ({}), the last: {last}",
+                    refused.total(),
+                    if refused.total() == 1 { "y" } else { "ies" },
+                    refused.summary()
+                ),
+            };
             return Err(Error::Invalid(format!(
-                "no learner answered on {} within {:.0} s: start `armprior learner --run {}` \
-                 (or `armprior train`) first, or check --connect",
+                "no learner answered on {} within {:.1} s{what}: start `armprior learner --run \
+                 {}` (or `armprior train`) first, or check --connect and that this role's \
+                 credentials were made for the run's",
                 keys.config(),
                 wait.as_secs_f64(),
                 keys.run()
@@ -189,10 +259,119 @@ pub fn fetch_config(
     }
 }
 
+/// The checks of [`fetch_config`] on one reply.
+fn open_config(
+    payload: &[u8],
+    keys: &Keys,
+    verify: Verify,
+    learners: &Learners,
+) -> std::result::Result<ConfigMessage, Reject> {
+    let body = verify.open(payload)?;
+    let message: ConfigMessage = crate::wire::decode(&body)?;
+    if message.run != keys.run() {
+        return Err(Reject::BadValue(format!(
+            "a config for run {:?}, not {:?}",
+            message.run,
+            keys.run()
+        )));
+    }
+    if !learners.wait_until_live(&message.learner, TOKEN_GRACE) {
+        return Err(Reject::ForeignSession(message.learner));
+    }
+    Ok(message)
+}
+
 /// Closes `session`, flushing what it still has to send; a failure only logs (the role is
 /// ending anyway).
 pub fn close(session: &zenoh::Session) {
     if let Err(e) = session.close().wait() {
         tracing::debug!("closing the zenoh session: {e}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trust::seal;
+
+    /// Serves `message` sealed by `signer` on `keys.config()` (what a forger with its own
+    /// key, or another run's learner, would answer).
+    fn serve_raw(
+        session: &zenoh::Session,
+        keys: &Keys,
+        message: &ConfigMessage,
+        signer: &Signer,
+    ) -> zenoh::query::Queryable<()> {
+        let sealed = seal(Some(signer), crate::wire::encode(message));
+        session
+            .declare_queryable(keys.config())
+            .callback(move |q| {
+                let _ = q.reply(q.key_expr().clone(), sealed.clone()).wait();
+            })
+            .wait()
+            .unwrap()
+    }
+
+    #[test]
+    fn forged_config_replies_are_skipped_and_counted_until_the_learners_own() {
+        let session = BusOptions::default().open().unwrap();
+        let keys = Keys::new("cfg").unwrap();
+        let me = session_id(&session);
+        // The forger shares the learner's live session id (anyone can read it): only the
+        // signature and the run name tell its replies apart.
+        let _token = crate::alive(&session, &keys, "learner", &me).unwrap();
+        let (learner, _) = Signer::generate().unwrap();
+        let (forger, _) = Signer::generate().unwrap();
+        let mut forged = Config::default();
+        forged.env.episode_steps = 20;
+        let _forgery = serve_raw(
+            &session,
+            &keys,
+            &ConfigMessage {
+                run: "cfg".into(),
+                learner: me.clone(),
+                toml: forged.to_toml(),
+            },
+            &forger,
+        );
+        // Another run's real config, signed with the run's key, replayed here.
+        let _replay = serve_raw(
+            &session,
+            &keys,
+            &ConfigMessage {
+                run: "other".into(),
+                learner: me.clone(),
+                toml: forged.to_toml(),
+            },
+            &learner,
+        );
+        let verify = Verify::SignedBy(learner.public_key());
+        // With no real reply, the wait ends in an error that names what was refused.
+        let err = fetch_config(&session, &keys, verify, Duration::from_millis(500))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("bad_signature") && err.contains("bad_value"),
+            "{err}"
+        );
+        // The learner's own comes up later; it is taken, and the refusals are counted.
+        let serve_later = {
+            let session = session.clone();
+            let keys = keys.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(700));
+                serve_config(&session, &keys, &Config::default(), Some(&learner)).unwrap()
+            })
+        };
+        let fetched = fetch_config(&session, &keys, verify, Duration::from_secs(20)).unwrap();
+        let _real = serve_later.join().unwrap();
+        assert_eq!(
+            fetched.config.env.episode_steps,
+            Config::default().env.episode_steps
+        );
+        assert_eq!(fetched.learner, me);
+        assert!(fetched.refused.bad_signature >= 1, "{:?}", fetched.refused);
+        assert!(fetched.refused.bad_value >= 1, "{:?}", fetched.refused);
+        crate::close(&session);
     }
 }

@@ -150,6 +150,13 @@ impl Verify {
     }
 }
 
+/// The layout of the credentials `armprior secure init` writes, in `metadata.armprior.
+/// credentials` of every config it writes. 2: configs travel signed, credentials may be
+/// scoped to runs, and the router's ACL names each run's keys. Files of an older layout
+/// (no field) are refused with how to make new ones: their ACL lets a planner answer any
+/// run's config and an evaluator score any run.
+pub const CREDENTIALS_VERSION: u32 = 2;
+
 /// armprior's part of a role's Zenoh config file (`metadata.armprior`).
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -157,6 +164,12 @@ pub struct Trust {
     /// The role these credentials are for (a check against running them as another role).
     #[serde(default)]
     pub role: Option<String>,
+    /// The layout version of the credentials ([`CREDENTIALS_VERSION`]).
+    #[serde(default)]
+    pub credentials: Option<u32>,
+    /// The run these credentials are scoped to (`secure init --run`); none: every run.
+    #[serde(default)]
+    pub run: Option<String>,
     /// The learner's Ed25519 public key, hex: actors and evaluators then refuse weights not
     /// signed by it.
     #[serde(default)]
@@ -181,6 +194,31 @@ impl Trust {
             .as_deref()
             .map(Signer::read)
             .transpose()
+    }
+
+    /// Refuses credentials from an older `secure init`, and credentials scoped to another run
+    /// than `run` (none: the router, which serves every run); a config with no `role` (not
+    /// made by `secure init`) passes.
+    pub fn check_scope(&self, run: Option<&str>) -> Result<()> {
+        if self.role.is_none() {
+            return Ok(());
+        }
+        if self.credentials != Some(CREDENTIALS_VERSION) {
+            return Err(Error::Invalid(format!(
+                "these credentials were made by an older `armprior secure init` (layout {}, \
+                 this build reads {CREDENTIALS_VERSION}: configs are now signed and \
+                 credentials scoped to runs): make new ones with `armprior secure init DIR \
+                 --force --run RUN` and give every role its new files",
+                self.credentials.map_or("1".into(), |v| v.to_string())
+            )));
+        }
+        match (&self.run, run) {
+            (Some(theirs), Some(run)) if theirs != run => Err(Error::Invalid(format!(
+                "these credentials are scoped to run {theirs:?}, not {run:?}: pass --run \
+                 {theirs}, or use the files `armprior secure init --run {run}` wrote for it"
+            ))),
+            _ => Ok(()),
+        }
     }
 
     /// Refuses credentials made for a role other than `roles` (say, an actor's config given

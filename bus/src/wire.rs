@@ -12,29 +12,36 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 /// `terminated` on the actor, with a SAC setting).
 /// 3: weights and models travel sealed (signed or not, [`crate::trust::Sealed`]); they and
 /// the progress message name the learner's session; transitions carry the count sent.
-pub const WIRE_VERSION: u16 = 3;
+/// 4: the config travels sealed in a [`crate::messages::ConfigMessage`] that names its run and
+/// learner session (it was bare TOML), and the learner publishes the versions it published
+/// ([`crate::published::PublishedVersions`]).
+pub const WIRE_VERSION: u16 = 4;
 /// `"schema"` of the JSON messages (metrics and scorecards).
 pub const JSON_SCHEMA: u32 = 1;
 
 /// Why a message from the bus was refused; every role counts each kind.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum Reject {
-    #[error("not a postcard message of this shape: {0}")]
+    /// Not a message of the expected shape: bytes postcard cannot read, JSON with a syntax
+    /// error, an unknown field or a wrong type. The text says which.
+    #[error("malformed message: {0}")]
     Garbage(String),
     #[error("wire version {0}, this build reads version {WIRE_VERSION}")]
     UnknownVersion(u16),
     #[error("wrong dimensions: {0}")]
     WrongDimensions(String),
-    #[error("non-finite or out-of-range value: {0}")]
+    /// A message of the right shape holding a value no real sender sends (NaN, out of
+    /// range, another run's name).
+    #[error("bad value: {0}")]
     BadValue(String),
     /// Weights older than those in use: a replayed message, never applied.
     #[error("weights version {incoming} is older than the version {current} in use")]
     Stale { incoming: u64, current: u64 },
     /// Weights without a signature where the role holds the learner's public key.
-    #[error("unsigned weights (this role only takes weights signed by the learner's key)")]
+    #[error("unsigned (this role only takes weights and configs signed by the run's key)")]
     Unsigned,
     /// Weights signed, but not by the learner's key, or altered after signing.
-    #[error("weights signed by another key, or altered after signing")]
+    #[error("signed by another key than the run's, or altered after signing")]
     BadSignature,
     /// A learner message from a session that is not a live learner of the run (a forged
     /// sender, or a learner that has gone).
@@ -103,6 +110,37 @@ impl RejectCounts {
             + self.bad_signature
             + self.foreign_session
     }
+
+    /// The non-zero counts, `kind n, kind n`, for a log line or an error.
+    pub fn summary(&self) -> String {
+        [
+            ("garbage", self.garbage),
+            ("unknown_version", self.unknown_version),
+            ("wrong_dimensions", self.wrong_dimensions),
+            ("bad_value", self.bad_value),
+            ("stale", self.stale),
+            ("unsigned", self.unsigned),
+            ("bad_signature", self.bad_signature),
+            ("foreign_session", self.foreign_session),
+        ]
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(kind, n)| format!("{kind} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+    }
+
+    /// These counts and `other`'s, kind by kind.
+    pub fn add(&mut self, other: &RejectCounts) {
+        self.garbage += other.garbage;
+        self.unknown_version += other.unknown_version;
+        self.wrong_dimensions += other.wrong_dimensions;
+        self.bad_value += other.bad_value;
+        self.stale += other.stale;
+        self.unsigned += other.unsigned;
+        self.bad_signature += other.bad_signature;
+        self.foreign_session += other.foreign_session;
+    }
 }
 
 /// The wire version, then the message, in postcard.
@@ -134,8 +172,15 @@ pub fn to_json<T: Serialize>(value: &T) -> Vec<u8> {
 /// `{"energy": 0.1, "smoothness": 0.5}` (unnamed costs are 0): refused unless every weight is
 /// a known cost, finite and non-negative.
 pub fn decode_cost_weights(bytes: &[u8]) -> Result<armprior_common::CostWeights, Reject> {
-    let weights: armprior_common::CostWeights = serde_json::from_slice(bytes)
-        .map_err(|e| Reject::BadValue(format!("cost weights JSON: {e}")))?;
+    use serde_json::error::Category;
+    let weights: armprior_common::CostWeights = serde_json::from_slice(bytes).map_err(|e| {
+        let what = match e.classify() {
+            Category::Syntax | Category::Eof | Category::Io => "not JSON",
+            // serde's text names the field: "unknown field `speed`, expected one of ...".
+            Category::Data => "not a cost-weights object",
+        };
+        Reject::Garbage(format!("cost weights {what}: {e}"))
+    })?;
     weights
         .validate()
         .map_err(|e| Reject::BadValue(e.to_string()))?;
@@ -151,15 +196,15 @@ mod tests {
     fn decode_names_unknown_versions_and_garbage() {
         let batch = TransitionBatch::new("a0", 0);
         let mut bytes = encode(&batch);
-        // The first byte is the wire version as a postcard varint: 3.
-        assert_eq!(bytes[0], 3);
+        // The first byte is the wire version as a postcard varint: 4.
+        assert_eq!(bytes[0], 4);
         bytes[0] = 1;
         assert_eq!(
             decode::<TransitionBatch>(&bytes),
             Err(Reject::UnknownVersion(1))
         );
         assert!(matches!(
-            decode::<TransitionBatch>(&[3, 0xff, 0xff, 0xff]),
+            decode::<TransitionBatch>(&[4, 0xff, 0xff, 0xff]),
             Err(Reject::Garbage(_))
         ));
         let mut long = encode(&batch);
@@ -179,8 +224,18 @@ mod tests {
                 .unwrap()
                 .label()
         );
-        assert!(decode_cost_weights(br#"{"speed": 0.1}"#).is_err());
-        assert!(decode_cost_weights(br#"{"energy": -1}"#).is_err());
+        // Each refusal says what was wrong (the probe's log called all three "non-finite or
+        // out-of-range").
+        let unknown = decode_cost_weights(br#"{"speed": 0.1}"#).unwrap_err();
+        assert!(matches!(unknown, Reject::Garbage(_)), "{unknown}");
+        assert!(
+            unknown.to_string().contains("unknown field `speed`"),
+            "{unknown}"
+        );
+        let syntax = decode_cost_weights(br#"{"energy": 0.1"#).unwrap_err();
+        assert!(syntax.to_string().contains("not JSON"), "{syntax}");
+        let negative = decode_cost_weights(br#"{"energy": -1}"#).unwrap_err();
+        assert!(matches!(negative, Reject::BadValue(_)), "{negative}");
         assert!(decode_cost_weights(b"not json").is_err());
     }
 }

@@ -74,6 +74,9 @@ pub struct WorkerOptions<'a> {
     pub id: &'a str,
     /// What weights must be signed with.
     pub verify: Verify,
+    /// Messages refused before the evaluator began (replies to its config query), counted
+    /// in its metrics with the rest.
+    pub refused_before: RejectCounts,
 }
 
 /// Runs an evaluator with `agent` until the run's last policy is scored (returned) or `stop`
@@ -86,7 +89,12 @@ pub fn run(
     options: WorkerOptions<'_>,
     stop: &AtomicBool,
 ) -> Result<Option<ScorecardMessage>> {
-    let WorkerOptions { out, id, verify } = options;
+    let WorkerOptions {
+        out,
+        id,
+        verify,
+        refused_before,
+    } = options;
     // Before the weights subscription, whose late-joiner cache answers at once.
     let mut gate = bus::WeightsGate::watch(session, keys, verify)?;
     let weights = bus::subscribe_weights(session, keys, config.train.algo, 64)?;
@@ -95,7 +103,7 @@ pub fn run(
     let metrics_key = keys.metrics("evaluator", id);
     let period = config.train.eval_period;
     let mut next_due = 0u64;
-    let mut rejected = RejectCounts::default();
+    let mut rejected = refused_before;
     let mut scored = 0u64;
     let mut current: Option<WeightsUpdate> = None;
     let mut refusals = bus::RefusalLog::new("a weights message");

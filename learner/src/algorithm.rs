@@ -55,8 +55,9 @@ pub trait Algorithm: Sized {
     /// mean over the updates since the row before, and one named `*_max` their largest.
     fn stat_names(&self) -> &'static [&'static str];
     /// The weights message actors and evaluators take, encoded (the role seals it), naming
-    /// the `learner` session that sends it.
-    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<Vec<u8>>;
+    /// the `learner` session that sends it; with the version it carries (the role publishes
+    /// the versions it sent, which scorecards are checked against).
+    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<(u64, Vec<u8>)>;
     /// Writes the learner's whole state (networks, optimisers, replay) into `dir`.
     fn save(&self, dir: &Path) -> Result<()>;
     /// Writes what `armprior eval --policy RUN_DIR` reads into the run folder `out`.

@@ -121,6 +121,34 @@ impl Window {
     }
 }
 
+/// Where the weights go: the weights key (sealed, signed where the learner has a key), and
+/// every version sent into `ledger` (what this learner's own checks of scorecards use) and,
+/// with the latest few, onto `learner/published` for watchers.
+struct Publication {
+    weights: WeightsPublisher,
+    announce: bus::Publisher,
+    signer: Option<Arc<bus::Signer>>,
+    ledger: bus::Ledger,
+    recent: bus::PublishedVersions,
+}
+
+impl Publication {
+    fn publish<A: Algorithm>(&mut self, learner: &Learner<A>, me: &str, last: bool) -> Result<()> {
+        let env_steps = learner.counters.env_steps;
+        let (version, body) = learner.algorithm.weights_message(me, env_steps, last)?;
+        self.weights
+            .put(bus::trust::seal(self.signer.as_deref(), body))?;
+        let sent = bus::PublishedVersion {
+            version,
+            env_steps,
+            last,
+        };
+        self.ledger.record(&sent);
+        self.recent.push(sent);
+        Ok(self.announce.put(&self.recent)?)
+    }
+}
+
 /// The algorithm, its counters and the clock of the run across resumes.
 struct Learner<A> {
     algorithm: A,
@@ -238,6 +266,7 @@ pub fn run<A: Algorithm>(
     let mut scheduler = Scheduler::new(A::schedule(config), t);
     let checks = intake::Checks::new(config);
     let mut refusals = bus::RefusalLog::new("a transitions message");
+    let mut card_refusals = bus::RefusalLog::new("a scorecard");
 
     let limits = InboxLimits {
         messages: b.inbox_capacity,
@@ -256,11 +285,15 @@ pub fn run<A: Algorithm>(
     let actors = bus::watch_role(session, keys, "actor")?;
     let actor_metrics = bus::subscribe(session, &keys.metrics("actor", "*"), 256)?;
     let mut reported: BTreeMap<String, u64> = BTreeMap::new();
-    let publish_weights = |learner: &Learner<A>, last: bool| -> Result<()> {
-        let body = learner
-            .algorithm
-            .weights_message(&me, learner.counters.env_steps, last)?;
-        Ok(weights.put(bus::trust::seal(options.signer.as_deref(), body))?)
+    let mut publication = Publication {
+        weights,
+        announce: bus::publisher(session, &keys.published(), true)?,
+        signer: options.signer.clone(),
+        ledger: bus::Ledger::default(),
+        recent: bus::PublishedVersions {
+            learner: me.clone(),
+            versions: Vec::new(),
+        },
     };
     let acknowledge = |streams: &Streams, learner: &Learner<A>, done: bool| {
         progress.put(&Progress {
@@ -303,7 +336,7 @@ pub fn run<A: Algorithm>(
             let stats = learner.update(&mut rng)?;
             window.stats.add(&stats);
             if scheduler.updated(learner.algorithm.updates()) {
-                publish_weights(&learner, false)?;
+                publication.publish(&learner, &me, false)?;
             }
         } else if let Some((key, bytes)) = inbox.recv_timeout(progress_period) {
             let before = learner.counters.env_steps;
@@ -328,7 +361,7 @@ pub fn run<A: Algorithm>(
         }
         let due = scheduler.take_due();
         if due.eval && !stopping && learner.algorithm.updates() > 0 {
-            publish_weights(&learner, false)?;
+            publication.publish(&learner, &me, false)?;
         }
         // A stop ends the curve at the steps its checkpoint holds, due or not. Rows wait for
         // the updates owed, so a stop that came between the budget's last batch and its last
@@ -337,9 +370,12 @@ pub fn run<A: Algorithm>(
         // steps (seen once in tests/sweep.rs).
         let stop_row = stopping && curve.last_step().unwrap_or(0) < learner.counters.env_steps;
         if due.row || stop_row {
-            while let Some((_, card)) = cards.try_recv() {
-                if let Some(card) = ScorecardMessage::from_json(&card) {
-                    last_eval = Some(card.success_rate);
+            while let Some((key, card)) = cards.try_recv() {
+                match scorecard_of_published(&key, &card, keys, &publication.ledger) {
+                    Ok(card) => last_eval = Some(card.success_rate),
+                    Err(why) => {
+                        card_refusals.refused(&key, &why);
+                    }
                 }
             }
             latest = learner.metrics(keys, &options.id, &window, (inbox.dropped(), streams.len()));
@@ -390,11 +426,11 @@ pub fn run<A: Algorithm>(
 
     learner.save(options)?;
     if learner.counters.env_steps >= t.steps {
-        publish_weights(&learner, true)?;
+        publication.publish(&learner, &me, true)?;
         acknowledge(&Streams::new(), &learner, true)?;
         if options.await_final_scorecard {
             let wait = Duration::from_secs_f64(b.final_scorecard_wait);
-            await_final_scorecard(&cards, stop, learner.counters.env_steps, wait);
+            await_final_scorecard(&cards, keys, &publication.ledger, stop, wait);
         }
     }
     refresh(&mut latest, &learner, inbox.dropped());
@@ -402,13 +438,20 @@ pub fn run<A: Algorithm>(
     Ok(learner.counters())
 }
 
-/// Stays on the bus until an evaluator's scorecard of the final weights (sent with `last`,
-/// at `env_steps`) arrives, a stop is asked for, or `wait` has passed
-/// (`bus.final_scorecard_wait`). The final weights live in the weights publisher's late-joiner
-/// cache only while this learner's session does: an evaluator that comes up (or back) after
-/// the learner finished would otherwise never see them, and the run would have no final
-/// scorecard.
-fn await_final_scorecard(cards: &bus::Inbox, stop: &AtomicBool, env_steps: u64, wait: Duration) {
+/// Stays on the bus until an evaluator's scorecard of the final weights arrives, a stop is
+/// asked for, or `wait` has passed (`bus.final_scorecard_wait`). The final weights live in
+/// the weights publisher's late-joiner cache only while this learner's session does: an
+/// evaluator that comes up (or back) after the learner finished would otherwise never see
+/// them, and the run would have no final scorecard. Only a scorecard of the final version
+/// this learner published ends the wait: any other `last` card (a forged one, from an
+/// evaluator's credentials) is refused and logged.
+fn await_final_scorecard(
+    cards: &bus::Inbox,
+    keys: &Keys,
+    published: &bus::Ledger,
+    stop: &AtomicBool,
+    wait: Duration,
+) {
     if wait.is_zero() {
         return;
     }
@@ -419,6 +462,7 @@ fn await_final_scorecard(cards: &bus::Inbox, stop: &AtomicBool, env_steps: u64, 
          bus.final_scorecard_wait = {} s)",
         wait.as_secs_f64()
     );
+    let mut refusals = bus::RefusalLog::new("a scorecard");
     let deadline = Instant::now() + wait;
     while !stop.load(Ordering::Relaxed) {
         let left = deadline.saturating_duration_since(Instant::now());
@@ -430,18 +474,47 @@ fn await_final_scorecard(cards: &bus::Inbox, stop: &AtomicBool, env_steps: u64, 
             );
             return;
         }
-        let Some((_, bytes)) = cards.recv_timeout(left.min(Duration::from_millis(100))) else {
+        let Some((key, bytes)) = cards.recv_timeout(left.min(Duration::from_millis(100))) else {
             continue;
         };
-        if let Some(card) = ScorecardMessage::from_json(&bytes) {
-            if card.last && card.env_steps >= env_steps {
+        match scorecard_of_published(&key, &bytes, keys, published) {
+            Ok(card) if card.last => {
                 tracing::info!(
                     success = card.success_rate,
                     "the final weights are scored: leaving"
                 );
                 return;
             }
+            Ok(_) => {}
+            Err(why) => {
+                refusals.refused(&key, &why);
+            }
         }
+    }
+}
+
+/// A scorecard on `key`, believed only for this run and for a version this learner
+/// published (`published`); else why not.
+fn scorecard_of_published(
+    key: &str,
+    bytes: &[u8],
+    keys: &Keys,
+    published: &bus::Ledger,
+) -> std::result::Result<ScorecardMessage, String> {
+    let card = ScorecardMessage::from_json(bytes).ok_or("not a scorecard")?;
+    if card.run != keys.run() || key != keys.scorecard(card.policy_version) {
+        return Err(format!(
+            "a scorecard of run {:?}, version {} on {key}",
+            card.run, card.policy_version
+        ));
+    }
+    match published.judge(&card) {
+        bus::Verdict::Published => Ok(card),
+        bus::Verdict::NotPublished(why) => Err(why),
+        bus::Verdict::NotYet | bus::Verdict::BeforeJoining => Err(format!(
+            "policy version {} at {} steps is not one this learner published",
+            card.policy_version, card.env_steps
+        )),
     }
 }
 

@@ -118,8 +118,9 @@ impl Algorithm for PlanetLearner {
         }
     }
 
-    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<Vec<u8>> {
-        Ok(bus::encode(&self.trainer.export(learner, env_steps, last)))
+    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<(u64, Vec<u8>)> {
+        let model = self.trainer.export(learner, env_steps, last);
+        Ok((model.version, bus::encode(&model)))
     }
 
     fn save(&self, dir: &Path) -> Result<()> {

@@ -37,6 +37,10 @@ pub struct EvalArgs {
     /// Output folder [default: runs/eval-POLICY-CONTROL].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Replace what the output folder holds (a run, or an earlier evaluation's scorecard);
+    /// without it, such a folder is refused before anything is evaluated.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Threads the targets are split over [config: eval.workers, default 2].
     #[arg(long)]
     pub workers: Option<usize>,
@@ -181,6 +185,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             .map_or(args.policy.clone(), |n| n.to_string_lossy().into_owned());
         PathBuf::from(format!("runs/eval-{name}-{}", config.env.control))
     });
+    // Checked before the evaluation, so a refusal costs nothing.
+    super::run_folder::claim_for_evaluation(&out, args.overwrite, "--out")?;
 
     // The evaluated policy, and the random reference row beside it.
     eprintln!("evaluation seed {seed} (episode i uses {seed} + i)");

@@ -8,6 +8,7 @@ pub mod metrics;
 #[cfg(feature = "torch")]
 pub mod planbench;
 pub mod roles;
+pub mod run_folder;
 #[cfg(feature = "torch")]
 pub mod sacbench;
 pub mod secure;

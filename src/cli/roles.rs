@@ -36,6 +36,7 @@ impl BusArgs {
         let options = BusOptions::client(&self.connect).with_config_file(self.zenoh_config.clone());
         let trust = options.trust()?;
         trust.check_role(roles)?;
+        trust.check_scope(Some(&self.run))?;
         secure_endpoints(&trust, std::slice::from_ref(&self.connect))?;
         let session = options
             .open()
@@ -82,6 +83,10 @@ pub struct LearnerArgs {
     /// config arguments), else start afresh: what a restarted container wants.
     #[arg(long)]
     pub auto_resume: bool,
+    /// Replace the run that the run folder holds (its checkpoint, policy, curve and
+    /// scorecards are deleted first); without it (or --resume), such a folder is refused.
+    #[arg(long, conflicts_with_all = ["resume", "auto_resume"])]
+    pub overwrite: bool,
 }
 
 /// `armprior planner`: the learner role with `train.algo = planet`.
@@ -97,13 +102,22 @@ pub fn planner(mut args: LearnerArgs) -> anyhow::Result<()> {
 
 #[cfg(feature = "torch")]
 pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
+    use super::run_folder::{self, Claim};
     use armprior_learner::LearnerOptions;
     use std::sync::atomic::Ordering;
+    // The run's name and folder are checked before anything is written anywhere.
+    Keys::new(&args.bus.run)?;
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
     let resume = args.resume || (args.auto_resume && armprior_learner::checkpoint::exists(&out));
+    let claim = match (resume, args.overwrite) {
+        (true, _) => Claim::Resume,
+        (false, true) => Claim::Overwrite,
+        (false, false) => Claim::Fresh,
+    };
+    run_folder::claim(&out, claim, "--out")?;
     if resume && !args.resume {
         eprintln!(
             "{} holds a checkpoint: resuming it under its config.toml",
@@ -135,7 +149,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
     if let Some(signer) = &signer {
         eprintln!("signing weights with key {}", signer.public_key().hex());
     }
-    let _server = bus::serve_config(&session, &keys, &config)?;
+    let _server = bus::serve_config(&session, &keys, &config, signer.as_deref())?;
     let options = LearnerOptions {
         out: out.clone(),
         resume,
@@ -215,12 +229,19 @@ fn default_id(prefix: &str) -> String {
 
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
     let (session, keys, trust) = args.bus.open(&["actor"])?;
-    let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
+    let fetched = bus::fetch_config(
+        &session,
+        &keys,
+        trust.verify()?,
+        Duration::from_secs_f64(args.wait),
+    )?;
+    let config = fetched.config;
     super::set_torch_threads(config.train.torch_threads);
     let options = ActorOptions {
         id: args.id.unwrap_or_else(|| default_id("actor")),
         first_episode: 0,
         verify: trust.verify()?,
+        refused_before: fetched.refused,
     };
     let stop = super::stop::on_signal()?;
     let mut agent = super::agents::actor_agent(&config, &options.id)?;
@@ -251,16 +272,27 @@ pub struct EvaluatorArgs {
     /// Seconds to wait for the learner's config.
     #[arg(long, default_value_t = 60.0)]
     pub wait: f64,
+    /// Replace the run that --out holds when it is not this run's folder (its config.toml
+    /// differs from the learner's config); without it, such a folder is refused.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
     let (session, keys, trust) = args.bus.open(&["evaluator"])?;
-    let config = bus::fetch_config(&session, &keys, Duration::from_secs_f64(args.wait))?;
+    let fetched = bus::fetch_config(
+        &session,
+        &keys,
+        trust.verify()?,
+        Duration::from_secs_f64(args.wait),
+    )?;
+    let config = fetched.config;
     super::set_torch_threads(config.train.torch_threads);
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
+    super::run_folder::claim_for_scores(&out, &config, args.overwrite, "--out")?;
     let id = args.id.unwrap_or_else(|| default_id("evaluator"));
     let stop = super::stop::on_signal()?;
     let mut agent = super::agents::evaluator_agent(&config)?;
@@ -268,6 +300,7 @@ pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
         out: Some(&out),
         id: &id,
         verify: trust.verify()?,
+        refused_before: fetched.refused,
     };
     let card =
         armprior_evaluator::worker::run(&session, &keys, &config, agent.as_mut(), options, &stop)?;
@@ -299,6 +332,7 @@ pub fn router(args: RouterArgs) -> anyhow::Result<()> {
     };
     let trust = options.trust()?;
     trust.check_role(&["router"])?;
+    trust.check_scope(None)?;
     secure_endpoints(&trust, &args.listen)?;
     let session = options.open()?;
     eprintln!(
@@ -356,6 +390,11 @@ pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
     let (session, keys, _) = bus.open(&["watch", "operator"])?;
     let inbox = bus::subscribe(&session, &keys.all_metrics(), 1024)?;
     let cards = bus::subscribe(&session, &keys.all_scorecards(), 64)?;
+    // Scorecards are shown only for versions the run's learner published (believed only
+    // from a live learner session of the run).
+    let learners = bus::Learners::watch(&session, &keys)?;
+    let announced = bus::subscribe(&session, &keys.published(), 64)?;
+    let mut judge = CardJudge::default();
     // Roles joining (liveliness token declared; history: those already up) and leaving.
     let _alive = bus::watch_alive(&session, &keys, |key, up| {
         println!("{key} {}", if up { "joined" } else { "left" });
@@ -369,25 +408,88 @@ pub fn watch(args: WatchArgs) -> anyhow::Result<()> {
                 Err(_) => println!("{key} (not JSON, {} bytes)", bytes.len()),
             }
         }
+        while let Some((_, bytes)) = announced.try_recv() {
+            match bus::decode::<bus::PublishedVersions>(&bytes) {
+                Ok(message) if learners.is_live(&message.learner) => {
+                    judge.ledger.record_all(&message)
+                }
+                Ok(message) => println!(
+                    "{} from session {} refused: not a live learner of the run",
+                    keys.published(),
+                    message.learner
+                ),
+                Err(reject) => println!("{} refused: {reject}", keys.published()),
+            }
+        }
         while let Some((key, bytes)) = cards.try_recv() {
-            let Some(card) = bus::ScorecardMessage::from_json(&bytes) else {
-                println!("{key} (not a scorecard)");
-                continue;
+            match bus::ScorecardMessage::from_json(&bytes) {
+                Some(card)
+                    if card.run == keys.run() && key == keys.scorecard(card.policy_version) =>
+                {
+                    judge.pending.push((key, card))
+                }
+                Some(card) => println!(
+                    "{key} refused: a scorecard of run {:?}, version {}",
+                    card.run, card.policy_version
+                ),
+                None => println!("{key} (not a scorecard)"),
+            }
+        }
+        for (key, card, verdict) in judge.ready() {
+            let mark = match &verdict {
+                bus::Verdict::Published => "",
+                bus::Verdict::BeforeJoining => " (unconfirmed: published before this watch joined)",
+                bus::Verdict::NotPublished(why) => {
+                    println!("{key} refused: {why}");
+                    continue;
+                }
+                bus::Verdict::NotYet => unreachable!("CardJudge::ready holds these back"),
             };
             println!(
-                "{key}: policy {} after {} steps, success {:.0}%{}",
+                "{key}: policy {} after {} steps, success {:.0}%{}{mark}",
                 card.policy_version,
                 card.env_steps,
                 100.0 * card.success_rate,
                 if card.last { " (final)" } else { "" }
             );
             print!("{}", card.scorecard.to_markdown());
-            if card.last && args.until_done {
+            if card.last && args.until_done && verdict == bus::Verdict::Published {
                 return Ok(());
             }
         }
     }
     Ok(())
+}
+
+/// The scorecards `watch` has, judged against the versions the learner published: those not
+/// yet published wait (the learner's message may come a moment after the scorecard), at most
+/// [`CardJudge::PENDING`] of them, the oldest given up first.
+#[derive(Default)]
+struct CardJudge {
+    ledger: bus::Ledger,
+    pending: Vec<(String, bus::ScorecardMessage)>,
+}
+
+impl CardJudge {
+    const PENDING: usize = 64;
+
+    /// The cards that can be judged now, with their verdicts, in arrival order.
+    fn ready(&mut self) -> Vec<(String, bus::ScorecardMessage, bus::Verdict)> {
+        let mut ready = Vec::new();
+        let mut waiting = Vec::new();
+        for (key, card) in self.pending.drain(..) {
+            match self.ledger.judge(&card) {
+                bus::Verdict::NotYet => waiting.push((key, card)),
+                verdict => ready.push((key, card, verdict)),
+            }
+        }
+        let excess = waiting.len().saturating_sub(Self::PENDING);
+        for (key, _) in waiting.drain(..excess) {
+            println!("{key} dropped: its version was never published while it waited");
+        }
+        self.pending = waiting;
+        ready
+    }
 }
 
 /// `name=value` pairs of a metrics message's numbers, by name (nested ones, such as the

@@ -21,11 +21,18 @@ pub enum SecureCommand {
 
 #[derive(clap::Args, Debug)]
 pub struct InitArgs {
-    /// The folder to write into (created if need be).
+    /// The folder to write into: new or empty (it is made 0700), or with --force one of
+    /// yours whose contents are replaced.
     pub dir: PathBuf,
     /// Client roles to make credentials for.
     #[arg(long, value_delimiter = ',', default_values_t = secure::ROLES.map(String::from))]
     pub roles: Vec<String>,
+    /// Scope the credentials to these runs: each run gets a folder DIR/RUN of its own role
+    /// credentials and signing key, good for that run's keys alone [default: one set in DIR,
+    /// good for every run: any learner credentials can then sign any run's weights and
+    /// config, and any evaluator credentials score any run].
+    #[arg(long = "run", value_name = "RUN", value_delimiter = ',')]
+    pub runs: Vec<String>,
     /// Names (DNS or IP) the router is reached by: its certificate is made for them, and
     /// clients connect with tls/NAME:PORT.
     #[arg(long, value_delimiter = ',', default_values_t = secure::DEFAULT_HOSTS.map(String::from))]
@@ -37,7 +44,8 @@ pub struct InitArgs {
     /// Days the certificates stay valid.
     #[arg(long, default_value_t = 365)]
     pub days: u32,
-    /// Replace the credentials an earlier `secure init` wrote into DIR.
+    /// Replace everything in DIR with a new set (written beside it and swapped in whole, so
+    /// a failure leaves the old set as it was).
     #[arg(long)]
     pub force: bool,
 }
@@ -46,10 +54,12 @@ pub fn run(args: SecureArgs) -> anyhow::Result<()> {
     let SecureCommand::Init(args) = args.command;
     let options = InitOptions {
         roles: args.roles,
+        runs: args.runs,
         hosts: args.hosts,
         mount: args.mount,
         days: args.days,
         force: args.force,
+        fail_after: None,
     };
     let written = secure::init(&args.dir, &options)?;
     let dir = written.first().and_then(|p| p.parent()).map_or_else(
@@ -57,13 +67,18 @@ pub fn run(args: SecureArgs) -> anyhow::Result<()> {
         |d| d.display().to_string(),
     );
     eprintln!(
-        "wrote {} files into {dir} (private keys, users.txt and the role configs 0600)",
+        "wrote {} files into {dir} (a 0700 folder; private keys, users.txt and the role \
+         configs 0600)",
         written.len()
     );
+    let (run, role_dir) = match options.runs.first() {
+        Some(run) => (run.clone(), format!("{dir}/{run}")),
+        None => ("RUN".to_owned(), dir.clone()),
+    };
     eprintln!(
         "next:\n  armprior router --listen tls/0.0.0.0:7447 --zenoh-config {dir}/router.json5\n  \
-         armprior learner --connect tls/localhost:7447 --zenoh-config {dir}/learner.json5 --run RUN\n  \
-         armprior actor   --connect tls/localhost:7447 --zenoh-config {dir}/actor.json5 --run RUN"
+         armprior learner --connect tls/localhost:7447 --zenoh-config {role_dir}/learner.json5 --run {run}\n  \
+         armprior actor   --connect tls/localhost:7447 --zenoh-config {role_dir}/actor.json5 --run {run}"
     );
     Ok(())
 }

@@ -21,6 +21,7 @@ use armprior_common::{Config, Validated};
 use armprior_learner::{read_counters, LearnerOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use super::run_folder::{self, Claim};
 use super::ConfigArgs;
 
 #[derive(clap::Args, Debug)]
@@ -54,6 +55,10 @@ pub struct TrainArgs {
     /// Continue the run in DIR from its checkpoint (its config.toml; --steps may extend it).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "config", "control", "costs", "algo", "seed", "actors"])]
     pub resume: Option<PathBuf>,
+    /// Replace the run that the output folder holds (its checkpoint, policy, curve and
+    /// scorecards are deleted first); without it, such a folder is refused.
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
 }
 
 /// The default run name: `ALGO-CONTROL-COSTS-seedS`, as one key chunk. A cost mix too long
@@ -111,9 +116,21 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .run
         .clone()
         .unwrap_or_else(|| default_run_name(&config));
+    // The name and the folder are checked before anything is written anywhere.
     let keys = Keys::new(&run)?;
+    let claim = match (resume, args.overwrite) {
+        (true, _) => Claim::Resume,
+        (false, true) => Claim::Overwrite,
+        (false, false) => Claim::Fresh,
+    };
+    if claim == Claim::Fresh {
+        run_folder::claim(&out, claim, "--out")?;
+    }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let _lock = lock_run_folder(&out)?;
+    if claim == Claim::Overwrite {
+        run_folder::claim(&out, claim, "--out")?;
+    }
     std::fs::write(out.join("config.toml"), config.to_toml())?;
     super::set_torch_threads(config.train.torch_threads);
     let session = BusOptions {
@@ -123,9 +140,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         config_file: None,
     }
     .open()?;
-    let _config_server = bus::serve_config(&session, &keys, &config)?;
+    // A key for this process alone: a peer that joins over --listen can read the weights and
+    // the config but not forge them.
+    let (signer, _) = bus::Signer::generate()?;
+    let _config_server = bus::serve_config(&session, &keys, &config, Some(&signer))?;
     let stop = super::stop::on_signal()?;
-    let result = train(&session, &keys, &config, &out, resume, &stop);
+    let result = train(&session, &keys, &config, &out, resume, signer, &stop);
     bus::close(&session);
     result
 }
@@ -153,6 +173,7 @@ fn train(
     config: &Validated<Config>,
     out: &Path,
     resume: bool,
+    signer: bus::Signer,
     stop_learner: &AtomicBool,
 ) -> anyhow::Result<()> {
     let t = &config.train;
@@ -173,9 +194,6 @@ fn train(
     );
     bar.set_position(first_episode.min(t.steps));
 
-    // A key for this process alone: a peer that joins over --listen can read the weights but
-    // not forge them.
-    let (signer, _) = bus::Signer::generate()?;
     let verify = bus::Verify::SignedBy(signer.public_key());
     let signer = std::sync::Arc::new(signer);
     let (learned, card) = std::thread::scope(|s| {
@@ -185,6 +203,7 @@ fn train(
                 out: Some(out),
                 id: "e0",
                 verify,
+                refused_before: Default::default(),
             };
             Ok(armprior_evaluator::worker::run(
                 session,
@@ -201,6 +220,7 @@ fn train(
                     id: format!("a{k}"),
                     first_episode,
                     verify,
+                    refused_before: Default::default(),
                 };
                 let stop = &stop_actors;
                 s.spawn(move || -> anyhow::Result<_> {

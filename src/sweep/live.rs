@@ -149,9 +149,13 @@ fn serve(
     stop: &AtomicBool,
 ) -> bus::Result<()> {
     let cards = bus::subscribe(session, bus::EVERY_RUNS_SCORECARDS, 256)?;
+    let announced = bus::subscribe(session, bus::EVERY_RUNS_PUBLISHED, 256)?;
     let mut published = Instant::now() - Duration::from_secs(10);
     let mut dirty = true;
     while !stop.load(Ordering::Relaxed) {
+        while let Some((key, bytes)) = announced.try_recv() {
+            dirty |= table.take_published(&key, &bytes);
+        }
         if let Some((key, bytes)) = cards.recv_timeout(Duration::from_millis(200)) {
             dirty |= table.take(&key, &bytes);
         }
@@ -167,16 +171,24 @@ fn serve(
     Ok(())
 }
 
-/// The live table's state.
+/// The live table's state. A trial's scorecard is shown only for a version its learner
+/// published (`armprior/<trial>/learner/published`); one for a version not published yet
+/// waits (at most [`Table::PENDING`]), and one for a version that was not is refused.
 pub struct Table {
     name: String,
     trials: Vec<SweepTrialStatus>,
     rejected: u64,
+    ledgers: BTreeMap<String, bus::Ledger>,
+    pending: Vec<ScorecardMessage>,
 }
 
 impl Table {
     pub fn new(name: String, ids: Vec<String>) -> Self {
         Self {
+            ledgers: ids
+                .iter()
+                .map(|id| (id.clone(), bus::Ledger::default()))
+                .collect(),
             name,
             trials: ids
                 .into_iter()
@@ -191,16 +203,70 @@ impl Table {
                 })
                 .collect(),
             rejected: 0,
+            pending: Vec::new(),
         }
+    }
+
+    /// Scorecards held for a version not published yet.
+    const PENDING: usize = 256;
+
+    /// Takes one published-versions message of a trial's learner off the bus, and the
+    /// scorecards it confirms; whether the table changed.
+    pub fn take_published(&mut self, key: &str, bytes: &[u8]) -> bool {
+        let run = key.split('/').nth(1).unwrap_or_default();
+        let (Some(ledger), Ok(message)) = (
+            self.ledgers.get_mut(run),
+            bus::decode::<bus::PublishedVersions>(bytes),
+        ) else {
+            tracing::debug!(%key, "refused a published-versions message for the live table");
+            return false;
+        };
+        ledger.record_all(&message);
+        let mut changed = false;
+        for card in std::mem::take(&mut self.pending) {
+            changed |= self.judge(card);
+        }
+        changed
     }
 
     /// Takes one scorecard off the bus; whether the table changed.
     pub fn take(&mut self, key: &str, bytes: &[u8]) -> bool {
         let run = key.split('/').nth(1).unwrap_or_default();
-        let card = ScorecardMessage::from_json(bytes).filter(|c| c.run == run);
-        let (Some(card), Some(trial)) = (card, self.trials.iter_mut().find(|t| t.id == run)) else {
+        let card = ScorecardMessage::from_json(bytes)
+            .filter(|c| c.run == run && self.trials.iter().any(|t| t.id == run));
+        let Some(card) = card else {
             self.rejected += 1;
             tracing::debug!(%key, "refused a scorecard for the live table");
+            return false;
+        };
+        self.judge(card)
+    }
+
+    /// Shows `card` if its trial's learner published its version, holds it if that may still
+    /// come, refuses it otherwise; whether the table changed.
+    fn judge(&mut self, card: ScorecardMessage) -> bool {
+        let ledger = self.ledgers.entry(card.run.clone()).or_default();
+        match ledger.judge(&card) {
+            bus::Verdict::Published => self.show(card),
+            bus::Verdict::NotYet => {
+                self.pending.push(card);
+                if self.pending.len() > Self::PENDING {
+                    self.pending.remove(0);
+                    self.rejected += 1;
+                }
+                false
+            }
+            bus::Verdict::BeforeJoining | bus::Verdict::NotPublished(_) => {
+                tracing::debug!(run = %card.run, version = card.policy_version,
+                    "refused a scorecard of a version its learner did not publish");
+                self.rejected += 1;
+                false
+            }
+        }
+    }
+
+    fn show(&mut self, card: ScorecardMessage) -> bool {
+        let Some(trial) = self.trials.iter_mut().find(|t| t.id == card.run) else {
             return false;
         };
         // Decision-time scorecards of an evaluator are not the trial's own.
@@ -340,21 +406,39 @@ mod tests {
         .unwrap()
     }
 
+    /// A learner's published-versions message naming (steps / 10, steps) for each of `steps`.
+    fn published(steps: &[u64]) -> Vec<u8> {
+        let mut message = bus::PublishedVersions::default();
+        for &s in steps {
+            message.push(bus::PublishedVersion {
+                version: s / 10,
+                env_steps: s,
+                last: false,
+            });
+        }
+        bus::encode(&message)
+    }
+
     #[test]
     fn the_live_table_keeps_each_trials_latest_and_counts_what_it_refuses() {
         let mut t = Table::new("s".into(), vec!["a".into(), "b".into()]);
-        assert!(t.take("armprior/a/scorecards/10", &card("a", 1000, 0.5)));
-        assert!(t.take("armprior/a/scorecards/20", &card("a", 2000, 0.75)));
+        assert!(!t.take_published("armprior/a/learner/published", &published(&[1000])));
+        assert!(t.take("armprior/a/scorecards/100", &card("a", 1000, 0.5)));
+        // A scorecard that comes before its version's message waits for it.
+        assert!(!t.take("armprior/a/scorecards/200", &card("a", 2000, 0.75)));
+        assert!(t.take_published("armprior/a/learner/published", &published(&[1000, 2000])));
         // An older one arriving late does not overwrite the newer.
-        assert!(!t.take("armprior/a/scorecards/10", &card("a", 1000, 0.5)));
+        assert!(!t.take("armprior/a/scorecards/100", &card("a", 1000, 0.5)));
         // Refused: a run that is not a trial, a card naming another run than its key, a
-        // success rate that is not a rate, bytes that are not a scorecard.
+        // success rate that is not a rate, bytes that are not a scorecard, and a version
+        // between two the learner published that it never published (a forged card).
         assert!(!t.take("armprior/x/scorecards/1", &card("x", 10, 0.1)));
         assert!(!t.take("armprior/b/scorecards/1", &card("a", 10, 0.1)));
         assert!(!t.take("armprior/b/scorecards/1", &card("b", 10, 1.5)));
         assert!(!t.take("armprior/b/scorecards/1", b"\xff not json"));
+        assert!(!t.take("armprior/a/scorecards/150", &card("a", 1500, 1.0)));
         let m = t.message();
-        assert_eq!(m.rejected, 4);
+        assert_eq!(m.rejected, 5);
         assert_eq!(
             (m.trials[0].env_steps, m.trials[0].success_rate),
             (2000, 0.75)

@@ -86,9 +86,11 @@ pub fn preflight(image: &str) -> anyhow::Result<()> {
 const ROUTER: &str = "tcp/router:7447";
 
 /// The stack's router config: plain TCP, and an access-control list that lets anyone who
-/// reaches the published port put and subscribe to scorecards and the sweep's table, and
+/// reaches the published port put and subscribe to scorecards, the learners' published
+/// versions (what the live table checks scorecards against) and the sweep's table, and
 /// nothing else. The trials' transitions and weights stay inside their own processes: no
-/// one can subscribe to them through this router, nor put anything into a trial.
+/// one can subscribe to them through this router, nor put anything into a trial (no trial
+/// subscribes to these keys).
 fn router_config() -> String {
     let config = serde_json::json!({
         "mode": "router",
@@ -101,7 +103,11 @@ fn router_config() -> String {
                 "permission": "allow",
                 "flows": ["ingress", "egress"],
                 "messages": ["put", "declare_subscriber"],
-                "key_exprs": [bus_keys::EVERY_RUNS_SCORECARDS, "armprior-sweep/*/table"],
+                "key_exprs": [
+                    bus_keys::EVERY_RUNS_SCORECARDS,
+                    bus_keys::EVERY_RUNS_PUBLISHED,
+                    "armprior-sweep/*/table",
+                ],
             }],
             "subjects": [{ "id": "every tcp link", "link_protocols": ["tcp"] }],
             "policies": [{

@@ -180,13 +180,16 @@ impl Algorithm for SacLearner {
         &SAC_STATS
     }
 
-    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<Vec<u8>> {
-        Ok(bus::encode(&WeightsMessage {
+    fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<(u64, Vec<u8>)> {
+        let policy = self.sac.policy_weights()?;
+        let version = policy.version;
+        let message = WeightsMessage {
             learner: learner.to_owned(),
             env_steps,
             last,
-            policy: self.sac.policy_weights()?,
-        }))
+            policy,
+        };
+        Ok((version, bus::encode(&message)))
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
