@@ -300,3 +300,73 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         bus::close(session);
     }
 }
+
+#[test]
+fn secure_init_under_umask_000_makes_a_private_folder_and_exact_modes() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let dir = tempfile::tempdir().unwrap();
+    let creds = dir.path().join("creds");
+    // The umask of a child shell: the probe's folder came out 0777 under it.
+    let status = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "umask 000 && exec '{}' secure init '{}' --run r1",
+            env!("CARGO_BIN_EXE_armprior"),
+            creds.display()
+        ))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode(&creds), 0o700);
+    assert_eq!(mode(&creds.join("r1")), 0o700);
+    assert_eq!(mode(&creds.join("users.txt")), 0o600);
+    assert_eq!(mode(&creds.join("r1/weights.key")), 0o600);
+    assert_eq!(mode(&creds.join("r1/actor.json5")), 0o600);
+    assert_eq!(mode(&creds.join("ca.pem")), 0o644);
+}
+
+#[test]
+fn credentials_of_an_older_secure_init_or_another_run_are_refused_with_what_to_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let creds = dir.path().join("creds");
+    armprior_ok(&["secure", "init", creds.to_str().unwrap(), "--run", "r1"]);
+    let actor = |config: &Path, run: &str| {
+        Command::new(env!("CARGO_BIN_EXE_armprior"))
+            .args([
+                "actor",
+                "--connect",
+                "tls/localhost:1",
+                "--run",
+                run,
+                "--wait",
+                "1",
+            ])
+            .arg("--zenoh-config")
+            .arg(config)
+            .output()
+            .unwrap()
+    };
+    // Scoped to r1: refused for r2 by name.
+    let out = actor(&creds.join("r1/actor.json5"), "r2");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("scoped to run \"r1\""), "{stderr}");
+    // The same file as an older secure init wrote it (no layout version): refused, saying
+    // how to make new ones.
+    let text = std::fs::read_to_string(creds.join("r1/actor.json5")).unwrap();
+    let old: String = text
+        .lines()
+        .filter(|l| !l.contains("\"credentials\"") && !l.contains("\"run\""))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let old_file = dir.path().join("old-actor.json5");
+    std::fs::write(&old_file, old).unwrap();
+    let out = actor(&old_file, "r1");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("older `armprior secure init`") && stderr.contains("--force"),
+        "{stderr}"
+    );
+}
