@@ -80,16 +80,26 @@ services:
 secrets:
   ca.pem: {file: ./secrets/ca.pem}
   users.txt: {file: ./secrets/users.txt}
-  weights.key: {file: ./secrets/${ARMPRIOR_RUN:-secure}/weights.key}
+  weights.key:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/weights.key
   router.pem: {file: ./secrets/router.pem}
   router.key: {file: ./secrets/router.key}
   router.json5: {file: ./secrets/router.json5}
-  learner.pem: {file: ./secrets/${ARMPRIOR_RUN:-secure}/learner.pem}
-  learner.key: {file: ./secrets/${ARMPRIOR_RUN:-secure}/learner.key}
-  learner.json5: {file: ./secrets/${ARMPRIOR_RUN:-secure}/learner.json5}
-  evaluator.pem: {file: ./secrets/${ARMPRIOR_RUN:-secure}/evaluator.pem}
-  evaluator.key: {file: ./secrets/${ARMPRIOR_RUN:-secure}/evaluator.key}
-  evaluator.json5: {file: ./secrets/${ARMPRIOR_RUN:-secure}/evaluator.json5}
-  actor.pem: {file: ./secrets/${ARMPRIOR_RUN:-secure}/actor.pem}
-  actor.key: {file: ./secrets/${ARMPRIOR_RUN:-secure}/actor.key}
-  actor.json5: {file: ./secrets/${ARMPRIOR_RUN:-secure}/actor.json5}
+  learner.pem:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/learner.pem
+  learner.key:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/learner.key
+  learner.json5:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/learner.json5
+  evaluator.pem:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/evaluator.pem
+  evaluator.key:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/evaluator.key
+  evaluator.json5:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/evaluator.json5
+  actor.pem:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/actor.pem
+  actor.key:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/actor.key
+  actor.json5:
+    file: ./secrets/${ARMPRIOR_RUN:-secure}/actor.json5

@@ -95,12 +95,15 @@ impl Ledger {
     pub fn judge(&self, card: &ScorecardMessage) -> Verdict {
         let (version, steps) = (card.policy_version, card.env_steps);
         if let Some(&last) = self.published.get(&(version, steps)) {
-            return if card.last && !last {
-                Verdict::NotPublished(format!(
+            return match (card.last && !last, self.last) {
+                (false, _) => Verdict::Published,
+                // Claimed final, heard of only as a regular version so far: the learner sends
+                // its last weights again with `last`, and the evaluator's final card can come
+                // before the message that says so (seen in tests/sweep.rs).
+                (true, None) => Verdict::NotYet,
+                (true, Some(_)) => Verdict::NotPublished(format!(
                     "version {version} was published, but not as the run's last weights"
-                ))
-            } else {
-                Verdict::Published
+                )),
             };
         }
         let Some((&(oldest, _), _)) = self.published.first_key_value() else {
@@ -173,15 +176,14 @@ mod tests {
             ledger.judge(&card(999_999, 1_000_000_000, true)),
             Verdict::NotYet
         );
-        // A real version with the wrong steps, or claimed as final, is refused.
+        // A real version with the wrong steps is refused.
         assert!(matches!(
             ledger.judge(&card(500, 9999, false)),
             Verdict::NotPublished(_)
         ));
-        assert!(matches!(
-            ledger.judge(&card(500, 2500, true)),
-            Verdict::NotPublished(_)
-        ));
+        // Claimed final before the learner's last weights are heard of: it may yet be (the
+        // evaluator's final card can come before the learner's message saying so).
+        assert_eq!(ledger.judge(&card(1000, 5000, true)), Verdict::NotYet);
         // Before this receiver heard of anything: neither confirmed nor refuted.
         assert_eq!(ledger.judge(&card(100, 500, false)), Verdict::BeforeJoining);
         // The last weights (the same version sent again with `last`) end the run: the real
@@ -191,6 +193,11 @@ mod tests {
         assert_eq!(ledger.judge(&card(1000, 5000, true)), Verdict::Published);
         assert!(matches!(
             ledger.judge(&card(999_999, 1_000_000_000, true)),
+            Verdict::NotPublished(_)
+        ));
+        // So is a real earlier version claimed as final.
+        assert!(matches!(
+            ledger.judge(&card(500, 2500, true)),
             Verdict::NotPublished(_)
         ));
     }

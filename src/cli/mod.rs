@@ -4,6 +4,7 @@ pub mod agents;
 #[cfg(feature = "torch")]
 pub mod busbench;
 pub mod eval;
+pub mod logging;
 pub mod metrics;
 #[cfg(feature = "torch")]
 pub mod planbench;

@@ -114,8 +114,12 @@ pub fn claim_for_scores(
     if overwrite {
         return claim(dir, Claim::Overwrite, flag);
     }
-    let same_run =
-        std::fs::read_to_string(dir.join("config.toml")).is_ok_and(|text| text == config.to_toml());
+    // Both sides through the same parse and print, so the comparison does not hang on how
+    // a number was written.
+    let same_run = std::fs::read_to_string(dir.join("config.toml"))
+        .ok()
+        .and_then(|text| Config::from_toml(&text).ok())
+        .is_some_and(|theirs| theirs.to_toml() == config.to_toml());
     if same_run || run_parts(dir).is_empty() {
         return Ok(());
     }
