@@ -61,6 +61,8 @@ pub enum Claim {
     /// A new run: the folder must not hold one.
     Fresh,
     /// Continue the run the folder holds (`--resume`, `--auto-resume` with a checkpoint).
+    /// Only the commands that train take it, and they need libtorch.
+    #[cfg_attr(not(feature = "torch"), allow(dead_code))]
     Resume,
     /// Replace whatever run the folder holds (`--overwrite`): its outputs are removed first.
     Overwrite,
