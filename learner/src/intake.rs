@@ -212,7 +212,11 @@ mod tests {
                 accounted: 96
             }
         );
-        let garbage = take(&[3, 9, 9], &mut counters, &mut streams);
+        let garbage = take(
+            &[bus::WIRE_VERSION as u8, 9, 9],
+            &mut counters,
+            &mut streams,
+        );
         assert!(matches!(garbage, Err(Reject::Garbage(_))));
         assert_eq!(stored, vec![32, 18]);
     }
