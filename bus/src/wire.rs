@@ -129,18 +129,6 @@ impl RejectCounts {
         .collect::<Vec<_>>()
         .join(", ")
     }
-
-    /// These counts and `other`'s, kind by kind.
-    pub fn add(&mut self, other: &RejectCounts) {
-        self.garbage += other.garbage;
-        self.unknown_version += other.unknown_version;
-        self.wrong_dimensions += other.wrong_dimensions;
-        self.bad_value += other.bad_value;
-        self.stale += other.stale;
-        self.unsigned += other.unsigned;
-        self.bad_signature += other.bad_signature;
-        self.foreign_session += other.foreign_session;
-    }
 }
 
 /// The wire version, then the message, in postcard.

@@ -45,6 +45,22 @@ impl BusArgs {
     }
 }
 
+/// The run's config from its learner, verified with the key these credentials hold, within
+/// `wait` seconds (the actor's and evaluator's `--wait`).
+fn fetch_config(
+    session: &Session,
+    keys: &Keys,
+    trust: &bus::Trust,
+    wait: f64,
+) -> anyhow::Result<bus::FetchedConfig> {
+    Ok(bus::fetch_config(
+        session,
+        keys,
+        trust.verify()?,
+        Duration::from_secs_f64(wait),
+    )?)
+}
+
 /// Credentials from `secure init` speak TLS only: a tcp/ endpoint would fail to connect with
 /// a less helpful message.
 fn secure_endpoints(trust: &bus::Trust, endpoints: &[String]) -> anyhow::Result<()> {
@@ -112,11 +128,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| Path::new("runs").join(&args.bus.run));
     let resume = args.resume || (args.auto_resume && armprior_learner::checkpoint::exists(&out));
-    let claim = match (resume, args.overwrite) {
-        (true, _) => Claim::Resume,
-        (false, true) => Claim::Overwrite,
-        (false, false) => Claim::Fresh,
-    };
+    let claim = Claim::from_flags(resume, args.overwrite);
     run_folder::claim(&out, claim, "--out")?;
     if resume && !args.resume {
         eprintln!(
@@ -229,12 +241,7 @@ fn default_id(prefix: &str) -> String {
 
 pub fn actor(args: ActorArgs) -> anyhow::Result<()> {
     let (session, keys, trust) = args.bus.open(&["actor"])?;
-    let fetched = bus::fetch_config(
-        &session,
-        &keys,
-        trust.verify()?,
-        Duration::from_secs_f64(args.wait),
-    )?;
+    let fetched = fetch_config(&session, &keys, &trust, args.wait)?;
     let config = fetched.config;
     super::set_torch_threads(config.train.torch_threads);
     let options = ActorOptions {
@@ -280,12 +287,7 @@ pub struct EvaluatorArgs {
 
 pub fn evaluator(args: EvaluatorArgs) -> anyhow::Result<()> {
     let (session, keys, trust) = args.bus.open(&["evaluator"])?;
-    let fetched = bus::fetch_config(
-        &session,
-        &keys,
-        trust.verify()?,
-        Duration::from_secs_f64(args.wait),
-    )?;
+    let fetched = fetch_config(&session, &keys, &trust, args.wait)?;
     let config = fetched.config;
     super::set_torch_threads(config.train.torch_threads);
     let out = args

@@ -68,6 +68,18 @@ pub enum Claim {
     Overwrite,
 }
 
+impl Claim {
+    /// The claim of a command's `--resume` (or a resumable checkpoint under
+    /// `--auto-resume`) and `--overwrite`: resuming wins, since it writes over nothing.
+    pub fn from_flags(resume: bool, overwrite: bool) -> Self {
+        match (resume, overwrite) {
+            (true, _) => Self::Resume,
+            (false, true) => Self::Overwrite,
+            (false, false) => Self::Fresh,
+        }
+    }
+}
+
 /// Checks `dir` for `claim` before anything is written into it; with [`Claim::Overwrite`],
 /// removes the old run's outputs. `flag` names the option that chose the folder (`--out`).
 pub fn claim(dir: &Path, claim: Claim, flag: &str) -> anyhow::Result<()> {
@@ -150,15 +162,7 @@ pub fn claim_for_evaluation(dir: &Path, overwrite: bool, flag: &str) -> anyhow::
             trained.join(", ")
         );
     }
-    claim(
-        dir,
-        if overwrite {
-            Claim::Overwrite
-        } else {
-            Claim::Fresh
-        },
-        flag,
-    )
+    claim(dir, Claim::from_flags(false, overwrite), flag)
 }
 
 #[cfg(test)]

@@ -118,11 +118,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| default_run_name(&config));
     // The name and the folder are checked before anything is written anywhere.
     let keys = Keys::new(&run)?;
-    let claim = match (resume, args.overwrite) {
-        (true, _) => Claim::Resume,
-        (false, true) => Claim::Overwrite,
-        (false, false) => Claim::Fresh,
-    };
+    let claim = Claim::from_flags(resume, args.overwrite);
     if claim == Claim::Fresh {
         run_folder::claim(&out, claim, "--out")?;
     }
