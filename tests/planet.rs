@@ -284,7 +284,9 @@ fn a_trained_planet_run_is_scored_with_any_decision_time_costs() {
     // A SAC-less folder: asking for a PlaNet model that is not there says what is missing.
     let empty = dir.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    std::fs::write(empty.join("config.toml"), support::TINY_PLANET).unwrap();
+    // A run folder's config.toml is whole, as armprior writes it.
+    let whole = armprior_common::Config::parse(support::TINY_PLANET, None).unwrap();
+    std::fs::write(empty.join("config.toml"), whole.to_toml()).unwrap();
     let output = std::process::Command::new(env!("CARGO_BIN_EXE_armprior"))
         .args(["eval", "--policy", empty.to_str().unwrap()])
         .output()

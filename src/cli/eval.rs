@@ -146,6 +146,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut config_args = args.config.clone();
     if config_args.config.is_none() && !is_reference(&args.policy) && run_config.is_file() {
         config_args.config = Some(run_config);
+        config_args.saved = true;
     }
     let grid = args.grid.as_deref().map(GridSpec::parse).transpose()?;
     let config = config_args.resolve_with(|config| {

@@ -29,9 +29,15 @@ use armprior_common::{
 /// Arguments every command that builds the arm shares: a config file, then overrides.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct ConfigArgs {
-    /// TOML config file; fields it leaves out keep their documented defaults.
+    /// TOML config file; fields it leaves out keep their documented defaults (a config
+    /// armprior saved, with its `config_version`, is read whole with the meaning it was saved
+    /// with).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// `config` is a file armprior wrote (a run folder's), so one without `config_version` is
+    /// from an older build and is migrated, not filled with today's defaults.
+    #[arg(skip)]
+    pub saved: bool,
     /// Control mode, overriding the config's `env.control`.
     #[arg(long, value_name = "torque|velocity")]
     pub control: Option<ControlMode>,
@@ -82,6 +88,16 @@ impl std::str::FromStr for PlannerChoice {
     }
 }
 
+impl std::fmt::Display for PlannerChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Kind(PlannerKind::Icem) => "icem",
+            Self::Kind(PlannerKind::Cem) => "cem",
+            Self::Paper => "paper",
+        })
+    }
+}
+
 impl PlannerChoice {
     pub fn apply(self, planet: &mut armprior_common::PlanetConfig) {
         match self {
@@ -104,6 +120,7 @@ impl ConfigArgs {
     ) -> anyhow::Result<Validated<Config>> {
         // PlaNet's budget defaults differ from SAC's, so --algo is known before the file is read.
         let mut config = match &self.config {
+            Some(path) if self.saved => Config::read_saved(path)?,
             Some(path) => Config::read_for(path, self.algo)?,
             None => Config::defaults_for(self.algo.unwrap_or_default()),
         };

@@ -137,7 +137,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         );
     }
     let config = if resume {
-        let mut config = armprior_common::Config::read(&out.join("config.toml"))?;
+        let mut config = armprior_common::Config::read_saved(&out.join("config.toml"))?;
         if let Some(steps) = args.steps {
             config.train.steps = steps;
         }

@@ -132,7 +132,7 @@ pub fn claim_for_scores(
     // a number was written.
     let same_run = std::fs::read_to_string(dir.join("config.toml"))
         .ok()
-        .and_then(|text| Config::from_toml(&text).ok())
+        .and_then(|text| Config::parse_saved(&text).ok())
         .is_some_and(|theirs| theirs.to_toml() == config.to_toml());
     if same_run || run_parts(dir).is_empty() {
         return Ok(());

@@ -82,7 +82,7 @@ pub fn default_run_name(config: &Config) -> String {
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (config, out, resume) = match &args.resume {
         Some(dir) => {
-            let mut config = Config::read(&dir.join("config.toml"))
+            let mut config = Config::read_saved(&dir.join("config.toml"))
                 .with_context(|| format!("{} is not a run folder to resume", dir.display()))?;
             if let Some(steps) = args.steps {
                 config.train.steps = steps;

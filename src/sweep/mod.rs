@@ -190,6 +190,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
     let threads = resolve_threads(args.threads.or(file.threads), parallel, backend)?;
     let base = ConfigArgs {
         config: args.config.clone().or(file.config),
+        saved: false,
         control: args.control,
         costs: None,
         algo: args.algo,
@@ -343,6 +344,17 @@ pub(crate) fn prepare_resume(
         spec.retries = r;
     }
     spec.validate()?;
+    // Each trial still to start runs the config its spec gives now: a sweep made by an older
+    // build has its base migrated on reading, and its trial.toml files are rewritten from it
+    // (a started trial resumes from its own run folder's config.toml instead).
+    for trial in spec.trials()? {
+        let started = ledger.get(&trial.id).is_some_and(|r| r.attempts > 0);
+        let dir = dir.join("runs").join(&trial.id);
+        if !started && dir.is_dir() {
+            std::fs::write(dir.join("trial.toml"), trial.config.to_toml())
+                .with_context(|| format!("writing {}", dir.join("trial.toml").display()))?;
+        }
+    }
     let mut before = BTreeMap::new();
     for record in &mut ledger.records {
         match record.state {

@@ -5,6 +5,7 @@
 use std::fmt;
 
 use anyhow::{bail, Context as _};
+use armprior_common::config::saved;
 use armprior_common::costs::{COST_NAMES, MAX_COST_WEIGHT};
 use armprior_common::{Algo, Config, CostWeights};
 use serde::{Deserialize, Serialize};
@@ -168,14 +169,38 @@ impl SweepSpec {
         Ok(trials)
     }
 
+    /// `sweep.toml`: the spec after its `config_version`, which says with what meaning its
+    /// base config was saved.
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("a sweep spec always serialises to TOML")
+        format!(
+            "{} = {}\n{}",
+            saved::VERSION_KEY,
+            armprior_common::config::CONFIG_VERSION,
+            toml::to_string_pretty(self).expect("a sweep spec always serialises to TOML")
+        )
     }
 
+    /// Reads `sweep.toml`; a base saved by an older build is read with the values it ran with
+    /// (`armprior_common::config::saved`), so an old sweep's trials keep their meaning.
     pub fn read(path: &std::path::Path) -> anyhow::Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        toml::from_str(&text).with_context(|| format!("{} is not a sweep spec", path.display()))
+        Self::parse(&text).with_context(|| format!("{} is not a sweep spec", path.display()))
+    }
+
+    pub fn parse(text: &str) -> anyhow::Result<Self> {
+        let mut table: toml::Table = toml::from_str(text)?;
+        let version = saved::take_version(&mut table)?;
+        let Some(toml::Value::Table(mut base)) = table.remove("base") else {
+            bail!("it has no [base] config");
+        };
+        base.insert(
+            saved::VERSION_KEY.into(),
+            toml::Value::Integer(version.into()),
+        );
+        let base = Config::from_saved(base).context("its base config")?;
+        table.insert("base".into(), toml::Value::try_from(&base)?);
+        Ok(toml::Value::Table(table).try_into()?)
     }
 }
 
@@ -352,7 +377,25 @@ mod tests {
     #[test]
     fn the_spec_round_trips_through_sweep_toml() {
         let s = spec(&["none", "energy"], &[0.1], &[1, 2]);
-        let back: SweepSpec = toml::from_str(&s.to_toml()).unwrap();
+        let back = SweepSpec::parse(&s.to_toml()).unwrap();
         assert_eq!(back, s);
+    }
+
+    #[test]
+    fn an_old_sweep_toml_keeps_the_meaning_its_base_ran_with() {
+        // A sweep.toml from before config versions: no config_version, and a base without the
+        // fields added since (here the cost warm-up, added with a default of 0.4).
+        let s = spec(&["none"], &[0.1], &[1]);
+        let mut table: toml::Table = toml::from_str(&s.to_toml()).unwrap();
+        table.remove(saved::VERSION_KEY);
+        table
+            .get_mut("base")
+            .and_then(|b| b.get_mut("sac"))
+            .and_then(toml::Value::as_table_mut)
+            .unwrap()
+            .remove("cost_warmup");
+        let back = SweepSpec::parse(&toml::to_string(&table).unwrap()).unwrap();
+        assert_eq!(back.base.sac.cost_warmup, 0.0);
+        assert_eq!(s.base.sac.cost_warmup, 0.4);
     }
 }

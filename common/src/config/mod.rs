@@ -10,9 +10,11 @@ use crate::costs::CostWeights;
 use crate::{Error, Result, N_JOINTS};
 
 mod memory;
+pub mod saved;
 mod validate;
 
 pub use memory::MemoryEstimate;
+pub use saved::CONFIG_VERSION;
 pub use validate::Validated;
 
 /// The whole configuration. A TOML file may give any subset of sections and fields; the rest
@@ -1014,13 +1016,18 @@ impl Config {
         Self::parse(text, None)?.validated()
     }
 
-    /// Parses a TOML document, not yet validated. The `[train]` fields whose default depends
-    /// on the algorithm, where the document leaves them out, take the defaults of `algo`
-    /// (a command line's `--algo`) or else of the document's own `train.algo`.
+    /// Parses a TOML document, not yet validated. A document with `config_version` is a config
+    /// armprior saved and is read as [`Config::parse_saved`] reads it. Any other is
+    /// hand-written: what it leaves out takes today's defaults, and the `[train]` fields whose
+    /// default depends on the algorithm take those of `algo` (a command line's `--algo`) or
+    /// else of the document's own `train.algo`.
     pub fn parse(text: &str, algo: Option<Algo>) -> Result<Self> {
+        let table: toml::Table = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        if table.contains_key(saved::VERSION_KEY) {
+            return Self::from_saved(table);
+        }
         let mut config: Self = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
         let algo = algo.unwrap_or(config.train.algo);
-        let table: toml::Table = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
         let given = table.get("train").and_then(toml::Value::as_table);
         let defaults = TrainConfig::defaults_for(algo);
         for name in ALGO_DEFAULTS {
@@ -1036,6 +1043,65 @@ impl Config {
             }
         }
         Ok(config)
+    }
+
+    /// Parses a config armprior saved (a run folder's `config.toml`, a trial's, a sweep's
+    /// base), not yet validated: one without `config_version` is from a build before
+    /// versioning. Fields its build did not have take the values it ran with; any other
+    /// missing field is an error naming it ([`saved`]).
+    pub fn parse_saved(text: &str) -> Result<Self> {
+        let table: toml::Table = toml::from_str(text).map_err(|e| Error::Config(e.to_string()))?;
+        Self::from_saved(table)
+    }
+
+    /// [`Config::parse_saved`] of a document already parsed into a table (a sweep spec's
+    /// `base`; its own `config_version` stays with the table, else it is version 0).
+    pub fn from_saved(mut table: toml::Table) -> Result<Self> {
+        let version = saved::take_version(&mut table)?;
+        saved::migrate(&mut table, version, &Self::whole_table())?;
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::Config(e.to_string()))
+    }
+
+    /// Every field of a config, as a table (the list a saved config must hold).
+    fn whole_table() -> toml::Table {
+        match toml::Value::try_from(Self::default()) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => unreachable!("a Config serialises to a TOML table"),
+        }
+    }
+
+    /// This config with the fields a partial TOML document gives replaced (a preset over a
+    /// setting, say); fields it leaves out keep this config's values, unlike
+    /// [`Config::parse`], whose fields left out take the defaults. Not yet validated.
+    pub fn overlay(&self, partial: &str) -> Result<Self> {
+        let given: toml::Table =
+            toml::from_str(partial).map_err(|e| Error::Config(e.to_string()))?;
+        if given.contains_key(saved::VERSION_KEY) {
+            return Err(Error::Config(format!(
+                "an overlay is a partial config; it has no {}",
+                saved::VERSION_KEY
+            )));
+        }
+        let toml::Value::Table(mut table) =
+            toml::Value::try_from(self).map_err(|e| Error::Config(e.to_string()))?
+        else {
+            unreachable!("a Config serialises to a TOML table");
+        };
+        merge(&mut table, given);
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::Config(e.to_string()))
+    }
+
+    /// [`Config::parse_saved`] of a file armprior wrote (a run folder's `config.toml`).
+    pub fn read_saved(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::parse_saved(&text).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
     }
 
     /// Read, parse and validate a TOML file.
@@ -1060,9 +1126,26 @@ impl Config {
         Self::parse(&text, algo).map_err(|e| Error::Config(format!("{}: {e}", path.display())))
     }
 
-    /// The fully resolved configuration as TOML, for the run folder.
+    /// The fully resolved configuration as TOML, for the run folder: every field, after
+    /// `config_version`, so that it is read back with the meaning it has now ([`saved`]).
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("a Config always serialises to TOML")
+        format!(
+            "{} = {CONFIG_VERSION}\n{}",
+            saved::VERSION_KEY,
+            toml::to_string_pretty(self).expect("a Config always serialises to TOML")
+        )
+    }
+}
+
+/// `given`'s fields into `table`, section by section.
+fn merge(table: &mut toml::Table, given: toml::Table) {
+    for (key, value) in given {
+        match (table.get_mut(&key), value) {
+            (Some(toml::Value::Table(inner)), toml::Value::Table(sub)) => merge(inner, sub),
+            (_, value) => {
+                table.insert(key, value);
+            }
+        }
     }
 }
 

@@ -1,0 +1,563 @@
+//! Saved configs keep their meaning. Every config armprior writes (a run folder's
+//! `config.toml`, a trial's `trial.toml`, a sweep's base, the config a learner serves) is
+//! whole and starts with `config_version`. Reading one back never fills a missing field with
+//! today's default: a field the writer's build did not have yet takes the value that build ran
+//! with ([`MIGRATIONS`]), and any other missing field is an error naming it.
+//!
+//! Files written before versioning (version 0) are whole as well (`Config::to_toml` always
+//! wrote every field), so what an old file lacks is exactly the fields added since its build;
+//! each has one migration here, checked by a test of its own.
+//!
+//! A hand-written config (`--config`, a spec file's base) has no `config_version` and keeps
+//! the documented rule: what it leaves out takes today's defaults.
+//!
+//! When a field is added, or a default changes in a way a whole file cannot carry (a field
+//! renamed or its unit changed), raise [`CONFIG_VERSION`] and add a migration with
+//! `since` = the new version.
+
+use crate::{Error, Result};
+
+/// The version of the configs this build writes.
+pub const CONFIG_VERSION: u32 = 1;
+
+/// The top-level key that carries the version.
+pub const VERSION_KEY: &str = "config_version";
+
+/// What a field was, in builds before it existed.
+#[derive(Debug, Clone, Copy)]
+pub enum Before {
+    /// This TOML value (the behaviour those builds had).
+    Value(&'static str),
+    /// The value of another field of the same file (the field split off from it).
+    SameAs(&'static str),
+}
+
+/// A field a saved config of a version below `since` may lack, and the value it ran with.
+#[derive(Debug, Clone, Copy)]
+pub struct Migration {
+    /// Dotted path, e.g. `sac.cost_warmup`.
+    pub field: &'static str,
+    /// The first config version whose files always hold it.
+    pub since: u32,
+    pub before: Before,
+    /// The commit that added it and what the old builds did.
+    pub why: &'static str,
+}
+
+/// Every field added after the first saved configs, oldest first.
+pub const MIGRATIONS: &[Migration] = &[
+    Migration {
+        field: "train.memory_limit_mb",
+        since: 1,
+        before: Before::Value("16384"),
+        why: "f1afe4d; a guard that refuses a config, not a setting of the run: today's default",
+    },
+    Migration {
+        field: "bus.inbox_bytes",
+        since: 1,
+        before: Before::Value("67108864"),
+        why: "f24d2f8; a bound on the learner's inbox, not a setting of the run: today's default",
+    },
+    Migration {
+        field: "sac.variant",
+        since: 1,
+        before: Before::Value("\"sac\""),
+        why: "72944cd added CrossQ; before it every run trained the paper's SAC",
+    },
+    Migration {
+        field: "sac.policy_average",
+        since: 1,
+        before: Before::Value("0.0"),
+        why: "72944cd; before it actors were sent the actor itself",
+    },
+    Migration {
+        field: "sac.adam_betas",
+        since: 1,
+        before: Before::Value("[0.9, 0.999]"),
+        why: "72944cd; before it Adam ran with PyTorch's betas",
+    },
+    Migration {
+        field: "sac.crossq",
+        since: 1,
+        before: Before::Value(
+            "{ policy_delay = 3, adam_betas = [0.5, 0.999], momentum = 0.01, eps = 0.001, \
+             warmup_updates = 100000, r_max = 3.0, d_max = 5.0 }",
+        ),
+        why: "72944cd; read only by the crossq variant, which no earlier run trained",
+    },
+    Migration {
+        field: "eval.workers",
+        since: 1,
+        before: Before::Value("1"),
+        why: "1e4e3be; the episodes are the same for any number of workers, and before it one \
+              thread scored the grid",
+    },
+    Migration {
+        field: "planet.planner",
+        since: 1,
+        before: Before::Value("\"cem\""),
+        why: "1e4e3be added iCEM; before it PlaNet planned with plain CEM",
+    },
+    Migration {
+        field: "planet.init_std",
+        since: 1,
+        before: Before::Value("1.0"),
+        why: "1e4e3be; before it CEM sampled from N(0, 1) every step",
+    },
+    Migration {
+        field: "planet.noise_beta",
+        since: 1,
+        before: Before::Value("3.0"),
+        why: "1e4e3be; iCEM's, read by no earlier run",
+    },
+    Migration {
+        field: "planet.population_decay",
+        since: 1,
+        before: Before::Value("1.25"),
+        why: "1e4e3be; iCEM's, read by no earlier run",
+    },
+    Migration {
+        field: "planet.elite_fraction",
+        since: 1,
+        before: Before::Value("0.3"),
+        why: "1e4e3be; iCEM's, read by no earlier run",
+    },
+    Migration {
+        field: "planet.momentum",
+        since: 1,
+        before: Before::Value("0.1"),
+        why: "1e4e3be; iCEM's, read by no earlier run",
+    },
+    Migration {
+        field: "planet.warm_start",
+        since: 1,
+        before: Before::Value("true"),
+        why: "1e4e3be; iCEM's, read by no earlier run",
+    },
+    Migration {
+        field: "planet.keep_best",
+        since: 1,
+        before: Before::Value("true"),
+        why: "1e4e3be; iCEM's, read by no earlier run",
+    },
+    Migration {
+        field: "planet.discount",
+        since: 1,
+        before: Before::Value("1.0"),
+        why: "1e4e3be; before it a plan scored the plain sum of its rewards",
+    },
+    Migration {
+        field: "planet.imagined_termination",
+        since: 1,
+        before: Before::Value("false"),
+        why: "1e4e3be; before it imagined rollouts ran to the horizon",
+    },
+    Migration {
+        field: "train.device",
+        since: 1,
+        before: Before::Value("\"cpu\""),
+        why: "1e4e3be added CUDA; before it libtorch ran on the CPU",
+    },
+    Migration {
+        field: "sac.n_step",
+        since: 1,
+        before: Before::Value("1"),
+        why: "26be92e; before it every target was one-step",
+    },
+    Migration {
+        field: "env.joint_velocity_tolerance",
+        since: 1,
+        before: Before::SameAs("env.velocity_tolerance"),
+        why: "26be92e split the continuity cost's joint scale off d_velocity (SPEC.md's formula)",
+    },
+    Migration {
+        field: "bus.final_scorecard_wait",
+        since: 1,
+        before: Before::Value("0.0"),
+        why: "96e1792; before it a finished learner left at once",
+    },
+    Migration {
+        field: "sac.cost_warmup",
+        since: 1,
+        before: Before::Value("0.0"),
+        why: "fb3b893 added the ramp; before it the costs had their full weight from the first \
+              update",
+    },
+    Migration {
+        field: "planet.replan_every",
+        since: 1,
+        before: Before::Value("1"),
+        why: "29c7a65; before it the planner searched at every step",
+    },
+    Migration {
+        field: "planet.terminal_value",
+        since: 1,
+        before: Before::Value("false"),
+        why: "36c5485; before it plans had no value at their end",
+    },
+    Migration {
+        field: "planet.value_lambda",
+        since: 1,
+        before: Before::Value("0.95"),
+        why: "36c5485; read only with terminal_value, which no earlier run had",
+    },
+    Migration {
+        field: "planet.lr_decay_fraction",
+        since: 1,
+        before: Before::Value("0.0"),
+        why: "62066a3; before it the learning rate was constant",
+    },
+    Migration {
+        field: "planet.train_threads",
+        since: 1,
+        before: Before::Value("1"),
+        why: "807e19a; before it a training step ran on one thread",
+    },
+];
+
+/// The version a saved document declares (0 when it has none), removed from `table`.
+pub fn take_version(table: &mut toml::Table) -> Result<u32> {
+    let Some(value) = table.remove(VERSION_KEY) else {
+        return Ok(0);
+    };
+    let version = value
+        .as_integer()
+        .and_then(|v| u32::try_from(v).ok())
+        .ok_or_else(|| {
+            Error::Config(format!(
+                "{VERSION_KEY} = {value}: expected a whole number (this build writes \
+                 {CONFIG_VERSION})"
+            ))
+        })?;
+    if version > CONFIG_VERSION {
+        return Err(Error::Config(format!(
+            "{VERSION_KEY} = {version}: written by a newer armprior (this build reads configs \
+             up to version {CONFIG_VERSION}); read it with that build"
+        )));
+    }
+    Ok(version)
+}
+
+/// Brings a saved config of `version` to this build's meaning: every field its build lacked
+/// gets the value that build ran with, then every field of a whole config must be there.
+/// `whole` is this build's config as a table (the field list); the error names the first
+/// field missing.
+pub fn migrate(table: &mut toml::Table, version: u32, whole: &toml::Table) -> Result<()> {
+    for m in MIGRATIONS.iter().filter(|m| version < m.since) {
+        if get(table, m.field).is_some() {
+            continue;
+        }
+        let value = match m.before {
+            Before::Value(text) => parse_value(text),
+            Before::SameAs(other) => get(table, other).cloned().ok_or_else(|| {
+                Error::Config(format!(
+                    "a saved config (version {version}) lacks {other}, which {} is read from",
+                    m.field
+                ))
+            })?,
+        };
+        set(table, m.field, value);
+    }
+    if let Some(missing) = first_missing(table, whole, "") {
+        return Err(Error::Config(format!(
+            "a saved config (version {version}) lacks {missing}: armprior writes every field, \
+             so this file was cut or edited; restore the field, or pass the file as a \
+             hand-written config without its {VERSION_KEY} line (today's defaults then fill \
+             what it leaves out)"
+        )));
+    }
+    Ok(())
+}
+
+fn parse_value(text: &str) -> toml::Value {
+    let doc: toml::Table = toml::from_str(&format!("v = {text}"))
+        .unwrap_or_else(|e| panic!("migration value {text:?} is not TOML: {e}"));
+    doc["v"].clone()
+}
+
+fn get<'a>(table: &'a toml::Table, path: &str) -> Option<&'a toml::Value> {
+    let mut parts = path.split('.');
+    let mut value = table.get(parts.next()?)?;
+    for part in parts {
+        value = value.as_table()?.get(part)?;
+    }
+    Some(value)
+}
+
+fn set(table: &mut toml::Table, path: &str, value: toml::Value) {
+    let (parents, leaf) = path.rsplit_once('.').unwrap_or(("", path));
+    let mut at = table;
+    for part in parents.split('.').filter(|p| !p.is_empty()) {
+        at = at
+            .entry(part)
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .expect("a migration's parent is a section");
+    }
+    at.insert(leaf.to_owned(), value);
+}
+
+/// The first field of `whole` (depth first, in its order) that `table` lacks.
+fn first_missing(table: &toml::Table, whole: &toml::Table, prefix: &str) -> Option<String> {
+    for (key, value) in whole {
+        let path = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        match (value, table.get(key)) {
+            (_, None) => return Some(path),
+            (toml::Value::Table(inner), Some(toml::Value::Table(given))) => {
+                if let Some(missing) = first_missing(given, inner, &path) {
+                    return Some(missing);
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Config, PlannerKind, SacVariant};
+
+    /// Today's whole config as a saved file, less `field`, as an unversioned (version 0)
+    /// document: what a build before the field wrote.
+    fn without(field: &str) -> String {
+        let mut table = whole();
+        let (parents, leaf) = field.rsplit_once('.').unwrap();
+        let mut at = &mut table;
+        for part in parents.split('.') {
+            at = at.get_mut(part).unwrap().as_table_mut().unwrap();
+        }
+        assert!(
+            at.remove(leaf).is_some(),
+            "{field} is a field of today's config"
+        );
+        toml::to_string(&table).unwrap()
+    }
+
+    fn whole() -> toml::Table {
+        let text = Config::default().to_toml();
+        let mut table: toml::Table = toml::from_str(&text).unwrap();
+        table.remove(VERSION_KEY);
+        table
+    }
+
+    /// Reads `text` as a saved config, the way run folders are read.
+    fn read(text: &str) -> Config {
+        Config::parse_saved(text).unwrap()
+    }
+
+    #[test]
+    fn a_saved_config_round_trips_with_its_version() {
+        let mut c = Config::default();
+        c.sac.cost_warmup = 0.25;
+        let text = c.to_toml();
+        assert!(
+            text.starts_with(&format!("{VERSION_KEY} = {CONFIG_VERSION}\n")),
+            "{text}"
+        );
+        assert_eq!(read(&text), c);
+        // Parsed as any --config file, the version marks it saved and it reads the same.
+        assert_eq!(Config::parse(&text, None).unwrap(), c);
+    }
+
+    #[test]
+    fn every_migration_names_a_field_of_todays_config() {
+        let table = whole();
+        for m in MIGRATIONS {
+            assert!(get(&table, m.field).is_some(), "{} is not a field", m.field);
+            if let Before::SameAs(other) = m.before {
+                assert!(get(&table, other).is_some(), "{other} is not a field");
+            }
+            let _ = parse_value(match m.before {
+                Before::Value(v) => v,
+                Before::SameAs(_) => "0",
+            });
+        }
+    }
+
+    // One test per migrated field that changes what a run does; the fields that change
+    // nothing a run computes (guards, iCEM's numbers under CEM, CrossQ's under SAC) are
+    // covered by the round trip of `every_field_missing_from_an_old_file_takes_its_old_value`.
+
+    #[test]
+    fn an_old_file_without_sac_variant_trained_the_papers_sac() {
+        assert_eq!(read(&without("sac.variant")).sac.variant, SacVariant::Sac);
+    }
+
+    #[test]
+    fn an_old_file_without_cost_warmup_had_fixed_weights() {
+        assert_eq!(read(&without("sac.cost_warmup")).sac.cost_warmup, 0.0);
+    }
+
+    #[test]
+    fn an_old_file_without_a_joint_scale_used_d_velocity_for_continuity() {
+        let mut table: toml::Table =
+            toml::from_str(&without("env.joint_velocity_tolerance")).unwrap();
+        set(
+            &mut table,
+            "env.velocity_tolerance",
+            toml::Value::Float(0.3),
+        );
+        let c = read(&toml::to_string(&table).unwrap());
+        assert_eq!(c.env.joint_velocity_tolerance, 0.3);
+    }
+
+    #[test]
+    fn an_old_file_without_the_planner_planned_with_the_papers_objective_and_cem() {
+        let mut table = whole();
+        let planet = table
+            .get_mut("planet")
+            .and_then(toml::Value::as_table_mut)
+            .unwrap();
+        for field in [
+            "planner",
+            "init_std",
+            "discount",
+            "imagined_termination",
+            "noise_beta",
+            "population_decay",
+            "elite_fraction",
+            "momentum",
+            "warm_start",
+            "keep_best",
+        ] {
+            planet.remove(field).unwrap();
+        }
+        let p = read(&toml::to_string(&table).unwrap()).planet;
+        assert_eq!(p.planner, PlannerKind::Cem);
+        assert_eq!((p.init_std, p.discount), (1.0, 1.0));
+        assert!(!p.imagined_termination);
+    }
+
+    #[test]
+    fn an_old_file_without_n_step_had_one_step_targets() {
+        assert_eq!(read(&without("sac.n_step")).sac.n_step, 1);
+    }
+
+    #[test]
+    fn an_old_file_without_lr_decay_had_a_constant_rate() {
+        assert_eq!(
+            read(&without("planet.lr_decay_fraction"))
+                .planet
+                .lr_decay_fraction,
+            0.0
+        );
+    }
+
+    #[test]
+    fn an_old_file_without_replan_every_searched_every_step() {
+        assert_eq!(read(&without("planet.replan_every")).planet.replan_every, 1);
+    }
+
+    #[test]
+    fn an_old_file_without_terminal_value_planned_without_one() {
+        assert!(
+            !read(&without("planet.terminal_value"))
+                .planet
+                .terminal_value
+        );
+    }
+
+    #[test]
+    fn an_old_file_without_train_threads_trained_on_one_thread() {
+        assert_eq!(
+            read(&without("planet.train_threads")).planet.train_threads,
+            1
+        );
+    }
+
+    #[test]
+    fn an_old_file_without_final_scorecard_wait_left_at_once() {
+        assert_eq!(
+            read(&without("bus.final_scorecard_wait"))
+                .bus
+                .final_scorecard_wait,
+            0.0
+        );
+    }
+
+    #[test]
+    fn an_old_file_without_device_ran_on_the_cpu() {
+        assert_eq!(
+            read(&without("train.device")).train.device,
+            crate::config::DeviceChoice::Cpu
+        );
+    }
+
+    #[test]
+    fn an_old_file_without_policy_average_or_betas_sent_the_actor_with_pytorchs_betas() {
+        assert_eq!(read(&without("sac.policy_average")).sac.policy_average, 0.0);
+        assert_eq!(
+            read(&without("sac.adam_betas")).sac.adam_betas,
+            [0.9, 0.999]
+        );
+    }
+
+    #[test]
+    fn an_old_file_without_eval_workers_scored_on_one_thread() {
+        assert_eq!(read(&without("eval.workers")).eval.workers, 1);
+    }
+
+    #[test]
+    fn every_field_missing_from_an_old_file_takes_its_old_value() {
+        // An unversioned file lacking every migrated field (the oldest build's) reads, and
+        // each field holds its migration's value.
+        let mut table = whole();
+        for m in MIGRATIONS {
+            let (parents, leaf) = m.field.rsplit_once('.').unwrap();
+            table
+                .get_mut(parents)
+                .and_then(toml::Value::as_table_mut)
+                .unwrap()
+                .remove(leaf);
+        }
+        let text = toml::to_string(&table).unwrap();
+        let c = read(&text);
+        let back: toml::Table = toml::from_str(&c.to_toml()).unwrap();
+        for m in MIGRATIONS {
+            let expected = match m.before {
+                Before::Value(v) => parse_value(v),
+                Before::SameAs(other) => get(&back, other).unwrap().clone(),
+            };
+            assert_eq!(get(&back, m.field), Some(&expected), "{}", m.field);
+        }
+    }
+
+    #[test]
+    fn a_saved_file_missing_a_field_that_always_existed_is_refused_naming_it() {
+        let err = Config::parse_saved(&without("sac.hidden"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("lacks sac.hidden"), "{err}");
+        // A versioned file gets no migrations: one of this version lacking a field is cut.
+        let text = format!(
+            "{VERSION_KEY} = {CONFIG_VERSION}\n{}",
+            without("sac.cost_warmup")
+        );
+        let err = Config::parse(&text, None).unwrap_err().to_string();
+        assert!(err.contains("lacks sac.cost_warmup"), "{err}");
+    }
+
+    #[test]
+    fn a_config_from_a_newer_build_is_refused() {
+        let text = Config::default().to_toml().replacen(
+            &format!("{VERSION_KEY} = {CONFIG_VERSION}"),
+            &format!("{VERSION_KEY} = 99"),
+            1,
+        );
+        let err = Config::parse_saved(&text).unwrap_err().to_string();
+        assert!(err.contains("newer armprior"), "{err}");
+    }
+
+    #[test]
+    fn a_hand_written_partial_config_still_takes_todays_defaults() {
+        let c = Config::parse("[sac]\nhidden = 64\n", None).unwrap();
+        assert_eq!(c.sac.hidden, 64);
+        assert_eq!(c.sac.cost_warmup, Config::default().sac.cost_warmup);
+    }
+}
