@@ -38,9 +38,9 @@ enum Command {
     /// Cost-weight sweeps: many trials (cost x weight x seed) on a local pool or a Docker
     /// swarm, resumable, with a results table and plots.
     Sweep(sweep::SweepArgs),
-    /// The paper's experiments (SAC and PlaNet, every cost at three weights, over seeds) as
-    /// two sweeps, and a report: both Table 1s, the weight tables, Fig. 1b and 1c, and each
-    /// claim tested with its interval.
+    /// The paper's experiments (SAC and PlaNet, every cost at three weights, over seeds) in
+    /// the paper's setting and armprior's, as sweeps, and a report: the Table 1s, the weight
+    /// tables, Fig. 1b and 1c, and each claim tested with its interval in each setting.
     Reproduce(reproduce::ReproduceArgs),
     /// Print a run's live metrics and scorecards.
     Watch(cli::roles::WatchArgs),

@@ -18,13 +18,42 @@ fn trials(dir: &std::path::Path) -> Vec<(String, String)> {
         .collect()
 }
 
+/// Copies folder `from` into `to`, recursively.
+fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_tree(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// The rows of the markdown table whose header line starts with `header`, after `heading`.
+fn table_after<'a>(report: &'a str, heading: &str, header: &str) -> Vec<&'a str> {
+    let start = report
+        .find(heading)
+        .unwrap_or_else(|| panic!("no {heading:?} in:\n{report}"));
+    report[start..]
+        .lines()
+        .skip_while(|l| !l.starts_with(header))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .collect()
+}
+
 #[test]
-fn a_quick_reproduction_writes_a_report_with_every_section() {
+fn a_quick_reproduction_in_both_settings_reports_them_side_by_side_and_rebuilds_from_its_export() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("repro");
     let dir_arg = dir.to_str().unwrap();
     armprior_ok(&[
         "reproduce",
+        "--setting",
+        "both",
         "--quick",
         "--seeds",
         "2",
@@ -34,51 +63,82 @@ fn a_quick_reproduction_writes_a_report_with_every_section() {
         dir_arg,
     ]);
 
-    // The baseline and five costs at three weights, per seed; PlaNet adds its model per seed.
-    let free = trials(&dir.join("model-free"));
-    let based = trials(&dir.join("model-based"));
-    assert_eq!(free.len(), 2 * 16, "{free:?}");
-    assert_eq!(based.len(), 2 * 17, "{based:?}");
-    assert!(free.iter().chain(&based).all(|t| t.1 == "done"));
-    assert!(free.iter().any(|t| t.0 == "sac-torque-energy0.01-seed1"));
-    assert!(based.iter().any(|t| t.0 == "planet-torque-model-seed0"));
+    // Per setting: the baseline and five costs at three weights per seed; PlaNet adds its
+    // model per seed. The paper's setting adds its planner's subset: seed 0's model (copied,
+    // not trained) and the baseline and each cost at 0.1.
+    for setting in ["paper", "armprior"] {
+        let free = trials(&dir.join(setting).join("model-free"));
+        let based = trials(&dir.join(setting).join("model-based"));
+        assert_eq!(free.len(), 2 * 16, "{free:?}");
+        assert_eq!(based.len(), 2 * 17, "{based:?}");
+        assert!(free.iter().chain(&based).all(|t| t.1 == "done"));
+    }
+    let subset = trials(&dir.join("paper/paper-planner"));
+    assert_eq!(subset.len(), 7, "{subset:?}");
+    assert!(subset.iter().all(|t| t.1 == "done"), "{subset:?}");
+    assert!(!dir.join("armprior/paper-planner").exists());
+    // Each setting's trials ran its own config: the paper's SAC without a ramp, armprior's
+    // CrossQ with one; the paper's planner on the subset.
+    let recorded = |path: &str| -> toml::Table {
+        toml::from_str(&std::fs::read_to_string(dir.join(path)).unwrap()).unwrap()
+    };
+    let paper = recorded("paper/model-free/runs/sac-torque-energy0.1-seed1/config.toml");
+    let ours = recorded("armprior/model-free/runs/sac-torque-energy0.1-seed1/config.toml");
+    assert_eq!(paper["sac"]["variant"].as_str(), Some("sac"));
+    assert_eq!(paper["sac"]["cost_warmup"].as_float(), Some(0.0));
+    assert_eq!(
+        paper["env"]["joint_velocity_tolerance"].as_float(),
+        Some(0.2)
+    );
+    assert_eq!(ours["sac"]["variant"].as_str(), Some("crossq"));
+    assert_eq!(ours["sac"]["cost_warmup"].as_float(), Some(0.4));
+    let cem = recorded("paper/paper-planner/runs/planet-torque-none-seed0/config.toml");
+    assert_eq!(cem["planet"]["planner"].as_str(), Some("cem"));
+    assert_eq!(cem["planet"]["horizon"].as_integer(), Some(12));
 
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     for section in [
         "**Quick run (`--quick`)**",
         "## What ran",
-        "- Seeds 0, 1 (each experiment once per seed)",
+        "### The paper's setting",
+        "### Armprior's setting",
+        "the paper's SAC (`sac.variant = \"sac\"`",
+        "CrossQ (`sac.variant = \"crossq\"`)",
+        "fixed cost weights from the first update",
         "each cost ramped in over the first 40% of the updates",
-        "All 66 trials are done.",
+        "The paper's planner (`paper/paper-planner/`)",
+        "(From each finished trial's own config.toml.)",
+        "## Where the settings differ",
+        "| `sac.variant` | sac | crossq | The paper, section 3",
+        "| `env.joint_velocity_tolerance` | 0.2 | 0.5 | SPEC.md",
+        "All 139 trials are done.",
         "## Where the time went",
-        "| SAC agents (model-free) | 32 |",
-        "| PlaNet models | 2 |",
-        "| decision-time evaluations | 32 |",
-        "## Table 1: model-free agents, w = 0.1",
-        "## Table 1, model-based: the costs at decision time, w = 0.1",
-        "## The weights",
-        "### Model-free",
-        "### Model-based",
+        "| `paper/model-free`: SAC agents | 32 |",
+        "| `armprior/model-based`: PlaNet models | 2 |",
+        "| `paper/paper-planner`: decision-time evaluations | 6 |",
+        "## Table 1, the paper's setting",
+        "## Table 1, armprior's setting",
+        "### The paper's planner at decision time, w = 0.1",
+        "## The weights, the paper's setting",
         "| energy w = 0.5 | 2 |",
-        "## Figures",
-        "![Fig. 1b",
+        "## Figures, the paper's setting",
+        "![Fig. 1b: end-effector paths, energy agent (blue) against the baseline (grey)](paper/figures/fig1b-paths.svg)",
         "![Fig. 1c",
         "## The paper's claims",
+        "verdicts differ between the settings",
+        "### The numbers, the paper's setting",
+        "### The numbers, armprior's setting",
     ] {
         assert!(report.contains(section), "no {section:?} in:\n{report}");
     }
-    // Both Table 1s: human, random, baseline and the five costs, each over two seeds.
-    let table_rows = |heading: &str| -> Vec<String> {
-        let start = report.find(heading).unwrap();
-        report[start..]
-            .lines()
-            .skip_while(|l| !l.starts_with("| agent"))
-            .skip(2)
-            .take_while(|l| l.starts_with('|'))
+    // Each Table 1: human, random, baseline and the five costs, each over two seeds.
+    let agents = |text: &str, heading: &str| -> Vec<String> {
+        table_after(text, heading, "| agent")
+            .iter()
             .map(|l| l.split('|').nth(1).unwrap().trim().to_owned())
             .collect()
     };
-    let agents = [
+    let all = [
         "human",
         "random",
         "baseline",
@@ -88,42 +148,63 @@ fn a_quick_reproduction_writes_a_report_with_every_section() {
         "smoothness",
         "continuity",
     ];
-    assert_eq!(table_rows("## Table 1: model-free"), agents);
-    assert_eq!(table_rows("## Table 1, model-based"), agents);
-
-    // The figures: SVGs with their axes, drawn from the seed-0 policies.
-    let paths = std::fs::read_to_string(dir.join("figures/fig1b-paths.svg")).unwrap();
-    assert!(
-        paths.starts_with("<svg") && paths.contains("x (m)"),
-        "{paths}"
+    for setting in ["the paper's setting", "armprior's setting"] {
+        let at = report.find(&format!("## Table 1, {setting}")).unwrap();
+        let section = &report[at..];
+        assert_eq!(agents(section, "### Model-free agents"), all);
+        assert_eq!(agents(section, "### Model-based: the costs"), all);
+    }
+    // The paper's planner's subset: one seed of each.
+    let subset_rows = table_after(
+        &report,
+        "### The paper's planner at decision time",
+        "| agent",
     );
-    assert!(paths.contains("energy (w = 0.1, seed 0)") && paths.contains("baseline (seed 0)"));
-    let joints = std::fs::read_to_string(dir.join("figures/fig1c-joint-velocities.svg")).unwrap();
-    assert!(joints.contains("joint velocity (rad/s)"));
-    assert!(joints.contains("continuity (w = 0.1, seed 0): joint 3"));
+    assert_eq!(subset_rows.len(), all.len(), "{subset_rows:#?}");
+    assert!(
+        subset_rows[2].starts_with("| baseline | 1 |"),
+        "{subset_rows:#?}"
+    );
 
-    // The claims table: 5 costs for each per-cost claim (learns the task, own metric, all
-    // metrics, grows with the weight, decision-time own metric, less than model-free), and the
-    // two single claims.
-    let claims: Vec<&str> = report
-        .lines()
-        .skip_while(|l| !l.starts_with("| claim |"))
-        .skip(2)
-        .take_while(|l| l.starts_with('|'))
-        .collect();
-    assert_eq!(claims.len(), 6 * 5 + 2, "{claims:#?}");
-    for line in &claims {
+    // The side-by-side table: both settings' verdicts of every case of every claim: 5 costs
+    // for each per-cost claim (learns the task, own metric, all metrics, grows with the
+    // weight, decision-time own metric, less than model-free), the two single claims, and
+    // the paper's planner's 5 own-metric cases and its duration case.
+    let side = table_after(
+        &report,
+        "## The paper's claims",
+        "| claim | case | the paper's setting",
+    );
+    assert_eq!(side.len(), 6 * 5 + 2 + 6, "{side:#?}");
+    for line in &side[..32] {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        for verdict in &cells[3..5] {
+            assert!(
+                *verdict == "**yes**" || *verdict == "**no**",
+                "two seeds of every trial, so every case is tested in both settings: {line}"
+            );
+        }
+    }
+    // The paper's planner runs one seed: its cases are untested there, and armprior's
+    // setting has none.
+    for line in &side[32..] {
+        assert!(line.contains("the paper's planner"), "{line}");
         assert!(
-            line.contains("**yes**") || line.contains("**no**"),
-            "two seeds of every trial, so every case is tested: {line}"
+            line.contains("not tested") && line.ends_with("| - |"),
+            "{line}"
         );
     }
-    // Under the paper's objective (the quick preset's) the duration cost is the same for every
-    // plan, so the planner picks the same actions:
-    // the same scores on both seeds, and every interval of a difference of 0 holds 0.
-    let duration = claims
+    // Under the paper's objective (the plain sum of rewards to the horizon) the duration
+    // cost is the same for every plan, so the planner picks the same actions: the same
+    // scores on both seeds, and every interval of a difference of 0 holds 0.
+    let numbers = table_after(
+        &report,
+        "### The numbers, the paper's setting",
+        "| claim | case",
+    );
+    let duration = numbers
         .iter()
-        .find(|l| l.contains("model-based duration") && l.contains("changes nothing"))
+        .find(|l| l.contains("| model-based duration |"))
         .unwrap();
     assert!(
         duration.contains("**yes**")
@@ -134,14 +215,223 @@ fn a_quick_reproduction_writes_a_report_with_every_section() {
     // The report is rewritten from the folder alone, to the same text.
     std::fs::remove_file(dir.join("report.md")).unwrap();
     armprior_ok(&["reproduce", "--report", dir_arg]);
-    let again = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert_eq!(again, report);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("report.md")).unwrap(),
+        report
+    );
 
-    // A finished reproduction resumes to nothing left to run.
-    armprior_ok(&["reproduce", "--resume", dir_arg]);
-    assert!(trials(&dir.join("model-free"))
+    // The committable copy holds no checkpoint, replay or policy, and rewrites the same
+    // report byte for byte.
+    let copy = tmp.path().join("copy");
+    let copy_arg = copy.to_str().unwrap();
+    armprior_ok(&["reproduce", "--export", dir_arg, "--out", copy_arg]);
+    let mut stack = vec![copy.clone()];
+    while let Some(folder) = stack.pop() {
+        for entry in std::fs::read_dir(&folder).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            assert!(
+                ![
+                    "policy.json",
+                    "replay.bin",
+                    "model.safetensors",
+                    "trial.log"
+                ]
+                .contains(&name.as_str())
+                    && !name.starts_with("events"),
+                "{} was exported",
+                path.display()
+            );
+            if path.is_dir() {
+                stack.push(path);
+            }
+        }
+    }
+    std::fs::remove_file(copy.join("report.md")).unwrap();
+    armprior_ok(&["reproduce", "--report", copy_arg]);
+    assert_eq!(
+        std::fs::read_to_string(copy.join("report.md")).unwrap(),
+        report
+    );
+
+    // A plan estimated from the copy's times: the same quick configs, so they carry over.
+    // The model-free part of three seeds is 48 SAC trials of the same 1200 steps: 1.5 times
+    // the two seeds' 32 trials' time (results.csv's wall_seconds, the ledger's to 0.1 s).
+    let plan = tmp.path().join("plan");
+    let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args([
+            "reproduce",
+            "--plan",
+            "--quick",
+            "--seeds",
+            "3",
+            "--parallel",
+            "2",
+        ])
+        .args(["--times-from", copy_arg, "--out", plan.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "estimate from the trial times of {copy_arg} (made on "
+        )),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("untimed"), "{stderr}");
+    let mut reader = csv::Reader::from_path(dir.join("paper/model-free/results.csv")).unwrap();
+    let wall = reader
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == "wall_seconds")
+        .unwrap();
+    let seconds: f64 = reader
+        .records()
+        .map(|r| r.unwrap()[wall].parse::<f64>().unwrap())
+        .sum();
+    let line = stderr
+        .lines()
+        .find(|l| l.trim_start().starts_with("paper/model-free: 48 trials, "))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    let minutes: f64 = line
+        .split(", ")
+        .nth(1)
+        .and_then(|m| m.strip_suffix(" min of trial time"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let expected = 1.5 * seconds / 60.0;
+    assert!(
+        (minutes - expected).abs() <= 0.1,
+        "{minutes} against {expected}: {line}"
+    );
+
+    // A finished reproduction, and its copy, resume to nothing left to run.
+    armprior_ok(&["reproduce", "--resume", copy_arg]);
+    assert!(trials(&copy.join("paper/model-free"))
         .iter()
         .all(|t| t.1 == "done"));
+    assert_eq!(
+        std::fs::read_to_string(copy.join("report.md")).unwrap(),
+        report
+    );
+
+    // A copy made while a trial ran holds only that trial's trial.toml, and its ledger says
+    // running: resuming it runs that trial again and no other.
+    let id = "sac-torque-none-seed1";
+    let runs = copy.join("armprior/model-free/runs");
+    std::fs::remove_dir_all(runs.join(id)).unwrap();
+    std::fs::create_dir_all(runs.join(id)).unwrap();
+    std::fs::copy(
+        dir.join("armprior/model-free/runs")
+            .join(id)
+            .join("trial.toml"),
+        runs.join(id).join("trial.toml"),
+    )
+    .unwrap();
+    let ledger = copy.join("armprior/model-free/trials.csv");
+    let edited: String = std::fs::read_to_string(&ledger)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.starts_with(&format!("{id},")) {
+                format!("{id},running,1,,,\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    std::fs::write(&ledger, edited).unwrap();
+    armprior_ok(&["reproduce", "--resume", copy_arg]);
+    let mut reader = csv::Reader::from_path(&ledger).unwrap();
+    for record in reader.records() {
+        let r = record.unwrap();
+        let expected = if &r[0] == id { "2" } else { "1" };
+        assert_eq!((&r[1], &r[2]), ("done", expected), "{r:?}");
+    }
+    assert!(runs.join(id).join("scorecard.json").is_file());
+}
+
+/// The reproduction committed in docs/results/ rewrites its own report byte for byte: every
+/// number in it comes from the files beside it, none from this build's defaults.
+#[test]
+fn the_committed_reproduction_rebuilds_its_report_byte_for_byte() {
+    let committed = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(COMMITTED);
+    let tmp = tempfile::tempdir().unwrap();
+    let copy = tmp.path().join("copy");
+    copy_tree(&committed, &copy);
+    std::fs::remove_file(copy.join("report.md")).unwrap();
+    armprior_ok(&["reproduce", "--report", copy.to_str().unwrap()]);
+    let rebuilt = std::fs::read_to_string(copy.join("report.md")).unwrap();
+    let original = std::fs::read_to_string(committed.join("report.md")).unwrap();
+    assert!(
+        rebuilt == original,
+        "the rebuilt report differs:\n{rebuilt}"
+    );
+}
+
+/// The committed reproduction (docs/results.md says how it was made).
+const COMMITTED: &str = "docs/results/reproduce-quick";
+
+/// A reproduction folder of the first layout (one setting, no `format`), as the half-budget
+/// one committed before settings existed: refused with what it is, not misread.
+#[test]
+fn a_reproduction_of_the_old_layout_is_refused_naming_what_it_is() {
+    let tmp = tempfile::tempdir().unwrap();
+    let old = tmp.path().join("old");
+    std::fs::create_dir_all(old.join("model-free")).unwrap();
+    std::fs::write(
+        old.join("reproduce.toml"),
+        "quick = false\nseeds = [0, 1, 2]\n\n[bootstrap]\nresamples = 10000\nconfidence = 0.95\nseed = 0\n",
+    )
+    .unwrap();
+    for flag in ["--report", "--resume"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+            .args(["reproduce", flag, old.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{flag} read it");
+        assert!(
+            stderr.contains("a reproduction of an older armprior (format 1"),
+            "{flag}: {stderr}"
+        );
+    }
+    assert!(!old.join("report.md").exists());
+}
+
+/// A copy made without the trials' files (the old way of committing one) cannot be reported
+/// on: refused, naming the first trial whose files are missing.
+#[test]
+fn a_copy_without_its_trials_files_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("r");
+    armprior_ok(&[
+        "reproduce",
+        "--plan",
+        "--quick",
+        "--seeds",
+        "1",
+        "--setting",
+        "armprior",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let ledger = dir.join("armprior/model-free/trials.csv");
+    let text = std::fs::read_to_string(&ledger).unwrap();
+    std::fs::write(&ledger, text.replace(",pending,0,", ",done,1,")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(["reproduce", "--report", dir.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("armprior/model-free: 16 trials are done in trials.csv but their run folders hold no scorecard.json"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -223,7 +513,15 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
     let tmp = tempfile::tempdir().unwrap();
     let plan = |name: &str, flags: &str| -> std::path::PathBuf {
         let dir = tmp.path().join(name);
-        let mut args = vec!["reproduce", "--plan", "--quick", "--seeds", "1"];
+        let mut args = vec![
+            "reproduce",
+            "--plan",
+            "--quick",
+            "--seeds",
+            "1",
+            "--setting",
+            "armprior",
+        ];
         args.extend(flags.split_whitespace());
         args.extend(["--out", dir.to_str().unwrap()]);
         armprior_ok(&args);
@@ -234,7 +532,7 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
     let threads = |dir: &std::path::Path| -> Vec<(i64, i64, i64)> {
         let mut found = Vec::new();
         for part in ["model-free", "model-based"] {
-            for entry in std::fs::read_dir(dir.join(part).join("runs")).unwrap() {
+            for entry in std::fs::read_dir(dir.join("armprior").join(part).join("runs")).unwrap() {
                 let text =
                     std::fs::read_to_string(entry.unwrap().path().join("trial.toml")).unwrap();
                 let config: toml::Table = toml::from_str(&text).unwrap();
@@ -261,8 +559,8 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
     let given = plan("given", "--parallel 1 --threads 3");
     // One seed: the baseline and five costs at three weights (16), PlaNet with its model (17).
     assert_eq!(threads(&given), expected(3));
-    let mut ledgers = trials(&given.join("model-free"));
-    ledgers.extend(trials(&given.join("model-based")));
+    let mut ledgers = trials(&given.join("armprior/model-free"));
+    ledgers.extend(trials(&given.join("armprior/model-based")));
     assert!(ledgers.iter().all(|t| t.1 == "pending"), "{ledgers:?}");
     assert!(
         !given.join("report.md").exists(),

@@ -1,7 +1,8 @@
 //! The paper's two figures of movements, redrawn from the first seed's trained policies,
 //! evaluated again on their grid (their own `config.toml`, episode seeds from 0): Fig. 1b, the
 //! hand's paths of the energy agent (blue) over the baseline's (grey), and Fig. 1c, the joint
-//! velocities of the continuity agent (blue) against the baseline's (grey).
+//! velocities of the continuity agent (blue) against the baseline's (grey). A figure whose
+//! policies are not in the folder (a committed copy keeps no `policy.json`) is kept as drawn.
 
 use std::path::Path;
 
@@ -20,7 +21,8 @@ pub struct Figure {
     pub drawn: Result<String, String>,
 }
 
-/// Draws both figures into `DIR/figures/` from the model-free sweep in `free_dir`.
+/// Draws both figures into `DIR/figures/` (DIR a setting's folder) from the model-free sweep
+/// in `free_dir`.
 pub fn write(dir: &Path, free_dir: &Path, spec: &SweepSpec) -> anyhow::Result<Vec<Figure>> {
     let out = dir.join("figures");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -48,6 +50,9 @@ pub fn write(dir: &Path, free_dir: &Path, spec: &SweepSpec) -> anyhow::Result<Ve
         ),
     ] {
         let drawn = match (baseline, pick(cost, Some(TABLE_WEIGHT))) {
+            (Some(baseline), Some(agent)) if kept(free_dir, &out.join(file), baseline, agent) => {
+                Ok(format!("{} and {}", baseline.id, agent.id))
+            }
             (Some(baseline), Some(agent)) => {
                 figure(free_dir, &out.join(file), baseline, agent, seed, draw)
                     .map_err(|e| format!("{e:#}"))
@@ -59,6 +64,12 @@ pub fn write(dir: &Path, free_dir: &Path, spec: &SweepSpec) -> anyhow::Result<Ve
         figures.push(Figure { title, file, drawn });
     }
     Ok(figures)
+}
+
+/// A figure drawn before whose policies are gone (a committed copy): kept as it is.
+fn kept(free_dir: &Path, svg: &Path, baseline: &Trial, agent: &Trial) -> bool {
+    let policy = |t: &Trial| free_dir.join("runs").join(&t.id).join("policy.json");
+    svg.is_file() && !(policy(baseline).is_file() && policy(agent).is_file())
 }
 
 #[derive(Clone, Copy)]
@@ -97,7 +108,7 @@ fn figure(
 fn replay(free_dir: &Path, trial: &Trial, label: &str) -> anyhow::Result<(Config, Evaluation)> {
     let run = free_dir.join("runs").join(&trial.id);
     let mut policy = crate::cli::eval::sac_policy(&run, label)?;
-    let config = Config::read(&run.join("config.toml"))?;
+    let config = Config::read_saved(&run.join("config.toml"))?;
     let (targets, _) = grid_targets(&config.env, &config.eval);
     Ok((
         config.clone(),

@@ -1,20 +1,30 @@
-//! `armprior reproduce`: the paper's experiments as two sweeps and a report. A reproduction is
-//! a folder:
+//! `armprior reproduce`: the paper's experiments as sweeps and a report, in the paper's
+//! setting, in armprior's, or in both side by side. A reproduction is a folder:
 //!
-//! - `reproduce.toml`: what was asked for (seeds, quick or not, the bootstrap's settings);
-//! - `model-free/`: a sweep (`armprior sweep`'s folder) of SAC with the baseline and each cost
-//!   at the paper's three weights, torque control, every seed;
-//! - `model-based/`: a PlaNet sweep, one model per seed trained on the task reward, every cost
-//!   at the three weights at decision time;
-//! - `figures/`: Fig. 1b (paths of the baseline and the energy agent) and Fig. 1c (joint
-//!   velocities of the baseline and the continuity agent), from the first seed's policies;
-//! - `report.md`: both Table 1s, the weight tables, the figures, the claims table ([`claims`])
-//!   and where the time went ([`report`]).
+//! - `reproduce.toml`: what was asked for (the settings, seeds, quick or not, the flags that
+//!   overrode a setting, the bootstrap's settings, the machine it was made on);
+//! - one folder per setting, `paper/` and `armprior/`, each with
+//!   - `model-free/`: a sweep (`armprior sweep`'s folder) of SAC with the baseline and each
+//!     cost at the paper's three weights, torque control, every seed;
+//!   - `model-based/`: a PlaNet sweep, one model per seed trained on the task reward, every
+//!     cost at the three weights at decision time;
+//!   - `paper-planner/` (the paper's setting, when it trains with a cheaper planner than the
+//!     paper's): the first seed's model planning with the paper's CEM at decision time, the
+//!     baseline and each cost at 0.1, on a smaller grid ([`Half::PaperPlanner`]);
+//!   - `figures/`: Fig. 1b and Fig. 1c from the first seed's policies;
+//!   - `setting.toml` (the paper's): the overlay it was made with, each line with its source;
+//! - `report.md`: what ran (read from every trial's own recorded config), the settings side
+//!   by side, where the time went, the Table 1s, the weight tables, the figures and the
+//!   claims, each claim's verdict in each setting in one table ([`report`], [`claims`]).
 //!
-//! The sweeps run one after the other on the sweep machinery, so `--resume` continues either
-//! from where it stopped, and the report is rewritten from whatever is done each time.
+//! The sweeps run one after the other on the sweep machinery, so `--resume` continues from
+//! where it stopped, and the report is rewritten from whatever is done each time. `--export`
+//! copies the files the report is made from (no checkpoints, replay or policies), so a
+//! reproduction can be committed, rebuilt byte for byte by `--report`, and resumed elsewhere
+//! ([`export`]).
 
 mod claims;
+mod export;
 mod figures;
 mod report;
 
@@ -29,26 +39,42 @@ use armprior_common::{Algo, Config, ControlMode};
 use serde::{Deserialize, Serialize};
 
 use crate::sweep::ledger::{Ledger, State};
-use crate::sweep::spec::{Backend, SweepSpec};
+use crate::sweep::spec::{Backend, SweepSpec, TrialKind};
 
 /// The paper's cost weights (section 3.2): every cost is tried at each.
 pub const PAPER_WEIGHTS: [f64; 3] = [0.01, 0.1, 0.5];
 /// The weight of the paper's Table 1.
 pub const TABLE_WEIGHT: f64 = 0.1;
 
+/// The paper's setting over armprior's defaults, each line with its source.
+pub const PAPER_SETTING: &str = include_str!("paper.toml");
 const QUICK_SAC: &str = include_str!("quick-sac.toml");
 const QUICK_PLANET: &str = include_str!("quick-planet.toml");
+const QUICK_PAPER_PLANNER: &str = include_str!("quick-paper-planner.toml");
 
-const MODEL_FREE: &str = "model-free";
-const MODEL_BASED: &str = "model-based";
+/// The layout of `reproduce.toml` and the folders beside it. 1 had no `format` and one
+/// setting, its sweeps at `DIR/model-free` and `DIR/model-based`.
+const FORMAT: u32 = 2;
+
+/// The grid the paper's planner is scored on: one ring of eight targets.
+const PAPER_PLANNER_GRID: (u32, u32) = (1, 8);
 
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Examples:\n  \
-    armprior reproduce --out repro/paper             # 3 seeds, about 3 hours here\n  \
+    armprior reproduce --out repro/paper             # both settings, 3 seeds\n  \
+    armprior reproduce --setting armprior --out r      # armprior's setting alone\n  \
     armprior reproduce --quick --seeds 2 --out /tmp/q  # the whole pipeline in minutes\n  \
     armprior reproduce --resume repro/paper\n  \
-    armprior reproduce --report repro/paper          # rewrite report.md from what is done")]
+    armprior reproduce --report repro/paper          # rewrite report.md from what is done\n  \
+    armprior reproduce --export repro/paper --out docs/results/r  # the files to commit\n  \
+    armprior reproduce --plan --times-from docs/results/r --out r2  # with a time estimate")]
 pub struct ReproduceArgs {
+    /// Which setting: `paper` (src/reproduce/paper.toml over the defaults: the paper's SAC,
+    /// fixed weights, SPEC.md's continuity scale, the paper's planner objective, the original
+    /// SAC and PlaNet numbers where the paper is silent), `armprior` (today's defaults) or
+    /// `both`, reported side by side [default both].
+    #[arg(long, value_enum)]
+    pub setting: Option<SettingChoice>,
     /// Seeds of every experiment: 0, 1, ... N-1 [default 3].
     #[arg(long, value_name = "N")]
     pub seeds: Option<u64>,
@@ -56,25 +82,29 @@ pub struct ReproduceArgs {
     /// report says it is quick; its numbers say nothing about the paper.
     #[arg(long)]
     pub quick: bool,
-    /// Which SAC the model-free experiments train [default: the config default, crossq].
+    /// Which SAC every setting's model-free experiments train, overriding the setting (the
+    /// paper's: sac; armprior's: crossq). The report names the override.
     #[arg(long, value_name = "sac|crossq")]
     pub sac_variant: Option<SacVariant>,
-    /// The share of each SAC trial's updates over which its cost ramps in [default: the
-    /// config default, 0.4]; `0` trains with fixed weights, as the paper did.
+    /// The share of each SAC trial's updates over which its cost ramps in, overriding the
+    /// setting (the paper's: 0, fixed weights; armprior's: sac.cost_warmup).
     #[arg(long, value_name = "F")]
     pub cost_warmup: Option<f64>,
-    /// Environment steps of each SAC trial [default: train.steps, 60000; quick 1200].
+    /// Environment steps of each SAC trial [default: train.steps; quick 1200].
     #[arg(long)]
     pub sac_steps: Option<u64>,
-    /// Environment steps of each PlaNet model [default: train.steps for PlaNet, 18000;
-    /// quick 600].
+    /// Environment steps of each PlaNet model [default: train.steps for PlaNet; quick 600].
     #[arg(long)]
     pub planet_steps: Option<u64>,
-    /// The planner of the model-based experiments, in training and at decision time
-    /// [default: planet.planner, icem]; `paper` plans as the paper did (CEM, 10 iterations of
-    /// 1000 candidates, top 100: 1.4 s an action on one core here).
+    /// The planner of the model-based experiments, in training and at decision time,
+    /// overriding the setting: `paper` plans as the paper did (CEM, 10 iterations of 1000
+    /// candidates, top 100; `armprior planbench` times it against the others).
     #[arg(long, value_name = "icem|cem|paper")]
     pub planner: Option<crate::cli::PlannerChoice>,
+    /// Seeds of the paper's planner's subset (the first N of --seeds) [default 1]: each
+    /// takes the paper's CEM over a 1x8 grid per cost; two give its claims an interval.
+    #[arg(long, value_name = "N")]
+    pub paper_planner_seeds: Option<u64>,
     /// Trials at once [default: one per core].
     #[arg(long)]
     pub parallel: Option<usize>,
@@ -99,28 +129,124 @@ pub struct ReproduceArgs {
     /// Confidence of each claim's interval [default 0.95].
     #[arg(long)]
     pub confidence: Option<f64>,
-    /// The reproduction's folder.
+    /// The reproduction's folder (with --export: where the copy goes).
     #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "report"])]
     pub out: Option<PathBuf>,
-    /// Write the reproduction's folder (both sweeps' trials) but run nothing; `--resume DIR`
+    /// Write the reproduction's folder (every sweep's trials) but run nothing; `--resume DIR`
     /// runs it.
     #[arg(long)]
     pub plan: bool,
-    /// Continue the reproduction in DIR (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report"])]
+    /// With --plan: estimate the wall time from the per-trial times of the reproduction in
+    /// DIR (a finished one, or a committed copy), scaled to this plan's budgets and grids.
+    #[arg(long, value_name = "DIR", requires = "plan")]
+    pub times_from: Option<PathBuf>,
+    /// Continue the reproduction in DIR (--parallel and --retries may be given again). DIR
+    /// may be a committed copy (`--export`): its finished trials count as done.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report", "export"])]
     pub resume: Option<PathBuf>,
-    /// Rewrite DIR/report.md (and its figures) from the trials done so far; runs nothing.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan"])]
+    /// Rewrite DIR/report.md (and its figures, where the policies are there) from the trials
+    /// done so far; runs nothing.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "export"])]
     pub report: Option<PathBuf>,
+    /// Copy the reproduction in DIR to --out without checkpoints, replay or policies: the
+    /// files its report is made from, and what a resume elsewhere needs (docs/reproduce.md,
+    /// "Committing a reproduction").
+    #[arg(long, value_name = "DIR", requires = "out", conflicts_with_all = ["setting", "seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "plan"])]
+    pub export: Option<PathBuf>,
 }
 
-/// `DIR/reproduce.toml`: what the reproduction was asked for, beside its two sweeps' specs.
+/// `--setting`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SettingChoice {
+    Paper,
+    Armprior,
+    Both,
+}
+
+/// One setting of the experiments: the paper's, or armprior's defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Setting {
+    Paper,
+    Armprior,
+}
+
+impl Setting {
+    /// Its folder, and its column in the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Armprior => "armprior",
+        }
+    }
+
+    pub fn title(self) -> &'static str {
+        match self {
+            Self::Paper => "the paper's setting",
+            Self::Armprior => "armprior's setting",
+        }
+    }
+}
+
+/// One sweep of a setting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Half {
+    /// SAC with the costs in its reward.
+    ModelFree,
+    /// PlaNet with the costs in its planner's objective at decision time.
+    ModelBased,
+    /// The paper's CEM (10 x 1000) at decision time on the first seed's model of
+    /// `model-based/` (the first `--paper-planner-seeds`), on a 1 x 8 grid: the decision-time
+    /// claims checked with the paper's own planner where it is too slow for every model's
+    /// training and every grid.
+    PaperPlanner,
+}
+
+impl Half {
+    pub const ALL: [Half; 3] = [Half::ModelFree, Half::ModelBased, Half::PaperPlanner];
+
+    pub fn dir_name(self) -> &'static str {
+        match self {
+            Self::ModelFree => "model-free",
+            Self::ModelBased => "model-based",
+            Self::PaperPlanner => "paper-planner",
+        }
+    }
+}
+
+/// One sweep of the reproduction: a setting's half.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Part {
+    pub setting: Setting,
+    pub half: Half,
+}
+
+impl Part {
+    pub fn dir(self, root: &Path) -> PathBuf {
+        root.join(self.setting.name()).join(self.half.dir_name())
+    }
+
+    /// `paper/model-free`.
+    pub fn label(self) -> String {
+        format!("{}/{}", self.setting.name(), self.half.dir_name())
+    }
+}
+
+/// `DIR/reproduce.toml`: what the reproduction was asked for, beside its sweeps' specs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReproduceSpec {
+    /// The folder's layout ([`FORMAT`]).
+    pub format: u32,
     /// Tiny budgets: the report says its numbers mean nothing.
     pub quick: bool,
     pub seeds: Vec<u64>,
+    pub settings: Vec<Setting>,
+    /// The flags that overrode every setting, as given (`--sac-variant crossq`).
+    pub overrides: Vec<String>,
+    /// The machine the reproduction was made on (its CPU and cores), for time estimates
+    /// read from it.
+    pub machine: String,
     pub bootstrap: Bootstrap,
 }
 
@@ -176,12 +302,43 @@ impl ReproduceSpec {
         }
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading {}", path.display()))?;
-        let spec: Self = toml::from_str(&text)
+        let table: toml::Table = toml::from_str(&text)
+            .with_context(|| format!("{} is not a reproduction's spec", path.display()))?;
+        match table.get("format").and_then(toml::Value::as_integer) {
+            Some(f) if f == i64::from(FORMAT) => {}
+            None => bail!(
+                "{} is a reproduction of an older armprior (format 1: one setting, its sweeps at \
+                 {1}/model-free and {1}/model-based, no settings side by side); this build \
+                 neither reports nor resumes it. Run a new one (`armprior reproduce --out DIR`); \
+                 docs/results.md says what the old committed one held",
+                path.display(),
+                dir.display()
+            ),
+            Some(f) => bail!(
+                "{} has format {f}; this build reads format {FORMAT}: use the armprior that \
+                 made it",
+                path.display()
+            ),
+        }
+        let spec: Self = toml::Value::Table(table)
+            .try_into()
             .with_context(|| format!("{} is not a reproduction's spec", path.display()))?;
         spec.bootstrap
             .validate()
             .with_context(|| format!("{} no longer validates", path.display()))?;
+        if spec.settings.is_empty() {
+            bail!("{} names no setting", path.display());
+        }
         Ok(spec)
+    }
+
+    /// The parts whose sweep is in `dir`, in the order they run.
+    pub fn parts(&self, dir: &Path) -> Vec<Part> {
+        self.settings
+            .iter()
+            .flat_map(|&setting| Half::ALL.map(|half| Part { setting, half }))
+            .filter(|part| part.dir(dir).join("sweep.toml").is_file())
+            .collect()
     }
 }
 
@@ -192,14 +349,30 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         eprintln!("wrote {}", path.display());
         return Ok(());
     }
+    if let Some(dir) = &args.export {
+        let spec = ReproduceSpec::read(dir)?;
+        let out = args
+            .out
+            .as_deref()
+            .expect("clap requires --out with --export");
+        let bytes = export::export(dir, &spec, out)?;
+        eprintln!(
+            "copied {} into {} ({:.1} MB): `armprior reproduce --report {1}` rebuilds its report, \
+             `--resume {1}` continues it",
+            dir.display(),
+            out.display(),
+            bytes as f64 / 1e6
+        );
+        return Ok(());
+    }
     let stop = crate::cli::stop::on_signal()?;
     let (dir, spec) = match &args.resume {
         Some(dir) => {
             let spec = ReproduceSpec::read(dir)?;
-            for part in [MODEL_FREE, MODEL_BASED] {
+            for part in spec.parts(dir) {
                 let (sweep, before) =
-                    crate::sweep::prepare_resume(&dir.join(part), args.parallel, args.retries)?;
-                run_part(dir, part, &sweep, &before, &stop)?;
+                    crate::sweep::prepare_resume(&part.dir(dir), args.parallel, args.retries)?;
+                run_part(dir, &spec, part, &sweep, &before, &stop)?;
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
@@ -211,8 +384,15 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
             let (spec, sweeps) = resolve(&args)?;
             create(&dir, &spec, &sweeps, args.plan)?;
             if args.plan {
-                for (part, sweep) in [MODEL_FREE, MODEL_BASED].into_iter().zip(&sweeps) {
-                    eprintln!("the {part} sweep: {} trials", sweep.trials()?.len());
+                for (part, sweep) in &sweeps {
+                    eprintln!("{}: {} trials", part.label(), sweep.trials()?.len());
+                }
+                match &args.times_from {
+                    Some(from) => eprint!("{}", export::estimate(&dir, &spec, from)?),
+                    None => eprintln!(
+                        "no time estimate: give --times-from DIR, a finished reproduction \
+                         (a committed one will do) to scale its per-trial times"
+                    ),
                 }
                 eprintln!(
                     "planned; run it with `armprior reproduce --resume {}`",
@@ -220,8 +400,8 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
                 );
                 return Ok(());
             }
-            for (part, sweep) in [MODEL_FREE, MODEL_BASED].into_iter().zip(&sweeps) {
-                run_part(&dir, part, sweep, &BTreeMap::new(), &stop)?;
+            for (part, sweep) in &sweeps {
+                run_part(&dir, &spec, *part, sweep, &BTreeMap::new(), &stop)?;
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
@@ -238,58 +418,181 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let failed = failed_trials(&dir)?;
-    if failed > 0 {
+    let failed = failed_trials(&dir, &spec)?;
+    if !failed.is_empty() {
         bail!(
-            "{failed} trials failed (the report leaves them out): see `armprior sweep --status \
-             {0}/{MODEL_FREE}` and `--status {0}/{MODEL_BASED}`, fix what they say, then \
-             `armprior reproduce --resume {0}`",
+            "trials failed (the report leaves them out): {}; see `armprior sweep --status \
+             {}/PART`, fix what they say, then `armprior reproduce --resume {1}`",
+            failed.join(", "),
             dir.display()
         );
     }
     Ok(())
 }
 
-/// Runs one of the two sweeps. A sweep whose trials failed does not stop the other: the report
-/// says what is missing, and `--resume` retries them.
+/// Runs one sweep. A sweep whose trials failed does not stop the others: the report says what
+/// is missing, and `--resume` retries them.
 fn run_part(
     dir: &Path,
-    part: &str,
+    spec: &ReproduceSpec,
+    part: Part,
     sweep: &SweepSpec,
     before: &BTreeMap<String, u32>,
     stop: &std::sync::atomic::AtomicBool,
 ) -> anyhow::Result<()> {
-    let sub = dir.join(part);
+    let sub = part.dir(dir);
+    if part.half == Half::PaperPlanner {
+        adopt_models(
+            &sub,
+            &Part {
+                half: Half::ModelBased,
+                ..part
+            }
+            .dir(dir),
+            sweep,
+        )?;
+    }
     eprintln!(
-        "reproduce {}: the {part} sweep, {} trials",
+        "reproduce {}: the {} sweep, {} trials",
         dir.display(),
+        part.label(),
         sweep.trials()?.len()
     );
     if let Err(e) = crate::sweep::execute(&sub, sweep, before, stop) {
-        if failed_trials(dir)? == 0 {
+        if failed_trials(dir, spec)?.is_empty() {
             // Not a failed trial but the sweep itself (the backend, the folder): nothing to
             // report around.
             return Err(e);
         }
-        eprintln!("the {part} sweep: {e:#}");
+        eprintln!("the {} sweep: {e:#}", part.label());
     }
     Ok(())
 }
 
-/// Failed trials over both sweeps.
-fn failed_trials(dir: &Path) -> anyhow::Result<usize> {
-    let mut failed = 0;
-    for part in [MODEL_FREE, MODEL_BASED] {
-        let sub = dir.join(part);
+/// The paper's planner plans with the models of the setting's `model-based/` sweep: each
+/// model trial of `sub` is that sweep's finished one, its model copied in (and marked done),
+/// or failed when that one did not finish, so that the sweep never trains a model itself.
+fn adopt_models(sub: &Path, source: &Path, sweep: &SweepSpec) -> anyhow::Result<()> {
+    let mut ledger = Ledger::open(sub)?;
+    let from = Ledger::open(source)?;
+    for trial in sweep.trials()? {
+        if trial.kind != TrialKind::Train
+            || ledger.get(&trial.id).map(|r| r.state) == Some(State::Done)
+        {
+            continue;
+        }
+        let there = source.join("runs").join(&trial.id);
+        let model = there.join(armprior_planner_model_file());
+        let record = ledger.get_mut(&trial.id);
+        match from.get(&trial.id).map(|r| r.state) {
+            Some(State::Done) if model.is_file() => {
+                let here = sub.join("runs").join(&trial.id);
+                std::fs::create_dir_all(here.join("checkpoint"))
+                    .with_context(|| format!("creating {}", here.display()))?;
+                for file in [
+                    armprior_planner_model_file(),
+                    "checkpoint/counters.json",
+                    "config.toml",
+                    "scorecard.json",
+                ] {
+                    if there.join(file).is_file() {
+                        std::fs::copy(there.join(file), here.join(file))
+                            .with_context(|| format!("copying {}", there.join(file).display()))?;
+                    }
+                }
+                record.state = State::Done;
+                record.reason = format!("the model of ../model-based/runs/{}", trial.id);
+            }
+            state => {
+                record.state = State::Failed;
+                record.reason = format!(
+                    "its model, ../model-based/runs/{}, is {} (run `armprior reproduce \
+                     --resume` once it is done)",
+                    trial.id,
+                    state.map_or("missing", |s| if s == State::Done {
+                        "done but its model file is gone"
+                    } else {
+                        s.name()
+                    })
+                );
+            }
+        }
+    }
+    ledger.save()
+}
+
+/// The file a PlaNet run's model is saved in.
+fn armprior_planner_model_file() -> &'static str {
+    // Spelled here too for the build without libtorch, which has no planner crate.
+    "model.safetensors"
+}
+
+/// The failed trials of every part, as `part/id`.
+fn failed_trials(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<Vec<String>> {
+    let mut failed = Vec::new();
+    for part in spec.parts(dir) {
+        let sub = part.dir(dir);
         if sub.join("trials.csv").is_file() {
-            failed += Ledger::open(&sub)?.count(State::Failed);
+            for r in Ledger::open(&sub)?.records {
+                if r.state == State::Failed {
+                    failed.push(format!("{}/{}", part.label(), r.id));
+                }
+            }
         }
     }
     Ok(failed)
 }
 
-/// The reproduction's spec and its two sweeps, validated.
-fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2])> {
+/// A setting's base config for `algo`: the defaults, the paper's overlay for the paper's
+/// setting, then `--quick`'s sizes. Not yet validated.
+pub fn setting_base(setting: Setting, algo: Algo, quick: bool) -> anyhow::Result<Config> {
+    let mut config = Config::defaults_for(algo);
+    if setting == Setting::Paper {
+        config = config
+            .overlay(PAPER_SETTING)
+            .context("src/reproduce/paper.toml")?;
+    }
+    if quick {
+        let (preset, what) = match algo {
+            Algo::Sac => (QUICK_SAC, "quick-sac.toml"),
+            Algo::Planet => (QUICK_PLANET, "quick-planet.toml"),
+        };
+        config = config.overlay(preset).with_context(|| what.to_owned())?;
+    }
+    config.train.algo = algo;
+    // The paper's task: torque control, and nothing in the reward but the trial's cost.
+    config.env.control = ControlMode::Torque;
+    Ok(config)
+}
+
+/// The flags that override every setting, applied, and as the report names them.
+fn overrides(args: &ReproduceArgs, free: &mut Config, based: &mut Config) -> Vec<String> {
+    let mut given = Vec::new();
+    if let Some(variant) = args.sac_variant {
+        free.sac.variant = variant;
+        given.push(format!("--sac-variant {variant}"));
+    }
+    if let Some(warmup) = args.cost_warmup {
+        free.sac.cost_warmup = warmup;
+        given.push(format!("--cost-warmup {warmup}"));
+    }
+    if let Some(steps) = args.sac_steps {
+        free.train.steps = steps;
+        given.push(format!("--sac-steps {steps}"));
+    }
+    if let Some(steps) = args.planet_steps {
+        based.train.steps = steps;
+        given.push(format!("--planet-steps {steps}"));
+    }
+    if let Some(planner) = args.planner {
+        planner.apply(&mut based.planet);
+        given.push(format!("--planner {planner}"));
+    }
+    given
+}
+
+/// The reproduction's spec and its sweeps, validated.
+fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, SweepSpec)>)> {
     let n = args.seeds.unwrap_or(3);
     if n == 0 {
         bail!("--seeds 0: a reproduction needs at least one seed (and two for its intervals)");
@@ -300,55 +603,30 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
         ..Bootstrap::default()
     };
     bootstrap.validate()?;
-    let spec = ReproduceSpec {
-        quick: args.quick,
-        seeds: (0..n).collect(),
-        bootstrap,
+    let settings = match args.setting.unwrap_or(SettingChoice::Both) {
+        SettingChoice::Paper => vec![Setting::Paper],
+        SettingChoice::Armprior => vec![Setting::Armprior],
+        SettingChoice::Both => vec![Setting::Paper, Setting::Armprior],
+    };
+    let seeds: Vec<u64> = (0..n).collect();
+    let subset_seeds: Vec<u64> = match args.paper_planner_seeds.unwrap_or(1) {
+        0 => bail!("--paper-planner-seeds 0: the paper's planner needs one seed at least"),
+        k if k > n => bail!("--paper-planner-seeds {k}: at most --seeds ({n})"),
+        k => (0..k).collect(),
     };
     let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
     let backend = args.backend.unwrap_or_default();
     let threads = crate::sweep::resolve_threads(args.threads, parallel, backend)?;
-    // Full size, each sweep's base is its algorithm's defaults (PlaNet: 18k steps planned
-    // with iCEM, README "PlaNet results"); --quick swaps in the tiny presets.
-    let preset = |quick: &str, algo: Algo, what: &str| -> anyhow::Result<Config> {
-        Ok(if args.quick {
-            let config = Config::from_toml(quick).with_context(|| format!("the {what} preset"))?;
-            Config::clone(&config)
-        } else {
-            Config::defaults_for(algo)
-        })
-    };
-    let mut model_free = preset(QUICK_SAC, Algo::Sac, "model-free")?;
-    model_free.train.algo = Algo::Sac;
-    if let Some(variant) = args.sac_variant {
-        model_free.sac.variant = variant;
-    }
-    if let Some(warmup) = args.cost_warmup {
-        model_free.sac.cost_warmup = warmup;
-    }
-    if let Some(steps) = args.sac_steps {
-        model_free.train.steps = steps;
-    }
-    let mut model_based = preset(QUICK_PLANET, Algo::Planet, "model-based")?;
-    model_based.train.algo = Algo::Planet;
-    if let Some(steps) = args.planet_steps {
-        model_based.train.steps = steps;
-    }
-    if let Some(planner) = args.planner {
-        planner.apply(&mut model_based.planet);
-    }
     let costs: Vec<String> = std::iter::once("none")
         .chain(COST_NAMES)
         .map(String::from)
         .collect();
-    let sweeps = [model_free, model_based].map(|mut base| {
-        // The paper's task: torque control, and nothing in the reward but the trial's cost.
-        base.env.control = ControlMode::Torque;
+    let sweep = |mut base: Config, weights: Vec<f64>, seeds: Vec<u64>| {
         crate::sweep::give_threads(&mut base, threads);
         SweepSpec {
             costs: costs.clone(),
-            weights: PAPER_WEIGHTS.to_vec(),
-            seeds: spec.seeds.clone(),
+            weights,
+            seeds,
             parallel,
             backend,
             retries: args.retries.unwrap_or(1),
@@ -358,13 +636,68 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
                 .unwrap_or_else(crate::sweep::spec::default_image),
             base,
         }
-    });
-    for (part, sweep) in [MODEL_FREE, MODEL_BASED].iter().zip(&sweeps) {
+    };
+    let mut sweeps = Vec::new();
+    let mut given = Vec::new();
+    for &setting in &settings {
+        let mut free = setting_base(setting, Algo::Sac, args.quick)?;
+        let mut based = setting_base(setting, Algo::Planet, args.quick)?;
+        given = overrides(args, &mut free, &mut based);
+        let part = |half| Part { setting, half };
+        sweeps.push((
+            part(Half::ModelFree),
+            sweep(free, PAPER_WEIGHTS.to_vec(), seeds.clone()),
+        ));
+        // The paper's planner on its subset, where the setting trains with a cheaper one.
+        let mut paper = based.clone();
+        paper.planet.use_paper_planner();
+        let subset = setting == Setting::Paper && paper.planet != based.planet;
+        sweeps.push((
+            part(Half::ModelBased),
+            sweep(based, PAPER_WEIGHTS.to_vec(), seeds.clone()),
+        ));
+        if subset {
+            (paper.eval.rings, paper.eval.sectors) = PAPER_PLANNER_GRID;
+            if args.quick {
+                paper = paper
+                    .overlay(QUICK_PAPER_PLANNER)
+                    .context("quick-paper-planner.toml")?;
+            }
+            sweeps.push((
+                part(Half::PaperPlanner),
+                sweep(paper, vec![TABLE_WEIGHT], subset_seeds.clone()),
+            ));
+        }
+    }
+    for (part, sweep) in &sweeps {
         sweep
             .validate()
-            .with_context(|| format!("the {part} sweep"))?;
+            .with_context(|| format!("the {} sweep", part.label()))?;
     }
+    let spec = ReproduceSpec {
+        format: FORMAT,
+        quick: args.quick,
+        seeds,
+        settings,
+        overrides: given,
+        machine: machine(),
+        bootstrap,
+    };
     Ok((spec, sweeps))
+}
+
+/// This machine in a few words: its CPU model and cores.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, name)| name.trim().to_owned())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_owned());
+    format!("{cpu}, {} cores", crate::sweep::cores())
 }
 
 /// Makes the reproduction's folder, refusing one that holds anything.
@@ -373,7 +706,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, [SweepSpec; 2
 fn create(
     dir: &Path,
     spec: &ReproduceSpec,
-    sweeps: &[SweepSpec; 2],
+    sweeps: &[(Part, SweepSpec)],
     plan: bool,
 ) -> anyhow::Result<()> {
     if dir.join("reproduce.toml").exists() {
@@ -389,13 +722,22 @@ fn create(
             dir.display()
         );
     }
-    if sweeps[0].backend == Backend::Swarm && !plan {
-        crate::sweep::swarm::preflight(&sweeps[0].image)?;
+    if sweeps
+        .first()
+        .is_some_and(|(_, s)| s.backend == Backend::Swarm)
+        && !plan
+    {
+        crate::sweep::swarm::preflight(&sweeps[0].1.image)?;
     }
-    for (part, sweep) in [MODEL_FREE, MODEL_BASED].iter().zip(sweeps) {
-        crate::sweep::create(&dir.join(part), sweep)?;
+    for (part, sweep) in sweeps {
+        crate::sweep::create(&part.dir(dir), sweep)?;
     }
-    // Last, so a folder with a reproduce.toml holds both sweeps.
+    if spec.settings.contains(&Setting::Paper) {
+        let path = dir.join(Setting::Paper.name()).join("setting.toml");
+        std::fs::write(&path, PAPER_SETTING)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    // Last, so a folder with a reproduce.toml holds every sweep.
     std::fs::write(
         dir.join("reproduce.toml"),
         toml::to_string_pretty(spec).expect("a reproduction's spec serialises to TOML"),
@@ -404,8 +746,7 @@ fn create(
     Ok(())
 }
 
-/// Both sweeps' specs, as their folders hold them.
-fn sweeps(dir: &Path) -> anyhow::Result<[SweepSpec; 2]> {
-    let read = |part: &str| SweepSpec::read(&dir.join(part).join("sweep.toml"));
-    Ok([read(MODEL_FREE)?, read(MODEL_BASED)?])
+/// A part's sweep spec, as its folder holds it.
+fn sweep_of(dir: &Path, part: Part) -> anyhow::Result<SweepSpec> {
+    SweepSpec::read(&part.dir(dir).join("sweep.toml"))
 }

@@ -1,33 +1,58 @@
-//! `DIR/report.md`: what was run, where the time went, both Table 1s, the weight tables, the
-//! figures and the claims table, from whatever trials are done (a partial report says what is
-//! missing).
+//! `DIR/report.md`: what ran (read from every trial's own recorded config, never from this
+//! build's defaults), the settings side by side, where the time went, the Table 1s, the weight
+//! tables, the figures and the claims, each claim's verdict in each setting, from whatever
+//! trials are done (a partial report says what is missing). It reads only the files
+//! [`super::export`] keeps, so a committed copy rewrites the same report.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context as _;
+use anyhow::{bail, Context as _};
 use armprior_common::config::SacVariant;
 use armprior_common::scorecard::Row;
-use armprior_common::COST_NAMES;
+use armprior_common::{Config, COST_NAMES};
 use time::format_description::well_known::Rfc3339;
 use time::OffsetDateTime;
 
-use super::claims::{claims, Trials, Verdict};
-use super::{figures, sweeps, ReproduceSpec, MODEL_BASED, MODEL_FREE, PAPER_WEIGHTS, TABLE_WEIGHT};
+use super::claims::{claims, decision_time_claims, Evidence, Line, Trials, Verdict};
+use super::{figures, sweep_of, Half, Part, ReproduceSpec, Setting, TABLE_WEIGHT};
 use crate::sweep::ledger::{Ledger, Record, State};
 use crate::sweep::results::{finished, mean_std, table_header, table_row, Finished};
 use crate::sweep::spec::{SweepSpec, TrialKind};
 
+/// One sweep of the reproduction, read.
+struct Data {
+    part: Part,
+    sweep: SweepSpec,
+    ledger: Ledger,
+    finished: Vec<Finished>,
+    /// The config its trials ran, as they recorded it.
+    ran: Recorded,
+}
+
 /// Writes the figures and `DIR/report.md`; returns the report's path.
 pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
-    let [free_spec, based_spec] = sweeps(dir)?;
-    let free_dir = dir.join(MODEL_FREE);
-    let based_dir = dir.join(MODEL_BASED);
-    let free_ledger = Ledger::open(&free_dir)?;
-    let based_ledger = Ledger::open(&based_dir)?;
-    let free = finished(&free_dir, &free_spec, &free_ledger)?;
-    let based = finished(&based_dir, &based_spec, &based_ledger)?;
-    let figures = figures::write(dir, &free_dir, &free_spec)?;
+    let mut data = Vec::new();
+    for part in spec.parts(dir) {
+        let sub = part.dir(dir);
+        let sweep = sweep_of(dir, part)?;
+        let ledger = Ledger::open(&sub)?;
+        without_files(&sub, part, &ledger)?;
+        let finished = finished(&sub, &sweep, &ledger)?;
+        let ran = recorded(&sub, part, &sweep, &ledger)?;
+        data.push(Data {
+            part,
+            sweep,
+            ledger,
+            finished,
+            ran,
+        });
+    }
+    let get = |setting: Setting, half: Half| {
+        data.iter()
+            .find(|d| d.part.setting == setting && d.part.half == half)
+    };
 
     let mut md = String::from(
         "# The paper's experiments, reproduced\n\n\
@@ -35,7 +60,8 @@ pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
          the model-free agents (the costs in SAC's reward) and the model-based ones (the costs \
          in PlaNet's planner at decision time), scored on the grid of test targets with the \
          movement metrics, and the paper's claims tested over seeds. Written by `armprior \
-         reproduce`; `armprior reproduce --report DIR` rewrites it.\n\n",
+         reproduce`; `armprior reproduce --report DIR` rewrites it from the trials' own \
+         files.\n\n",
     );
     if spec.quick {
         md.push_str(
@@ -43,66 +69,109 @@ pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
              Its numbers say nothing about the paper.\n\n",
         );
     }
-    settings(&mut md, spec, &free_spec, &based_spec);
-    progress(
-        &mut md,
-        &[(MODEL_FREE, &free_ledger), (MODEL_BASED, &based_ledger)],
-    );
-    timing(&mut md, &free, &based, &free_ledger, &based_ledger);
+    what_ran(&mut md, spec, &data);
+    if spec.settings.contains(&Setting::Paper) {
+        let free = get(Setting::Paper, Half::ModelFree);
+        let based = get(Setting::Paper, Half::ModelBased);
+        let other = |half| get(Setting::Armprior, half);
+        side_by_side(
+            &mut md,
+            dir,
+            [
+                ("model-free", free, other(Half::ModelFree)),
+                ("model-based", based, other(Half::ModelBased)),
+            ],
+        )?;
+    }
+    progress(&mut md, &data);
+    timing(&mut md, &data);
 
-    let _ = write!(
-        md,
-        "\n## Table 1: model-free agents, w = {TABLE_WEIGHT}\n\n{}",
-        CELLS
-    );
-    table1(&mut md, &free);
-    let _ = write!(
-        md,
-        "\n## Table 1, model-based: the costs at decision time, w = {TABLE_WEIGHT}\n\n\
-         One model per seed, trained on the task reward alone; each row plans with its cost \
-         added to the planner's objective. {CELLS}"
-    );
-    table1(&mut md, &based);
+    for &setting in &spec.settings {
+        let _ = write!(md, "\n## Table 1, {}\n\n{CELLS}", setting.title());
+        if let Some(d) = get(setting, Half::ModelFree) {
+            let _ = write!(md, "### Model-free agents, w = {TABLE_WEIGHT}\n\n");
+            table1(&mut md, &d.finished);
+        }
+        if let Some(d) = get(setting, Half::ModelBased) {
+            let _ = write!(
+                md,
+                "\n### Model-based: the costs at decision time, w = {TABLE_WEIGHT}\n\n\
+                 One model per seed, trained on the task reward alone; each row plans with its \
+                 cost added to the planner's objective.\n\n"
+            );
+            table1(&mut md, &d.finished);
+        }
+        if let Some(d) = get(setting, Half::PaperPlanner) {
+            let _ = write!(
+                md,
+                "\n### The paper's planner at decision time, w = {TABLE_WEIGHT}\n\n\
+                 {} of the model-based sweep planning with {} on the {} grid.\n\n",
+                capitalised(&models_of(&d.sweep)),
+                d.ran.config.planet.planner_label(),
+                grid(&d.ran.config)
+            );
+            table1(&mut md, &d.finished);
+        }
+    }
 
-    md.push_str(
-        "\n## The weights\n\nEach cost at the paper's three weights against the baseline, \
-         cells as in Table 1.\n",
-    );
-    for (title, results) in [("Model-free", &free), ("Model-based", &based)] {
-        let _ = write!(md, "\n### {title}\n");
-        for cost in COST_NAMES {
-            let _ = write!(md, "\n**{cost}**\n\n{}", table_header());
-            let baseline = rows_of(results, "none", None);
-            if !baseline.is_empty() {
-                md.push_str(&table_row("baseline", &baseline));
-            }
-            for w in PAPER_WEIGHTS {
-                let rows = rows_of(results, cost, Some(w));
-                if !rows.is_empty() {
-                    md.push_str(&table_row(&format!("{cost} w = {w}"), &rows));
+    for &setting in &spec.settings {
+        let _ = write!(
+            md,
+            "\n## The weights, {}\n\nEach cost at each weight against the baseline, cells as \
+             in Table 1.\n",
+            setting.title()
+        );
+        for (title, half) in [
+            ("Model-free", Half::ModelFree),
+            ("Model-based", Half::ModelBased),
+        ] {
+            let Some(d) = get(setting, half) else {
+                continue;
+            };
+            let _ = write!(md, "\n### {title}\n");
+            for cost in COST_NAMES {
+                let _ = write!(md, "\n**{cost}**\n\n{}", table_header());
+                let baseline = rows_of(&d.finished, "none", None);
+                if !baseline.is_empty() {
+                    md.push_str(&table_row("baseline", &baseline));
+                }
+                for &w in &d.sweep.weights {
+                    let rows = rows_of(&d.finished, cost, Some(w));
+                    if !rows.is_empty() {
+                        md.push_str(&table_row(&format!("{cost} w = {w}"), &rows));
+                    }
                 }
             }
         }
     }
 
-    md.push_str("\n## Figures\n");
-    for figure in &figures {
-        let _ = write!(md, "\n### {}\n\n", figure.title);
-        match &figure.drawn {
-            Ok(from) => {
-                let _ = writeln!(
-                    md,
-                    "![{}](figures/{})\n\nThe trained policies of {from}, run again on their grid.",
-                    figure.title, figure.file
-                );
-            }
-            Err(why) => {
-                let _ = writeln!(md, "Not drawn: {why}.");
+    for &setting in &spec.settings {
+        let Some(d) = get(setting, Half::ModelFree) else {
+            continue;
+        };
+        let _ = write!(md, "\n## Figures, {}\n", setting.title());
+        let folder = dir.join(setting.name());
+        for figure in figures::write(&folder, &d.part.dir(dir), &d.sweep)? {
+            let _ = write!(md, "\n### {}\n\n", figure.title);
+            match &figure.drawn {
+                Ok(from) => {
+                    let _ = writeln!(
+                        md,
+                        "![{}]({}/figures/{})\n\nThe trained policies of {from}, run again on \
+                         their grid.",
+                        figure.title,
+                        setting.name(),
+                        figure.file
+                    );
+                }
+                Err(why) => {
+                    let _ = writeln!(md, "Not drawn: {why}.");
+                }
             }
         }
     }
 
-    claims_section(&mut md, spec, &free, &based);
+    claims_section(&mut md, spec, &data);
     let path = dir.join("report.md");
     std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
@@ -112,12 +181,112 @@ const CELLS: &str = "Each metric is [min, max] ~ mean over every seed's grid, ±
                      standard deviation of the seed means; success is mean ± std over seeds. \
                      Lower is better on every metric.\n\n";
 
+/// Refuses a part whose done trials have no files: a folder copied without them (before
+/// `--export`) cannot be reported on, and a report that silently left them out would
+/// mislead.
+fn without_files(sub: &Path, part: Part, ledger: &Ledger) -> anyhow::Result<()> {
+    let missing: Vec<&str> = ledger
+        .records
+        .iter()
+        .filter(|r| r.state == State::Done)
+        .filter(|r| {
+            !sub.join("runs")
+                .join(&r.id)
+                .join("scorecard.json")
+                .is_file()
+        })
+        .map(|r| r.id.as_str())
+        .collect();
+    if let Some(first) = missing.first() {
+        bail!(
+            "{}: {} trials are done in trials.csv but their run folders hold no scorecard.json \
+             (the first: runs/{first}): this copy was made without its trials' files. \
+             `armprior reproduce --export` copies what the report needs",
+            part.label(),
+            missing.len()
+        );
+    }
+    Ok(())
+}
+
+/// The config a part's trials ran, as they recorded it: the first finished trial's
+/// `config.toml` (read with the meaning it was saved with), costs and seed aside; the trials
+/// whose own config differs from it in anything else; or, before any trial finished, the
+/// sweep's spec.
+struct Recorded {
+    config: Config,
+    /// Where it was read from.
+    source: &'static str,
+    /// Trials whose recorded config differs from the first's.
+    differing: Vec<String>,
+}
+
+fn recorded(
+    sub: &Path,
+    part: Part,
+    sweep: &SweepSpec,
+    ledger: &Ledger,
+) -> anyhow::Result<Recorded> {
+    let normal = |mut c: Config| {
+        c.costs = Default::default();
+        c.train.seed = 0;
+        c
+    };
+    let mut first: Option<Config> = None;
+    let mut differing = Vec::new();
+    for trial in sweep.trials()? {
+        // The paper's planner's models are the model-based sweep's own, copied in.
+        if part.half == Half::PaperPlanner && trial.kind == TrialKind::Train {
+            continue;
+        }
+        if ledger.get(&trial.id).map(|r| r.state) != Some(State::Done) {
+            continue;
+        }
+        let path = sub.join("runs").join(&trial.id).join("config.toml");
+        let config = normal(Config::read_saved(&path)?);
+        match &first {
+            None => first = Some(config),
+            Some(f) if *f != config => differing.push(trial.id.clone()),
+            Some(_) => {}
+        }
+    }
+    Ok(match first {
+        Some(config) => Recorded {
+            config,
+            source: "each finished trial's own config.toml",
+            differing,
+        },
+        None => Recorded {
+            config: normal(sweep.base.clone()),
+            source: "the sweep's sweep.toml (no trial has finished)",
+            differing,
+        },
+    })
+}
+
 fn rows_of<'a>(results: &'a [Finished], cost: &str, weight: Option<f64>) -> Vec<&'a Row> {
     results
         .iter()
         .filter(|f| f.trial.cost == cost && f.trial.weight == weight)
         .map(|f| &f.row)
         .collect()
+}
+
+/// "seed 0's model", "the models of seeds 0, 1".
+fn models_of(sweep: &SweepSpec) -> String {
+    let seeds: Vec<String> = sweep.seeds.iter().map(u64::to_string).collect();
+    match seeds.as_slice() {
+        [one] => format!("seed {one}'s model"),
+        _ => format!("the models of seeds {}", seeds.join(", ")),
+    }
+}
+
+fn grid(config: &Config) -> String {
+    if config.eval.targets.is_empty() {
+        format!("{}x{}", config.eval.rings, config.eval.sectors)
+    } else {
+        format!("{}-target", config.eval.targets.len())
+    }
 }
 
 /// Human, random, the baseline and each cost at the table's weight.
@@ -144,79 +313,278 @@ fn table1(md: &mut String, results: &[Finished]) {
     }
 }
 
-fn settings(md: &mut String, spec: &ReproduceSpec, free: &SweepSpec, based: &SweepSpec) {
+fn what_ran(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
     let seeds: Vec<String> = spec.seeds.iter().map(u64::to_string).collect();
-    let variant = match free.base.sac.variant {
-        SacVariant::Crossq => {
-            "CrossQ (`sac.variant = \"crossq\"`, the README's default: it learns the task in \
-             fewer steps; `--sac-variant sac` reproduces with the paper's SAC)"
-        }
-        SacVariant::Sac => {
-            "the paper's SAC (`--sac-variant sac`: twin critics with target networks)"
-        }
-    };
-    let f = free.base.sac.cost_warmup;
-    let warmup = if f == 0.0 {
-        "with fixed cost weights from the first update, as the paper trained \
-         (`--cost-warmup 0`)"
-            .to_owned()
-    } else {
-        format!(
-            "each cost ramped in over the first {:.0}% of the updates (`sac.cost_warmup`; \
-             `--cost-warmup 0` trains with fixed weights, as the paper did)",
-            100.0 * f
-        )
-    };
-    let grid = |s: &SweepSpec| format!("{}x{}", s.base.eval.rings, s.base.eval.sectors);
-    let p = &based.base.planet;
     let _ = write!(
         md,
         "## What ran\n\n\
-         - Seeds {} (each experiment once per seed), torque control, the weights {:?}.\n\
-         - Model-free: {variant}, {} environment steps per agent, {warmup}, scored on the {} \
-         grid.\n\
-         - Model-based: PlaNet, one model per seed trained for {} environment steps on the task \
-         reward; it plans with {}, in training and on the {} grid. The paper planned with \
-         CEM, 10 iterations of 1000 (`--planner paper`; `armprior planbench` times both).\n\
-         - Claims: percentile bootstrap over seeds, {} resamples, {:.0}% intervals.\n\
-         - The sweeps: `{MODEL_FREE}/` and `{MODEL_BASED}/` (`armprior sweep --status` on \
-         either; each has its own `table.md`, `results.csv` and plots).\n",
+         Read from the trials' own recorded configs. Seeds {} (each experiment once per \
+         seed), torque control. Claims: percentile bootstrap over seeds, {} resamples, {:.0}% \
+         intervals. Made on {}.\n",
         seeds.join(", "),
-        PAPER_WEIGHTS,
-        free.base.train.steps,
-        grid(free),
-        based.base.train.steps,
-        p.planner_label(),
-        grid(based),
         spec.bootstrap.resamples,
         100.0 * spec.bootstrap.confidence,
+        spec.machine
+    );
+    if !spec.overrides.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n**Overridden in every setting** by the command line: `{}`.",
+            spec.overrides.join("`, `")
+        );
+    }
+    for &setting in &spec.settings {
+        let _ = write!(md, "\n### {}\n\n", capitalised(setting.title()));
+        for d in data.iter().filter(|d| d.part.setting == setting) {
+            let c = &d.ran.config;
+            let text = match d.part.half {
+                Half::ModelFree => format!(
+                    "Model-free (`{}/`): {}, {} hidden units, {} environment steps per agent, \
+                     {}, discount {}, {}, continuity's joint scale {} rad/s, the weights {:?}, \
+                     scored on the {} grid.",
+                    d.part.label(),
+                    variant(c.sac.variant),
+                    c.sac.hidden,
+                    c.train.steps,
+                    warmup(c.sac.cost_warmup),
+                    c.sac.gamma,
+                    if c.sac.bootstrap_truncated {
+                        "bootstrapping at the time limit"
+                    } else {
+                        "no bootstrapping at the time limit"
+                    },
+                    c.env.joint_velocity_tolerance,
+                    d.sweep.weights,
+                    grid(c)
+                ),
+                Half::ModelBased => format!(
+                    "Model-based (`{}/`): PlaNet, one model per seed trained for {} environment \
+                     steps on the task reward ({} training steps per environment step, chunks \
+                     of {}, reward scale {}); it plans with {}, in training and on the {} grid, \
+                     the weights {:?}.",
+                    d.part.label(),
+                    c.train.steps,
+                    c.planet.update_to_data_ratio,
+                    c.planet.chunk_length,
+                    c.planet.reward_scale,
+                    c.planet.planner_label(),
+                    grid(c),
+                    d.sweep.weights
+                ),
+                Half::PaperPlanner => format!(
+                    "The paper's planner (`{}/`): the paper planned with CEM, 10 iterations of \
+                     1000 candidates (top 100) at every step, too slow here to train every \
+                     model with or to score every grid (`armprior planbench` times it), so the \
+                     runs above plan with a cheaper planner and this one scores {} with {} on the \
+                     {} grid, the baseline and each cost at w = {TABLE_WEIGHT}.",
+                    d.part.label(),
+                    models_of(&d.sweep),
+                    c.planet.planner_label(),
+                    grid(c)
+                ),
+            };
+            let _ = writeln!(md, "- {text}");
+            let _ = writeln!(md, "  (From {}.)", d.ran.source);
+            if !d.ran.differing.is_empty() {
+                let _ = writeln!(
+                    md,
+                    "  **These trials recorded another config than the first**: {}.",
+                    d.ran.differing.join(", ")
+                );
+            }
+        }
+    }
+    md.push_str(
+        "\nEach sweep is an ordinary sweep folder (`armprior sweep --status DIR/PART` on any \
+         of them; each has its own `table.md` and `results.csv`).\n",
     );
 }
 
+fn capitalised(s: &str) -> String {
+    let mut c = s.chars();
+    c.next()
+        .map(|f| f.to_uppercase().chain(c).collect())
+        .unwrap_or_default()
+}
+
+fn variant(v: SacVariant) -> &'static str {
+    match v {
+        SacVariant::Crossq => "CrossQ (`sac.variant = \"crossq\"`)",
+        SacVariant::Sac => {
+            "the paper's SAC (`sac.variant = \"sac\"`: twin critics with target networks)"
+        }
+    }
+}
+
+fn warmup(f: f64) -> String {
+    if f == 0.0 {
+        "fixed cost weights from the first update".to_owned()
+    } else {
+        format!(
+            "each cost ramped in over the first {:.0}% of the updates (`sac.cost_warmup`)",
+            100.0 * f
+        )
+    }
+}
+
+/// Fields that set how fast a trial computes, not what it computes.
+const COMPUTE: [&str; 7] = [
+    "train.torch_threads",
+    "train.device",
+    "train.memory_limit_mb",
+    "eval.workers",
+    "planet.train_threads",
+    "train.seed",
+    "bus.",
+];
+
+/// The sections each half's algorithm reads.
+fn read_by(half: &str) -> [&'static str; 5] {
+    match half {
+        "model-free" => ["env.", "sac.", "train.", "eval.", "metrics."],
+        _ => ["env.", "planet.", "train.", "eval.", "metrics."],
+    }
+}
+
+fn leaves(config: &Config) -> BTreeMap<String, String> {
+    fn walk(prefix: &str, value: &toml::Value, out: &mut BTreeMap<String, String>) {
+        match value {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let path = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&path, v, out);
+                }
+            }
+            toml::Value::String(s) => {
+                out.insert(prefix.to_owned(), s.clone());
+            }
+            other => {
+                out.insert(prefix.to_owned(), other.to_string());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    if let Ok(value) = toml::Value::try_from(config) {
+        walk("", &value, &mut out);
+    }
+    out
+}
+
+/// Each line's source in the paper's `setting.toml`: the comment lines right above it.
+fn sources(text: &str) -> BTreeMap<String, String> {
+    let (mut section, mut pending) = (String::new(), Vec::new());
+    let mut out = BTreeMap::new();
+    for line in text.lines().map(str::trim) {
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            section = name.to_owned();
+            pending.clear();
+        } else if let Some(comment) = line.strip_prefix('#') {
+            pending.push(comment.trim().to_owned());
+        } else if line.is_empty() {
+            pending.clear();
+        } else if let Some((key, _)) = line.split_once('=') {
+            out.insert(format!("{section}.{}", key.trim()), pending.join(" "));
+            pending.clear();
+        }
+    }
+    out
+}
+
+/// "Where the settings differ": per half, every field the algorithm reads whose recorded
+/// value differs between the settings, with its source in the paper's `setting.toml`. With the
+/// paper's setting alone, the fields its overlay sets.
+fn side_by_side(
+    md: &mut String,
+    dir: &Path,
+    halves: [(&str, Option<&Data>, Option<&Data>); 2],
+) -> anyhow::Result<()> {
+    let path = dir.join(Setting::Paper.name()).join("setting.toml");
+    let text = std::fs::read_to_string(&path).unwrap_or_default();
+    let sources = sources(&text);
+    md.push_str(
+        "\n## Where the settings differ\n\n\
+         Every field the algorithm reads whose recorded value differs between the paper's \
+         setting and armprior's, with its source (the comment above its line in \
+         `paper/setting.toml`, the overlay the paper's setting was made with; a field without \
+         one differs by the command line or `--quick`). Fields that set only the speed \
+         (threads, device) are left out.\n",
+    );
+    for (half, paper, ours) in halves {
+        let Some(paper) = paper else {
+            continue;
+        };
+        let a = leaves(&paper.ran.config);
+        let b = ours.map(|d| leaves(&d.ran.config));
+        let _ = write!(md, "\n### {}\n\n", capitalised(half));
+        let mut rows = String::new();
+        for (field, value) in &a {
+            if !read_by(half).iter().any(|p| field.starts_with(p))
+                || COMPUTE.iter().any(|p| field.starts_with(p))
+            {
+                continue;
+            }
+            let theirs = b.as_ref().and_then(|b| b.get(field));
+            let differs = match theirs {
+                Some(t) => t != value,
+                // The paper's setting alone: the fields its overlay sets.
+                None => b.is_none() && sources.contains_key(field),
+            };
+            if differs {
+                let _ = writeln!(
+                    rows,
+                    "| `{field}` | {value} | {} | {} |",
+                    theirs.map_or("-", String::as_str),
+                    // A `|` in a cell would end it.
+                    sources
+                        .get(field)
+                        .map_or(String::new(), |s| s.replace('|', "\\|"))
+                );
+            }
+        }
+        if rows.is_empty() {
+            md.push_str("None.\n");
+        } else {
+            md.push_str("| field | the paper's | armprior's | source |\n|---|---|---|---|\n");
+            md.push_str(&rows);
+        }
+    }
+    Ok(())
+}
+
 /// How many trials are done, and which are not.
-fn progress(md: &mut String, ledgers: &[(&str, &Ledger)]) {
+fn progress(md: &mut String, data: &[Data]) {
     let mut missing = Vec::new();
     let (mut done, mut all) = (0, 0);
-    for (part, ledger) in ledgers {
-        done += ledger.count(State::Done);
-        all += ledger.records.len();
-        for r in &ledger.records {
+    for d in data {
+        done += d.ledger.count(State::Done);
+        all += d.ledger.records.len();
+        for r in &d.ledger.records {
             if r.state != State::Done {
                 let why = if r.reason.is_empty() {
                     String::new()
                 } else {
                     format!(": {}", r.reason)
                 };
-                missing.push(format!("`{part}/{}` ({}{why})", r.id, r.state.name()));
+                missing.push(format!(
+                    "`{}/{}` ({}{why})",
+                    d.part.label(),
+                    r.id,
+                    r.state.name()
+                ));
             }
         }
     }
+    md.push('\n');
     if missing.is_empty() {
-        let _ = writeln!(md, "- All {all} trials are done.");
+        let _ = writeln!(md, "All {all} trials are done.");
     } else {
         let _ = writeln!(
             md,
-            "- **Incomplete**: {done} of {all} trials are done; the tables and claims leave out \
+            "**Incomplete**: {done} of {all} trials are done; the tables and claims leave out \
              {}. `armprior reproduce --resume DIR` runs them.",
             missing.join(", ")
         );
@@ -235,78 +603,102 @@ fn span<'a>(records: impl Iterator<Item = &'a Record> + Clone) -> Option<f64> {
     Some((last - first).as_seconds_f64() / 60.0)
 }
 
-fn timing(
-    md: &mut String,
-    free: &[Finished],
-    based: &[Finished],
-    free_ledger: &Ledger,
-    based_ledger: &Ledger,
-) {
+fn timing(md: &mut String, data: &[Data]) {
     md.push_str(
         "\n## Where the time went\n\nTrial time is each trial's last attempt, start to end; \
          the span runs from the part's first start to its last end, trials overlapping \
-         (`--parallel`).\n\n| part | trials done | trial time, sum (min) | per trial (s) | span (min) |\n|---|---:|---:|---:|---:|\n",
+         (`--parallel`). The paper's planner plans with copies of the model-based sweep's \
+         models, so it trains none.\n\n| part | trials done | trial time, sum (min) | per trial (s) | span (min) |\n|---|---|---:|---:|---:|\n",
     );
-    let model = |f: &&Finished| f.trial.kind == TrialKind::Train;
-    let parts: [(&str, Vec<&Finished>, &Ledger); 3] = [
-        (
-            "SAC agents (model-free)",
-            free.iter().collect(),
-            free_ledger,
-        ),
-        (
-            "PlaNet models",
-            based.iter().filter(model).collect(),
-            based_ledger,
-        ),
-        (
-            "decision-time evaluations",
-            based.iter().filter(|f| !model(f)).collect(),
-            based_ledger,
-        ),
-    ];
     let mut total = 0.0;
-    for (name, trials, ledger) in &parts {
-        let walls: Vec<f64> = trials.iter().filter_map(|f| f.wall_seconds).collect();
-        let sum: f64 = walls.iter().sum();
-        total += sum;
-        let per = if walls.is_empty() {
-            "-".to_owned()
-        } else {
-            let (m, s) = mean_std(&walls);
-            format!("{m:.0} ± {s:.0}")
+    let mut count = 0;
+    for d in data {
+        let model = |f: &&Finished| f.trial.kind == TrialKind::Train;
+        let kinds: Vec<(&str, Vec<&Finished>)> = match d.part.half {
+            Half::ModelFree => vec![("SAC agents", d.finished.iter().collect())],
+            Half::ModelBased => vec![
+                ("PlaNet models", d.finished.iter().filter(model).collect()),
+                (
+                    "decision-time evaluations",
+                    d.finished.iter().filter(|f| !model(f)).collect(),
+                ),
+            ],
+            Half::PaperPlanner => vec![(
+                "decision-time evaluations",
+                d.finished.iter().filter(|f| !model(f)).collect(),
+            )],
         };
-        let ids: Vec<&str> = trials.iter().map(|f| f.trial.id.as_str()).collect();
-        let span = span(
-            ledger
-                .records
-                .iter()
-                .filter(|r| ids.contains(&r.id.as_str())),
-        )
-        .map_or("-".to_owned(), |m| format!("{m:.1}"));
-        let _ = writeln!(
-            md,
-            "| {name} | {} | {:.1} | {per} | {span} |",
-            trials.len(),
-            sum / 60.0
-        );
+        for (name, trials) in kinds {
+            let walls: Vec<f64> = trials.iter().filter_map(|f| f.wall_seconds).collect();
+            let sum: f64 = walls.iter().sum();
+            total += sum;
+            count += trials.len();
+            let per = if walls.is_empty() {
+                "-".to_owned()
+            } else {
+                let (m, s) = mean_std(&walls);
+                format!("{m:.0} ± {s:.0}")
+            };
+            let ids: Vec<&str> = trials.iter().map(|f| f.trial.id.as_str()).collect();
+            let span = span(
+                d.ledger
+                    .records
+                    .iter()
+                    .filter(|r| ids.contains(&r.id.as_str())),
+            )
+            .map_or("-".to_owned(), |m| format!("{m:.1}"));
+            let _ = writeln!(
+                md,
+                "| `{}`: {name} | {} | {:.1} | {per} | {span} |",
+                d.part.label(),
+                trials.len(),
+                sum / 60.0
+            );
+        }
     }
-    let whole = span(free_ledger.records.iter().chain(&based_ledger.records))
+    let whole = span(data.iter().flat_map(|d| d.ledger.records.iter()))
         .map_or("-".to_owned(), |m| format!("{m:.1}"));
-    let _ = writeln!(
-        md,
-        "| all | {} | {:.1} | | {whole} |",
-        free.len() + based.len(),
-        total / 60.0
-    );
+    let _ = writeln!(md, "| all | {count} | {:.1} | | {whole} |", total / 60.0);
 }
 
-fn claims_section(md: &mut String, spec: &ReproduceSpec, free: &[Finished], based: &[Finished]) {
-    let (free, based) = (Trials::new(free), Trials::new(based));
-    let lines = claims(&spec.bootstrap, &free, &based);
+/// Each setting's claims, in the report's order.
+fn setting_claims(spec: &ReproduceSpec, data: &[Data], setting: Setting) -> Vec<Line> {
+    let get = |half: Half| {
+        data.iter()
+            .find(|d| d.part.setting == setting && d.part.half == half)
+    };
+    let empty: Vec<Finished> = Vec::new();
+    let free = get(Half::ModelFree);
+    let based = get(Half::ModelBased);
+    let mut weights = free.map(|d| d.sweep.weights.clone()).unwrap_or_default();
+    weights.sort_by(f64::total_cmp);
+    let evidence = Evidence {
+        free: Trials::new(free.map_or(&empty, |d| &d.finished)),
+        based: Trials::new(based.map_or(&empty, |d| &d.finished)),
+        weights,
+    };
+    let mut lines = claims(&spec.bootstrap, &evidence);
+    if let Some(d) = get(Half::PaperPlanner) {
+        lines.extend(decision_time_claims(
+            &spec.bootstrap,
+            "the paper's planner",
+            &Trials::new(&d.finished),
+        ));
+    }
+    lines
+}
+
+fn counts(lines: &[Line]) -> String {
     let count = |v: fn(&Verdict) -> bool| lines.iter().filter(|l| v(&l.verdict)).count();
     let holds = count(|v| *v == Verdict::Holds);
     let fails = count(|v| *v == Verdict::Fails);
+    format!(
+        "{holds} cases hold, {fails} do not, {} were not tested",
+        lines.len() - holds - fails
+    )
+}
+
+fn claims_section(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
     let _ = write!(
         md,
         "\n## The paper's claims\n\n\
@@ -314,21 +706,94 @@ fn claims_section(md: &mut String, spec: &ReproduceSpec, free: &[Finished], base
          whole {:.0}% bootstrap interval (over seeds, {} resamples) lies on the claimed side. \
          The numbers: the agent's seed-mean against the baseline's (or the other agent's), \
          then the difference (agent - baseline) with its interval and the seeds it rests on. \
-         With few seeds an interval is coarse (three seeds resample into ten multisets).\n\n\
-         {holds} cases hold, {fails} do not, {} were not tested.\n\n\
-         | claim | case | holds here | numbers |\n|---|---|---|---|\n",
+         With few seeds an interval is coarse (three seeds resample into ten multisets).\n\n",
         100.0 * spec.bootstrap.confidence,
         spec.bootstrap.resamples,
-        lines.len() - holds - fails
     );
-    for line in &lines {
-        let _ = writeln!(
+    let by_setting: Vec<(Setting, Vec<Line>)> = spec
+        .settings
+        .iter()
+        .map(|&s| (s, setting_claims(spec, data, s)))
+        .collect();
+    for (setting, lines) in &by_setting {
+        let _ = writeln!(md, "- {}: {}.", capitalised(setting.title()), counts(lines));
+    }
+    if let [(_, paper), (_, ours)] = by_setting.as_slice() {
+        // One row per (claim, case), in the order they first appear.
+        let mut keys: Vec<(&str, &str)> = Vec::new();
+        for l in paper.iter().chain(ours) {
+            if !keys.contains(&(l.claim, l.case.as_str())) {
+                keys.push((l.claim, l.case.as_str()));
+            }
+        }
+        let verdict = |lines: &[Line], key: (&str, &str)| {
+            lines
+                .iter()
+                .find(|l| (l.claim, l.case.as_str()) == key)
+                .map_or("-".to_owned(), |l| l.verdict.text())
+        };
+        let differ = keys
+            .iter()
+            .filter(|k| verdict(paper, **k) != verdict(ours, **k))
+            .count();
+        let _ = write!(
             md,
-            "| {} | {} | {} | {} |",
-            line.claim,
-            line.case,
-            line.verdict.text(),
-            line.numbers
+            "\n{differ} of {} verdicts differ between the settings: those depend on \
+             armprior's changes.\n\n\
+             | claim | case | the paper's setting | armprior's setting |\n|---|---|---|---|\n",
+            keys.len()
         );
+        for key in &keys {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} |",
+                key.0,
+                key.1,
+                verdict(paper, *key),
+                verdict(ours, *key)
+            );
+        }
+    }
+    for (setting, lines) in &by_setting {
+        let _ = write!(
+            md,
+            "\n### The numbers, {}\n\n| claim | case | holds here | numbers |\n|---|---|---|---|\n",
+            setting.title()
+        );
+        for line in lines {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} |",
+                line.claim,
+                line.case,
+                line.verdict.text(),
+                line.numbers
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_line_of_the_paper_setting_has_its_source() {
+        let sources = sources(super::super::PAPER_SETTING);
+        assert!(
+            sources["env.joint_velocity_tolerance"].starts_with("SPEC.md"),
+            "{sources:?}"
+        );
+        assert!(sources["sac.hidden"].contains("hidden size of 128"));
+        // Every line of the overlay has a comment above it.
+        for (field, source) in &sources {
+            assert!(!source.is_empty(), "{field} has no source");
+        }
+        let table: toml::Table = toml::from_str(super::super::PAPER_SETTING).unwrap();
+        let lines: usize = table
+            .values()
+            .map(|v| v.as_table().map_or(1, toml::Table::len))
+            .sum();
+        assert_eq!(sources.len(), lines);
     }
 }
