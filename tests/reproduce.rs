@@ -32,6 +32,13 @@ fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
     }
 }
 
+/// The report `armprior reproduce --report` writes anew for the reproduction in `dir`.
+fn rebuilt(dir: &std::path::Path) -> String {
+    std::fs::remove_file(dir.join("report.md")).unwrap();
+    armprior_ok(&["reproduce", "--report", dir.to_str().unwrap()]);
+    std::fs::read_to_string(dir.join("report.md")).unwrap()
+}
+
 /// The rows of the markdown table whose header line starts with `header`, after `heading`.
 fn table_after<'a>(report: &'a str, heading: &str, header: &str) -> Vec<&'a str> {
     let start = report
@@ -213,12 +220,7 @@ fn a_quick_reproduction_in_both_settings_reports_them_side_by_side_and_rebuilds_
     );
 
     // The report is rewritten from the folder alone, to the same text.
-    std::fs::remove_file(dir.join("report.md")).unwrap();
-    armprior_ok(&["reproduce", "--report", dir_arg]);
-    assert_eq!(
-        std::fs::read_to_string(dir.join("report.md")).unwrap(),
-        report
-    );
+    assert_eq!(rebuilt(&dir), report);
 
     // The committable copy holds no checkpoint, replay or policy, and rewrites the same
     // report byte for byte.
@@ -247,12 +249,7 @@ fn a_quick_reproduction_in_both_settings_reports_them_side_by_side_and_rebuilds_
             }
         }
     }
-    std::fs::remove_file(copy.join("report.md")).unwrap();
-    armprior_ok(&["reproduce", "--report", copy_arg]);
-    assert_eq!(
-        std::fs::read_to_string(copy.join("report.md")).unwrap(),
-        report
-    );
+    assert_eq!(rebuilt(&copy), report);
 
     // A plan estimated from the copy's times: the same quick configs, so they carry over.
     // The model-free part of three seeds is 48 SAC trials of the same 1200 steps: 1.5 times
@@ -362,14 +359,9 @@ fn the_committed_reproduction_rebuilds_its_report_byte_for_byte() {
     let tmp = tempfile::tempdir().unwrap();
     let copy = tmp.path().join("copy");
     copy_tree(&committed, &copy);
-    std::fs::remove_file(copy.join("report.md")).unwrap();
-    armprior_ok(&["reproduce", "--report", copy.to_str().unwrap()]);
-    let rebuilt = std::fs::read_to_string(copy.join("report.md")).unwrap();
+    let again = rebuilt(&copy);
     let original = std::fs::read_to_string(committed.join("report.md")).unwrap();
-    assert!(
-        rebuilt == original,
-        "the rebuilt report differs:\n{rebuilt}"
-    );
+    assert!(again == original, "the rebuilt report differs:\n{again}");
 }
 
 /// The committed reproduction (docs/results.md says how it was made).

@@ -889,25 +889,31 @@ mod tests {
 
     #[test]
     fn energy_against_duration_holds_fails_and_needs_both_agents() {
-        let nd = "normalised_duration";
-        let mut made = Made::default();
-        for (seed, d, e) in [(0, 2.0, 1.5), (1, 2.2, 1.7)] {
-            made.add("duration", Some(0.1), seed, 1.0, 1.0, &[(nd, d)]);
-            made.add("energy", Some(0.1), seed, 1.0, 1.0, &[(nd, e)]);
-        }
-        assert_eq!(
-            energy_beats_duration(&settings(), &made.trials()).verdict,
-            Verdict::Holds
-        );
-        let mut swapped = Made::default();
-        for (seed, d, e) in [(0, 1.5, 2.0), (1, 1.7, 2.2)] {
-            swapped.add("duration", Some(0.1), seed, 1.0, 1.0, &[(nd, d)]);
-            swapped.add("energy", Some(0.1), seed, 1.0, 1.0, &[(nd, e)]);
-        }
-        assert_eq!(
-            energy_beats_duration(&settings(), &swapped.trials()).verdict,
-            Verdict::Fails
-        );
+        // Each seed's (duration agent's, energy agent's) normalised duration.
+        let verdict = |pairs: [(u64, f64, f64); 2]| {
+            let mut made = Made::default();
+            for (seed, d, e) in pairs {
+                made.add(
+                    "duration",
+                    Some(0.1),
+                    seed,
+                    1.0,
+                    1.0,
+                    &[("normalised_duration", d)],
+                );
+                made.add(
+                    "energy",
+                    Some(0.1),
+                    seed,
+                    1.0,
+                    1.0,
+                    &[("normalised_duration", e)],
+                );
+            }
+            energy_beats_duration(&settings(), &made.trials()).verdict
+        };
+        assert_eq!(verdict([(0, 2.0, 1.5), (1, 2.2, 1.7)]), Verdict::Holds);
+        assert_eq!(verdict([(0, 1.5, 2.0), (1, 1.7, 2.2)]), Verdict::Fails);
         let mut alone = Made::default();
         alone.add("duration", Some(0.1), 0, 1.0, 1.0, &[]);
         assert_eq!(

@@ -344,15 +344,21 @@ pub(crate) fn prepare_resume(
         spec.retries = r;
     }
     spec.validate()?;
-    // Each trial still to start runs the config its spec gives now: a sweep made by an older
-    // build has its base migrated on reading, and its trial.toml files are rewritten from it
-    // (a started trial resumes from its own run folder's config.toml instead).
+    // A sweep made by an older build wrote its trials' trial.toml without a config_version:
+    // read as a hand-written config, each would take today's defaults for the fields added
+    // since. Each such file of a trial still to start is rewritten from the spec, whose base
+    // was migrated on reading, so the trial runs the meaning it was planned with. A versioned
+    // trial.toml is left as it is (a started trial resumes from its own config.toml).
     for trial in spec.trials()? {
         let started = ledger.get(&trial.id).is_some_and(|r| r.attempts > 0);
-        let dir = dir.join("runs").join(&trial.id);
-        if !started && dir.is_dir() {
-            std::fs::write(dir.join("trial.toml"), trial.config.to_toml())
-                .with_context(|| format!("writing {}", dir.join("trial.toml").display()))?;
+        let path = dir.join("runs").join(&trial.id).join("trial.toml");
+        let unversioned = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|text| text.parse::<toml::Table>().ok())
+            .is_some_and(|t| !t.contains_key(armprior_common::config::saved::VERSION_KEY));
+        if !started && unversioned {
+            std::fs::write(&path, trial.config.to_toml())
+                .with_context(|| format!("writing {}", path.display()))?;
         }
     }
     let mut before = BTreeMap::new();
@@ -478,5 +484,67 @@ fn print_all(text: &str) -> anyhow::Result<()> {
     match std::io::stdout().lock().write_all(text.as_bytes()) {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         other => Ok(other?),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use armprior_common::config::saved::VERSION_KEY;
+
+    /// A sweep planned by a build before config versions: sweep.toml and every trial.toml
+    /// without `config_version`, and without `sac.cost_warmup` (added later with a default of
+    /// 0.4; the old builds had fixed weights).
+    fn old_sweep(dir: &Path) -> SweepSpec {
+        let spec = SweepSpec {
+            costs: vec!["none".into()],
+            weights: vec![],
+            seeds: vec![1, 2],
+            parallel: 1,
+            backend: Backend::Local,
+            retries: 0,
+            image: spec::default_image(),
+            base: Config::default(),
+        };
+        create(dir, &spec).unwrap();
+        let strip = |path: &Path| {
+            let text = std::fs::read_to_string(path).unwrap();
+            let old: String = text
+                .lines()
+                .filter(|l| !l.starts_with(VERSION_KEY) && !l.starts_with("cost_warmup"))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            std::fs::write(path, old).unwrap();
+        };
+        strip(&dir.join("sweep.toml"));
+        for trial in spec.trials().unwrap() {
+            strip(&dir.join("runs").join(&trial.id).join("trial.toml"));
+        }
+        spec
+    }
+
+    #[test]
+    fn resuming_an_old_sweep_rewrites_its_unstarted_trials_with_the_values_they_were_planned_with()
+    {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("sweep");
+        let spec = old_sweep(&dir);
+        // The second trial was hand-edited after a versioned rewrite: left as it is.
+        let edited = dir.join("runs/sac-torque-none-seed2/trial.toml");
+        let mut mine = Config::default();
+        mine.sac.hidden = 64;
+        std::fs::write(&edited, mine.to_toml()).unwrap();
+
+        let (resumed, _) = prepare_resume(&dir, None, None).unwrap();
+        assert_eq!(resumed.base.sac.cost_warmup, 0.0);
+        let first = dir.join("runs/sac-torque-none-seed1/trial.toml");
+        let text = std::fs::read_to_string(first).unwrap();
+        assert!(text.starts_with(VERSION_KEY), "{text}");
+        let config = Config::parse(&text, None).unwrap();
+        assert_eq!(config.sac.cost_warmup, 0.0);
+        assert_eq!(config.train.seed, 1);
+        // Read as a hand-written file, the old one would have taken today's 0.4.
+        assert_eq!(spec.base.sac.cost_warmup, 0.4);
+        assert_eq!(Config::read_saved(&edited).unwrap().sac.hidden, 64);
     }
 }
