@@ -39,7 +39,7 @@ use armprior_common::{Algo, Config, ControlMode};
 use serde::{Deserialize, Serialize};
 
 use crate::sweep::ledger::{Ledger, State};
-use crate::sweep::spec::{Backend, SweepSpec, TrialKind};
+use crate::sweep::spec::{Backend, SweepSpec, TrialKind, WeightSeeds};
 
 /// The paper's cost weights (section 3.2): every cost is tried at each.
 pub const PAPER_WEIGHTS: [f64; 3] = [0.01, 0.1, 0.5];
@@ -48,6 +48,9 @@ pub const TABLE_WEIGHT: f64 = 0.1;
 
 /// The paper's setting over armprior's defaults, each line with its source.
 pub const PAPER_SETTING: &str = include_str!("paper.toml");
+/// The paper setting's model-free budget, laid over its SAC trials alone (its PlaNet models
+/// keep their own `train.steps`), with its source.
+pub const PAPER_SAC: &str = include_str!("paper-sac.toml");
 const QUICK_SAC: &str = include_str!("quick-sac.toml");
 const QUICK_PLANET: &str = include_str!("quick-planet.toml");
 const QUICK_PAPER_PLANNER: &str = include_str!("quick-paper-planner.toml");
@@ -78,6 +81,10 @@ pub struct ReproduceArgs {
     /// Seeds of every experiment: 0, 1, ... N-1 [default 3].
     #[arg(long, value_name = "N")]
     pub seeds: Option<u64>,
+    /// Seeds of the weights other than Table 1's (0.01 and 0.5, in both halves): the first N
+    /// of --seeds [default: all of them]. The baseline and the costs at 0.1 take every seed.
+    #[arg(long, value_name = "N")]
+    pub weight_seeds: Option<u64>,
     /// The same pipeline at tiny budgets (seconds a trial): for tests and a first look. The
     /// report says it is quick; its numbers say nothing about the paper.
     #[arg(long)]
@@ -142,16 +149,16 @@ pub struct ReproduceArgs {
     pub times_from: Option<PathBuf>,
     /// Continue the reproduction in DIR (--parallel and --retries may be given again). DIR
     /// may be a committed copy (`--export`): its finished trials count as done.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report", "export"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report", "export"])]
     pub resume: Option<PathBuf>,
     /// Rewrite DIR/report.md (and its figures, where the policies are there) from the trials
     /// done so far; runs nothing.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "export"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "export"])]
     pub report: Option<PathBuf>,
     /// Copy the reproduction in DIR to --out without checkpoints, replay or policies: the
     /// files its report is made from, and what a resume elsewhere needs (docs/reproduce.md,
     /// "Committing a reproduction").
-    #[arg(long, value_name = "DIR", requires = "out", conflicts_with_all = ["setting", "seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "plan"])]
+    #[arg(long, value_name = "DIR", requires = "out", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "plan"])]
     pub export: Option<PathBuf>,
 }
 
@@ -241,6 +248,10 @@ pub struct ReproduceSpec {
     /// Tiny budgets: the report says its numbers mean nothing.
     pub quick: bool,
     pub seeds: Vec<u64>,
+    /// The seeds of the weights other than Table 1's, where fewer than `seeds`
+    /// (`--weight-seeds`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight_seeds: Option<Vec<u64>>,
     pub settings: Vec<Setting>,
     /// The flags that overrode every setting, as given (`--sac-variant crossq`).
     pub overrides: Vec<String>,
@@ -551,6 +562,11 @@ pub fn setting_base(setting: Setting, algo: Algo, quick: bool) -> anyhow::Result
         config = config
             .overlay(PAPER_SETTING)
             .context("src/reproduce/paper.toml")?;
+        if algo == Algo::Sac {
+            config = config
+                .overlay(PAPER_SAC)
+                .context("src/reproduce/paper-sac.toml")?;
+        }
     }
     if quick {
         let (preset, what) = match algo {
@@ -609,6 +625,26 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
         SettingChoice::Both => vec![Setting::Paper, Setting::Armprior],
     };
     let seeds: Vec<u64> = (0..n).collect();
+    let weight_seeds: Option<Vec<u64>> = match args.weight_seeds {
+        None => None,
+        Some(0) => bail!("--weight-seeds 0: each weight needs one seed at least"),
+        Some(k) if k > n => bail!("--weight-seeds {k}: at most --seeds ({n})"),
+        Some(k) if k == n => None,
+        Some(k) => Some((0..k).collect()),
+    };
+    // The weights other than Table 1's on their fewer seeds.
+    let fewer: Vec<WeightSeeds> = weight_seeds
+        .iter()
+        .flat_map(|seeds| {
+            PAPER_WEIGHTS
+                .into_iter()
+                .filter(|&w| w != TABLE_WEIGHT)
+                .map(|weight| WeightSeeds {
+                    weight,
+                    seeds: seeds.clone(),
+                })
+        })
+        .collect();
     let subset_seeds: Vec<u64> = match args.paper_planner_seeds.unwrap_or(1) {
         0 => bail!("--paper-planner-seeds 0: the paper's planner needs one seed at least"),
         k if k > n => bail!("--paper-planner-seeds {k}: at most --seeds ({n})"),
@@ -625,6 +661,11 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
         crate::sweep::give_threads(&mut base, threads);
         SweepSpec {
             costs: costs.clone(),
+            weight_seeds: fewer
+                .iter()
+                .filter(|ws| weights.contains(&ws.weight))
+                .cloned()
+                .collect(),
             weights,
             seeds,
             parallel,
@@ -678,6 +719,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
         format: FORMAT,
         quick: args.quick,
         seeds,
+        weight_seeds,
         settings,
         overrides: given,
         machine: machine(),
@@ -734,7 +776,7 @@ fn create(
     }
     if spec.settings.contains(&Setting::Paper) {
         let path = dir.join(Setting::Paper.name()).join("setting.toml");
-        std::fs::write(&path, PAPER_SETTING)
+        std::fs::write(&path, paper_setting_file())
             .with_context(|| format!("writing {}", path.display()))?;
     }
     // Last, so a folder with a reproduce.toml holds every sweep.
@@ -746,7 +788,88 @@ fn create(
     Ok(())
 }
 
+/// `paper/setting.toml`: the overlays the paper's setting was made with, every line with its
+/// source (paper-sac.toml's only for the model-free half, as its first line says).
+pub fn paper_setting_file() -> String {
+    format!("{PAPER_SETTING}\n{PAPER_SAC}")
+}
+
 /// A part's sweep spec, as its folder holds it.
 fn sweep_of(dir: &Path, part: Part) -> anyhow::Result<SweepSpec> {
     SweepSpec::read(&part.dir(dir).join("sweep.toml"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paper_settings_budget_is_laid_over_its_sac_trials_alone() {
+        let budget: toml::Table = toml::from_str(PAPER_SAC).unwrap();
+        let steps = budget["train"]["steps"].as_integer().unwrap() as u64;
+        let free = setting_base(Setting::Paper, Algo::Sac, false).unwrap();
+        assert_eq!(free.train.steps, steps);
+        // PlaNet keeps its own budget, the same in both settings.
+        let based = setting_base(Setting::Paper, Algo::Planet, false).unwrap();
+        let ours = setting_base(Setting::Armprior, Algo::Planet, false).unwrap();
+        assert_eq!(based.train.steps, 18_000);
+        assert_eq!(ours.train.steps, 18_000);
+        // armprior's SAC keeps the default; --quick's tiny budget is laid over both.
+        assert_eq!(
+            setting_base(Setting::Armprior, Algo::Sac, false)
+                .unwrap()
+                .train
+                .steps,
+            Config::default().train.steps
+        );
+        let quick = setting_base(Setting::Paper, Algo::Sac, true).unwrap();
+        assert_eq!(quick.train.steps, 1200);
+    }
+
+    fn args(extra: &[&str]) -> ReproduceArgs {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: ReproduceArgs,
+        }
+        let mut argv = vec!["reproduce", "--out", "/nonexistent/r", "--parallel", "2"];
+        argv.extend_from_slice(extra);
+        <Cli as clap::Parser>::parse_from(argv).args
+    }
+
+    #[test]
+    fn weight_seeds_run_the_weights_beside_table_1s_on_fewer_seeds() {
+        let (spec, sweeps) = resolve(&args(&[
+            "--setting",
+            "paper",
+            "--seeds",
+            "5",
+            "--weight-seeds",
+            "3",
+        ]))
+        .unwrap();
+        assert_eq!(spec.seeds, [0, 1, 2, 3, 4]);
+        assert_eq!(spec.weight_seeds, Some(vec![0, 1, 2]));
+        let count = |half: Half| {
+            let (_, sweep) = sweeps.iter().find(|(p, _)| p.half == half).unwrap();
+            sweep.trials().unwrap()
+        };
+        // Model-free: (the baseline + 5 costs at 0.1) x 5 seeds + 5 costs x 2 weights x 3 = 60.
+        let free = count(Half::ModelFree);
+        assert_eq!(free.len(), 60);
+        assert!(free
+            .iter()
+            .all(|t| t.weight == Some(TABLE_WEIGHT) || t.weight.is_none() || t.seed < 3));
+        // Model-based: 5 models + 6 x 5 evaluations at 0.1 and of the baseline + 30 = 65.
+        assert_eq!(count(Half::ModelBased).len(), 65);
+        // The paper's planner: w = 0.1 alone, on its own subset (1 model + 6 evaluations).
+        assert_eq!(count(Half::PaperPlanner).len(), 7);
+        // As many as --seeds is every seed: nothing recorded.
+        let (spec, _) = resolve(&args(&["--seeds", "3", "--weight-seeds", "3"])).unwrap();
+        assert_eq!(spec.weight_seeds, None);
+        for (bad, says) in [("0", "one seed at least"), ("4", "at most --seeds (3)")] {
+            let e = resolve(&args(&["--seeds", "3", "--weight-seeds", bad])).unwrap_err();
+            assert!(format!("{e:#}").contains(says), "{e:#}");
+        }
+    }
 }

@@ -314,14 +314,27 @@ fn table1(md: &mut String, results: &[Finished]) {
 }
 
 fn what_ran(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
-    let seeds: Vec<String> = spec.seeds.iter().map(u64::to_string).collect();
+    let list = |seeds: &[u64]| {
+        let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
+        seeds.join(", ")
+    };
+    let seeds = match &spec.weight_seeds {
+        None => format!(
+            "Seeds {} (each experiment once per seed)",
+            list(&spec.seeds)
+        ),
+        Some(fewer) => format!(
+            "Seeds {} for the baseline and the costs at w = {TABLE_WEIGHT} (Table 1), seeds {} \
+             for the other weights (each experiment once per seed)",
+            list(&spec.seeds),
+            list(fewer)
+        ),
+    };
     let _ = write!(
         md,
         "## What ran\n\n\
-         Read from the trials' own recorded configs. Seeds {} (each experiment once per \
-         seed), torque control. Claims: percentile bootstrap over seeds, {} resamples, {:.0}% \
-         intervals. Made on {}.\n",
-        seeds.join(", "),
+         Read from the trials' own recorded configs. {seeds}, torque control. Claims: \
+         percentile bootstrap over seeds, {} resamples, {:.0}% intervals. Made on {}.\n",
         spec.bootstrap.resamples,
         100.0 * spec.bootstrap.confidence,
         spec.machine
@@ -552,7 +565,38 @@ fn side_by_side(
             md.push_str(&rows);
         }
     }
+    departures(md, &text);
     Ok(())
+}
+
+/// How a line of the paper's `setting.toml` that is not the sources' own choice begins its
+/// comment: the paper's setting departs from them only where it must, and says why.
+const DEPARTS: &str = "Departs from";
+
+/// "Where the paper's setting departs from its sources": its lines whose source begins with
+/// [`DEPARTS`], which the table above misses where armprior's default is the same. Nothing
+/// where there are none.
+fn departures(md: &mut String, text: &str) {
+    let table: toml::Table = toml::from_str(text).unwrap_or_default();
+    let lines: Vec<String> = sources(text)
+        .into_iter()
+        .filter(|(_, source)| source.starts_with(DEPARTS))
+        .map(|(field, source)| {
+            let value = field
+                .split_once('.')
+                .and_then(|(section, key)| table.get(section)?.get(key))
+                .map_or_else(String::new, |v| format!(" = {v}"));
+            format!("- `{field}{value}`: {source}\n")
+        })
+        .collect();
+    if !lines.is_empty() {
+        md.push_str(
+            "\n### Where the paper's setting departs from its sources\n\n\
+             Where what the paper, SPEC.md or the original papers specify was measured not to \
+             learn the task here, the paper's setting departs from it, in these fields alone:\n\n",
+        );
+        md.push_str(&lines.concat());
+    }
 }
 
 /// How many trials are done, and which are not.
@@ -778,8 +822,29 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_departure_from_the_sources_is_listed_with_its_value_and_reason() {
+        let text = "[sac]\n# The SAC paper, Table 1: discount 0.99.\ngamma = 0.99\n\
+                    # Departs from SPEC.md: it does not learn.\nbootstrap_truncated = false\n";
+        let mut md = String::new();
+        departures(&mut md, text);
+        assert!(md.contains("departs from its sources"), "{md}");
+        assert!(
+            md.contains(
+                "- `sac.bootstrap_truncated = false`: Departs from SPEC.md: it does not learn.\n"
+            ),
+            "{md}"
+        );
+        assert!(!md.contains("gamma"), "{md}");
+        // None: nothing is written, so a report without departures reads as before.
+        let mut md = String::new();
+        departures(&mut md, "[sac]\n# The SAC paper.\ngamma = 0.99\n");
+        assert_eq!(md, "");
+    }
+
+    #[test]
     fn each_line_of_the_paper_setting_has_its_source() {
-        let sources = sources(super::super::PAPER_SETTING);
+        let text = super::super::paper_setting_file();
+        let sources = sources(&text);
         assert!(
             sources["env.joint_velocity_tolerance"].starts_with("SPEC.md"),
             "{sources:?}"
@@ -789,7 +854,8 @@ mod tests {
         for (field, source) in &sources {
             assert!(!source.is_empty(), "{field} has no source");
         }
-        let table: toml::Table = toml::from_str(super::super::PAPER_SETTING).unwrap();
+        // Both overlays in one file are one TOML document: no table is set twice.
+        let table: toml::Table = toml::from_str(&text).unwrap();
         let lines: usize = table
             .values()
             .map(|v| v.as_table().map_or(1, toml::Table::len))

@@ -31,7 +31,7 @@ use serde::Deserialize;
 
 use crate::cli::ConfigArgs;
 use ledger::{Ledger, State};
-use spec::{parse_list, Backend, SweepSpec, Trial};
+use spec::{parse_list, Backend, SweepSpec, Trial, WeightSeeds};
 
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Examples:\n  \
@@ -49,6 +49,10 @@ pub struct SweepArgs {
     /// The seeds; each trial runs once per seed [spec: seeds].
     #[arg(long, value_name = "S,...")]
     pub seeds: Option<String>,
+    /// A weight tried on fewer seeds, some of --seeds, e.g. `0.5=0,1,2`; give it once per such
+    /// weight [spec: weight_seeds = [{ weight = 0.5, seeds = [0, 1, 2] }]].
+    #[arg(long, value_name = "W=S,...")]
+    pub weight_seeds: Vec<String>,
     /// Learning algorithm of every trial, overriding the base config's `train.algo`.
     #[arg(long, value_name = "sac|planet")]
     pub algo: Option<Algo>,
@@ -69,8 +73,8 @@ pub struct SweepArgs {
     /// The base config (TOML) every trial starts from [spec: config].
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// A spec file (TOML with any of costs, weights, seeds, parallel, threads, backend,
-    /// retries, config); the flags above override it.
+    /// A spec file (TOML with any of costs, weights, seeds, weight_seeds, parallel, threads,
+    /// backend, retries, config); the flags above override it.
     #[arg(long, value_name = "FILE")]
     pub spec: Option<PathBuf>,
     /// Environment steps of each trial, overriding the base config's `train.steps`.
@@ -105,10 +109,10 @@ pub struct SweepArgs {
     pub plan: bool,
     /// Continue the sweep in DIR: done trials are kept, interrupted ones continue from their
     /// checkpoints, failed ones are retried (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "algo", "control", "sac_variant", "cost_warmup", "planner", "config", "spec", "steps", "threads", "backend", "image", "out", "status"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "weight_seeds", "algo", "control", "sac_variant", "cost_warmup", "planner", "config", "spec", "steps", "threads", "backend", "image", "out", "status"])]
     pub resume: Option<PathBuf>,
     /// Print what is done, running and failed (and why) in the sweep in DIR.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "out", "resume", "plan"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "weight_seeds", "out", "resume", "plan"])]
     pub status: Option<PathBuf>,
 }
 
@@ -119,6 +123,7 @@ struct SpecFile {
     costs: Option<Vec<String>>,
     weights: Option<Vec<f64>>,
     seeds: Option<Vec<u64>>,
+    weight_seeds: Option<Vec<WeightSeeds>>,
     parallel: Option<usize>,
     threads: Option<usize>,
     backend: Option<Backend>,
@@ -185,6 +190,14 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         Some(s) => parse_list("seeds", s)?,
         None => file.seeds.unwrap_or_default(),
     };
+    let weight_seeds = if args.weight_seeds.is_empty() {
+        file.weight_seeds.unwrap_or_default()
+    } else {
+        args.weight_seeds
+            .iter()
+            .map(|s| WeightSeeds::parse(s))
+            .collect::<anyhow::Result<_>>()?
+    };
     let parallel = args.parallel.or(file.parallel).unwrap_or_else(cores);
     let backend = args.backend.or(file.backend).unwrap_or_default();
     let threads = resolve_threads(args.threads.or(file.threads), parallel, backend)?;
@@ -210,6 +223,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         costs,
         weights,
         seeds,
+        weight_seeds,
         parallel,
         backend,
         retries: args.retries.or(file.retries).unwrap_or(1),
@@ -500,6 +514,7 @@ mod tests {
             costs: vec!["none".into()],
             weights: vec![],
             seeds: vec![1, 2],
+            weight_seeds: Vec::new(),
             parallel: 1,
             backend: Backend::Local,
             retries: 0,

@@ -48,9 +48,40 @@ pub struct SweepSpec {
     /// The container image of the swarm backend's trials.
     #[serde(default = "default_image")]
     pub image: String,
+    /// Weights tried on fewer seeds than `seeds`: a weight listed here runs only its own
+    /// seeds (some of `seeds`), every other weight, the baseline and the mixes every seed. A
+    /// reproduction runs its Table 1 weight on five seeds and the others on three this way.
+    // Before `base`: an array of tables must come after the plain values in TOML.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub weight_seeds: Vec<WeightSeeds>,
     /// The config every trial starts from (algorithm, control mode and `train.steps`
     /// included); a trial sets only its costs and seed.
     pub base: Config,
+}
+
+/// One weight's own seeds ([`SweepSpec::weight_seeds`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeightSeeds {
+    pub weight: f64,
+    pub seeds: Vec<u64>,
+}
+
+impl WeightSeeds {
+    /// `W=S,...` from the command line, e.g. `0.5=0,1,2`.
+    pub fn parse(s: &str) -> anyhow::Result<Self> {
+        let Some((weight, seeds)) = s.split_once('=') else {
+            bail!("--weight-seeds {s:?}: give a weight and its seeds, e.g. 0.5=0,1,2");
+        };
+        let weight = weight
+            .trim()
+            .parse()
+            .map_err(|_| anyhow::anyhow!("--weight-seeds {s:?}: {weight:?} is not a weight"))?;
+        Ok(Self {
+            weight,
+            seeds: parse_list("weight-seeds", seeds)?,
+        })
+    }
 }
 
 pub(crate) fn default_image() -> String {
@@ -107,6 +138,30 @@ impl SweepSpec {
         duplicates("cost", &self.costs)?;
         duplicates("weight", &self.weights)?;
         duplicates("seed", &self.seeds)?;
+        for ws in &self.weight_seeds {
+            if !self.weights.contains(&ws.weight) {
+                bail!(
+                    "weight_seeds names the weight {}, which is not on the weight axis ({:?})",
+                    ws.weight,
+                    self.weights
+                );
+            }
+            if ws.seeds.is_empty() {
+                bail!("weight_seeds gives the weight {} no seeds", ws.weight);
+            }
+            duplicates(&format!("weight {}'s seed", ws.weight), &ws.seeds)?;
+            if let Some(s) = ws.seeds.iter().find(|s| !self.seeds.contains(s)) {
+                // A PlaNet sweep trains its models on `seeds`: an evaluation needs its model.
+                bail!(
+                    "weight_seeds gives the weight {} the seed {s}, which is not on the seed \
+                     axis ({:?}): a weight's own seeds are some of the sweep's",
+                    ws.weight,
+                    self.seeds
+                );
+            }
+        }
+        let listed: Vec<f64> = self.weight_seeds.iter().map(|ws| ws.weight).collect();
+        duplicates("weight_seeds weight", &listed)?;
         self.base
             .clone()
             .validated()
@@ -151,6 +206,9 @@ impl SweepSpec {
             }
             for item in &self.costs {
                 for (costs, weight) in expand(item, &self.weights)? {
+                    if !self.runs_seed(weight, seed) {
+                        continue;
+                    }
                     let mut config = base.clone();
                     config.costs = costs;
                     trials.push(Trial {
@@ -167,6 +225,13 @@ impl SweepSpec {
             }
         }
         Ok(trials)
+    }
+
+    /// Whether the trials at `weight` (`None`: the baseline or a mix) run `seed`.
+    fn runs_seed(&self, weight: Option<f64>, seed: u64) -> bool {
+        weight
+            .and_then(|w| self.weight_seeds.iter().find(|ws| ws.weight == w))
+            .is_none_or(|ws| ws.seeds.contains(&seed))
     }
 
     /// `sweep.toml`: the spec after its `config_version`, which says with what meaning its
@@ -280,12 +345,62 @@ mod tests {
             costs: costs.iter().map(|s| (*s).to_owned()).collect(),
             weights: weights.to_vec(),
             seeds: seeds.to_vec(),
+            weight_seeds: Vec::new(),
             parallel: 1,
             backend: Backend::Local,
             retries: 0,
             image: default_image(),
             base: Config::default(),
         }
+    }
+
+    #[test]
+    fn a_weight_with_its_own_seeds_runs_only_those() {
+        let mut s = spec(&["none", "energy"], &[0.1, 0.5], &[0, 1, 2]);
+        s.weight_seeds = vec![WeightSeeds::parse("0.5=0,2").unwrap()];
+        s.validate().unwrap();
+        let ids: Vec<String> = s.trials().unwrap().into_iter().map(|t| t.id).collect();
+        // Per seed the baseline and energy at 0.1 (3 x 2), energy at 0.5 on seeds 0 and 2: 8.
+        assert_eq!(
+            ids,
+            [
+                "sac-torque-none-seed0",
+                "sac-torque-energy0.1-seed0",
+                "sac-torque-energy0.5-seed0",
+                "sac-torque-none-seed1",
+                "sac-torque-energy0.1-seed1",
+                "sac-torque-none-seed2",
+                "sac-torque-energy0.1-seed2",
+                "sac-torque-energy0.5-seed2",
+            ]
+        );
+        // PlaNet: every seed's model is trained; the evaluations at 0.5 skip seed 1.
+        s.base.train.algo = Algo::Planet;
+        let trials = s.trials().unwrap();
+        assert_eq!(trials.len(), 3 + 8);
+        assert!(trials.iter().any(|t| t.id == "planet-torque-model-seed1"));
+        assert!(!trials
+            .iter()
+            .any(|t| t.id == "planet-torque-energy0.5-seed1"));
+        let back = SweepSpec::parse(&s.to_toml()).unwrap();
+        assert_eq!(back, s);
+    }
+
+    #[test]
+    fn bad_weight_seeds_are_refused_naming_the_problem() {
+        let with = |text: &str| {
+            let mut s = spec(&["energy"], &[0.1, 0.5], &[0, 1, 2]);
+            s.weight_seeds = vec![WeightSeeds::parse(text).unwrap()];
+            format!("{:#}", s.validate().unwrap_err())
+        };
+        assert!(with("0.2=0").contains("not on the weight axis"));
+        assert!(with("0.5=3").contains("the seed 3, which is not on the seed axis"));
+        assert!(with("0.5=").contains("no seeds"));
+        assert!(with("0.5=1,1").contains("lists 1 twice"));
+        let e = format!("{:#}", WeightSeeds::parse("0.5").unwrap_err());
+        assert!(e.contains("e.g. 0.5=0,1,2"), "{e}");
+        let e = format!("{:#}", WeightSeeds::parse("half=0").unwrap_err());
+        assert!(e.contains("\"half\" is not a weight"), "{e}");
     }
 
     #[test]
