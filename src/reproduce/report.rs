@@ -165,7 +165,7 @@ pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
                     );
                 }
                 Err(why) => {
-                    let _ = writeln!(md, "Not drawn: {why}.");
+                    let _ = writeln!(md, "Not drawn: {}.", inside(&why.to_string(), dir));
                 }
             }
         }
@@ -569,6 +569,12 @@ fn side_by_side(
     Ok(())
 }
 
+/// `text` with the reproduction's folder left out of the paths it names, so that a report
+/// rebuilt on a copy of the folder reads the same.
+fn inside(text: &str, dir: &Path) -> String {
+    text.replace(&format!("{}/", dir.display()), "")
+}
+
 /// How a line of the paper's `setting.toml` that is not the sources' own choice begins its
 /// comment: the paper's setting departs from them only where it must, and says why.
 const DEPARTS: &str = "Departs from";
@@ -820,6 +826,17 @@ fn claims_section(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_in_the_report_are_relative_to_the_reproduction() {
+        let why = "reading /work/r/armprior/model-free/runs/x/policy.json (is /work/r/armprior/\
+                   model-free/runs/x a training run?)";
+        assert_eq!(
+            inside(why, Path::new("/work/r")),
+            "reading armprior/model-free/runs/x/policy.json (is armprior/model-free/runs/x a \
+             training run?)"
+        );
+    }
 
     #[test]
     fn a_departure_from_the_sources_is_listed_with_its_value_and_reason() {
