@@ -570,9 +570,22 @@ fn side_by_side(
 }
 
 /// `text` with the reproduction's folder left out of the paths it names, so that a report
-/// rebuilt on a copy of the folder reads the same.
+/// rebuilt on a copy of the folder reads the same. Only where a path starts: with `--report r`
+/// the `r/` inside `paper/model-free` is not the folder.
 fn inside(text: &str, dir: &Path) -> String {
-    text.replace(&format!("{}/", dir.display()), "")
+    let prefix = format!("{}/", dir.display());
+    let in_path = |c: char| c.is_alphanumeric() || "_-./".contains(c);
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(&prefix) {
+        out.push_str(&rest[..i]);
+        if out.chars().next_back().is_some_and(in_path) {
+            out.push_str(&prefix);
+        }
+        rest = &rest[i + prefix.len()..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// How a line of the paper's `setting.toml` that is not the sources' own choice begins its
@@ -836,6 +849,15 @@ mod tests {
             "reading armprior/model-free/runs/x/policy.json (is armprior/model-free/runs/x a \
              training run?)"
         );
+        // A relative folder whose name ends another path's component: only path starts go.
+        assert_eq!(
+            inside(
+                "reading r/paper/model-free/x (is r/paper/model-free/x ...)",
+                Path::new("r")
+            ),
+            "reading paper/model-free/x (is paper/model-free/x ...)"
+        );
+        assert_eq!(inside("r/paper/x", Path::new("r")), "paper/x");
     }
 
     #[test]
