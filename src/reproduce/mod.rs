@@ -625,12 +625,10 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
         SettingChoice::Both => vec![Setting::Paper, Setting::Armprior],
     };
     let seeds: Vec<u64> = (0..n).collect();
-    let weight_seeds: Option<Vec<u64>> = match args.weight_seeds {
-        None => None,
-        Some(0) => bail!("--weight-seeds 0: each weight needs one seed at least"),
-        Some(k) if k > n => bail!("--weight-seeds {k}: at most --seeds ({n})"),
-        Some(k) if k == n => None,
-        Some(k) => Some((0..k).collect()),
+    // Every seed is what no --weight-seeds means: nothing recorded.
+    let weight_seeds = match args.weight_seeds {
+        Some(k) if k != n => Some(first_seeds("--weight-seeds", "each weight", k, n)?),
+        _ => None,
     };
     // The weights other than Table 1's on their fewer seeds.
     let fewer: Vec<WeightSeeds> = weight_seeds
@@ -645,11 +643,12 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
                 })
         })
         .collect();
-    let subset_seeds: Vec<u64> = match args.paper_planner_seeds.unwrap_or(1) {
-        0 => bail!("--paper-planner-seeds 0: the paper's planner needs one seed at least"),
-        k if k > n => bail!("--paper-planner-seeds {k}: at most --seeds ({n})"),
-        k => (0..k).collect(),
-    };
+    let subset_seeds = first_seeds(
+        "--paper-planner-seeds",
+        "the paper's planner",
+        args.paper_planner_seeds.unwrap_or(1),
+        n,
+    )?;
     let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
     let backend = args.backend.unwrap_or_default();
     let threads = crate::sweep::resolve_threads(args.threads, parallel, backend)?;
@@ -726,6 +725,15 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
         bootstrap,
     };
     Ok((spec, sweeps))
+}
+
+/// The first `k` of the `n` seeds, for a `flag` that gives `who` fewer seeds than `--seeds`.
+fn first_seeds(flag: &str, who: &str, k: u64, n: u64) -> anyhow::Result<Vec<u64>> {
+    match k {
+        0 => bail!("{flag} 0: {who} needs one seed at least"),
+        k if k > n => bail!("{flag} {k}: at most --seeds ({n})"),
+        k => Ok((0..k).collect()),
+    }
 }
 
 /// This machine in a few words: its CPU model and cores.
