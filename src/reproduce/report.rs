@@ -612,7 +612,8 @@ fn departures(md: &mut String, text: &str) {
         md.push_str(
             "\n### Where the paper's setting departs from its sources\n\n\
              Where what the paper, SPEC.md or the original papers specify was measured not to \
-             learn the task here, the paper's setting departs from it, in these fields alone:\n\n",
+             learn the task here, or not to keep it learned to the end of the budget, the \
+             paper's setting departs from it, in these fields alone:\n\n",
         );
         md.push_str(&lines.concat());
     }
