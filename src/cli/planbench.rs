@@ -1,5 +1,5 @@
 //! `armprior planbench`: what PlaNet's planners cost on this machine, side by side, in one run.
-//! - per planner (`--planners`, by name: the paper's CEM, the README's old cheap CEM, iCEM at
+//! - per planner (`--planners`, by name: the paper's CEM, the old default's cheap CEM, iCEM at
 //!   the config's settings and variants of it): sequences and imagined model steps per
 //!   action, milliseconds per action without and with the five decision-time costs, and the
 //!   achieved GFLOP/s (multiply-adds counted from the layer shapes, x2) against this
@@ -37,7 +37,7 @@ pub struct PlanbenchArgs {
     #[arg(long, value_name = "DIR")]
     pub policy: Option<PathBuf>,
     /// The planners to compare, by name: paper (CEM 10 x 1000, top 100, std 1, the plain
-    /// sum of rewards to the horizon), cheap-cem (the same at 3 x 100, top 10: the README's
+    /// sum of rewards to the horizon), cheap-cem (the same at 3 x 100, top 10: the default
     /// setting before iCEM), icem (the config's planner settings with planet.planner = icem),
     /// icem-white (noise_beta 0), icem-cold (no warm start), icem-mean (the final mean's
     /// action, not the best sequence's), icem-2x (twice the candidates), icem-paper-objective
