@@ -1,5 +1,6 @@
 //! The 3-DoF arm as a rapier3d multibody: three links on revolute joints about +z from a fixed
-//! base, driven by joint torques or joint velocity motors. It holds physics state only; the
+//! base, driven by joint torques or joint velocity motors, in a horizontal plane or (with
+//! gravity toward -y) a vertical one. It holds physics state only; the
 //! task (targets, reward, observation) lives in [`crate::env`].
 //!
 //! Things rapier 0.36 does that the code below relies on (probed here, see the README's
@@ -17,7 +18,7 @@
 
 use rapier3d::prelude::*;
 
-use crate::config::{ControlMode, EnvConfig};
+use crate::config::{ControlMode, EnvConfig, Plane};
 use crate::kinematics::Joints;
 use crate::N_JOINTS;
 
@@ -41,9 +42,13 @@ impl ArmSim {
     /// Build the arm at joint angles `q0` (rad) with zero velocity.
     pub fn new(cfg: &EnvConfig, q0: &Joints) -> Self {
         let mut world = PhysicsWorld::new();
-        // The arm moves in the horizontal plane: gravity acts along the joint axes and does no
-        // work, so it is left out.
-        world.gravity = Vector::ZERO;
+        world.gravity = match cfg.plane {
+            // In a horizontal plane gravity acts along the joint axes and does no work, so it
+            // is left out.
+            Plane::Horizontal => Vector::ZERO,
+            // In a vertical one +y is up.
+            Plane::Vertical => Vector::new(0.0, -cfg.gravity as Real, 0.0),
+        };
         world.integration_parameters.dt = (cfg.control_period / f64::from(cfg.substeps)) as Real;
         world.integration_parameters.num_solver_iterations = cfg.solver_iterations as usize;
 
@@ -186,11 +191,16 @@ impl ArmSim {
         }
         (q, qdot)
     }
+}
 
-    /// World pose of link `i` (0-based) as (origin x, origin y, angle about z), for tests and
-    /// rendering.
-    pub fn link_pose(&self, i: usize) -> [f64; 3] {
-        let body = &self.world.bodies[self.links[i]];
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::joint_positions;
+
+    /// World pose of link `i` (0-based) as (origin x, origin y, angle about z).
+    fn link_pose(sim: &ArmSim, i: usize) -> [f64; 3] {
+        let body = &sim.world.bodies[sim.links[i]];
         let p = body.translation();
         let x_axis = body.rotation() * Vector::X;
         [
@@ -200,20 +210,21 @@ impl ArmSim {
         ]
     }
 
-    /// Number of contact pairs currently touching (self-collisions between links 1 and 3).
-    pub fn contact_count(&self) -> usize {
-        self.world
-            .narrow_phase
-            .contact_pairs()
-            .filter(|pair| pair.has_any_active_contact())
-            .count()
+    /// An angle wrapped to (-pi, pi].
+    fn wrap_angle(a: f64) -> f64 {
+        let two_pi = std::f64::consts::TAU;
+        let mut w = a.rem_euclid(two_pi);
+        if w > std::f64::consts::PI {
+            w -= two_pi;
+        }
+        w
     }
-}
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::kinematics::joint_positions;
+    #[test]
+    fn wrap_angle_maps_into_half_open_interval() {
+        assert!((wrap_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
+        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-12);
+    }
 
     #[test]
     fn multibody_has_three_dofs_and_starts_at_the_given_pose() {
@@ -231,9 +242,46 @@ mod tests {
         let mut phi = 0.0;
         for i in 0..3 {
             phi += q0[i];
-            let [x, y, angle] = sim.link_pose(i);
+            let [x, y, angle] = link_pose(&sim, i);
             assert!((x - points[i][0]).abs() < 1e-5 && (y - points[i][1]).abs() < 1e-5);
-            assert!((crate::kinematics::wrap_angle(angle - phi)).abs() < 1e-5);
+            assert!(wrap_angle(angle - phi).abs() < 1e-5);
+        }
+    }
+
+    /// The joint angles after one second from rest at the home pose, holding `action`.
+    fn after_a_second(cfg: &EnvConfig, action: impl Fn(&Joints) -> Joints) -> (Joints, Joints) {
+        let mut sim = ArmSim::new(cfg, &cfg.home_pose);
+        for _ in 0..25 {
+            let (q, _) = sim.joint_state();
+            sim.step(&action(&q));
+        }
+        (cfg.home_pose, sim.joint_state().0)
+    }
+
+    #[test]
+    fn a_vertical_arm_falls_unless_held_by_its_holding_torques() {
+        let cfg = EnvConfig {
+            plane: crate::config::Plane::Vertical,
+            torque_limits: [12.0, 5.0, 1.5],
+            ..EnvConfig::default()
+        };
+        // Unheld, gravity turns the shoulder clockwise: at the home pose it needs 4.2 N m.
+        let (home, q) = after_a_second(&cfg, |_| [0.0; 3]);
+        assert!(q[0] < home[0] - 0.1, "{q:?} from {home:?}");
+        // Held by holding_torques (the same masses and levers rapier integrates), it stays.
+        let hold = |q: &Joints| {
+            let tau = cfg.holding_torques(q);
+            std::array::from_fn(|j| tau[j] / cfg.torque_limits[j])
+        };
+        let (home, q) = after_a_second(&cfg, hold);
+        for j in 0..3 {
+            assert!((q[j] - home[j]).abs() < 1e-3, "{q:?} from {home:?}");
+        }
+        // In a horizontal plane gravity does no work: unheld, it stays.
+        let flat = EnvConfig::default();
+        let (home, q) = after_a_second(&flat, |_| [0.0; 3]);
+        for j in 0..3 {
+            assert!((q[j] - home[j]).abs() < 1e-6, "{q:?} from {home:?}");
         }
     }
 

@@ -246,11 +246,6 @@ impl ReachEnv {
         self.weights = weights;
     }
 
-    /// The hand position of the home pose (the x_ini of every noise-free episode).
-    pub fn home_hand_position(&self) -> Vec2 {
-        hand_position(&self.cfg.link_lengths, &self.cfg.home_pose)
-    }
-
     /// Whether `target` is a fair target from `x_ini`: at least 2 d_target away. SPEC.md asks
     /// for at least d_target; twice that keeps the task reward's denominator
     /// |x_target - x_ini| - d_target at least d_target, so no single step's reward explodes.
@@ -398,11 +393,6 @@ impl ReachEnv {
     /// The current observation.
     pub fn observation(&self) -> &Observation {
         &self.obs
-    }
-
-    /// Current self-contacts (link 1 against link 3).
-    pub fn self_contacts(&self) -> usize {
-        self.sim.contact_count()
     }
 }
 
@@ -563,8 +553,9 @@ mod tests {
             home_noise: 0.05,
             ..EnvConfig::default()
         };
+        // The hand at the home pose: the x_ini of every noise-free episode.
+        let home = hand_position(&cfg.link_lengths, &cfg.home_pose);
         let mut env = ReachEnv::new(cfg, CostWeights::default());
-        let home = env.home_hand_position();
         let (a, _) = env.reset(1);
         let (b, _) = env.reset(2);
         let (a_again, _) = env.reset(1);

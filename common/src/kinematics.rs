@@ -114,16 +114,6 @@ pub fn dot(a: &Joints, b: &Joints) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Wrap an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut w = a.rem_euclid(two_pi);
-    if w > std::f64::consts::PI {
-        w -= two_pi;
-    }
-    w
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -195,11 +185,5 @@ mod tests {
         assert!((m[0][0] - 8.0 / 3.0).abs() < 1e-6, "{m:?}");
         assert!((m[0][1] - 5.0 / 6.0).abs() < 1e-6, "{m:?}");
         assert!((m[1][1] - 1.0 / 3.0).abs() < 1e-6, "{m:?}");
-    }
-
-    #[test]
-    fn wrap_angle_maps_into_half_open_interval() {
-        assert!((wrap_angle(3.0 * std::f64::consts::PI) - std::f64::consts::PI).abs() < 1e-12);
-        assert!((wrap_angle(-0.5) + 0.5).abs() < 1e-12);
     }
 }

@@ -19,11 +19,14 @@ pub mod metrics;
 pub mod policy;
 pub mod policy_net;
 pub mod scorecard;
+pub mod seeds;
 pub mod sparc;
 pub mod trajectory;
 pub mod transition;
 
-pub use config::{Algo, Config, ControlMode, DeviceChoice, PlanetConfig, PlannerKind, Validated};
+pub use config::{
+    Algo, Config, ControlMode, DeviceChoice, Plane, PlanetConfig, PlannerKind, Validated,
+};
 pub use costs::{CostTerms, CostWeights, COST_NAMES};
 pub use env::{Observation, ReachEnv, Step, ACTION_DIM, OBS_DIM};
 pub use error::{Error, Result};

@@ -41,7 +41,7 @@ impl Policy for RandomPolicy {
 
     fn reset(&mut self, seed: u64) {
         // A stream apart from the environment's, which uses the plain seed.
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0fa1_1ac7);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ crate::seeds::RANDOM_POLICY);
     }
 
     fn act(&mut self, _obs: &Observation) -> Joints {
@@ -155,8 +155,11 @@ impl Policy for ScriptedPolicy {
                 });
                 let qddot = self.resolve(&q, task, posture);
                 let m = mass_matrix(&self.env.link_lengths, &self.env.link_masses, &q);
+                // In a vertical plane the arm's weight is held as well (zero in a horizontal
+                // one).
+                let hold = self.env.holding_torques(&q);
                 let torque: Joints = std::array::from_fn(|j| {
-                    dot(&m[j], &qddot) + self.env.joint_damping[j] * qdot[j]
+                    dot(&m[j], &qddot) + self.env.joint_damping[j] * qdot[j] + hold[j]
                 });
                 std::array::from_fn(|j| torque[j] / self.env.torque_limits[j])
             }
@@ -204,6 +207,24 @@ mod tests {
             assert!(success, "{control}: the scripted reach failed");
             // sum_t (d_{t-1} - max(d_t, d)) = d_0 - d on success, over d_0 - d: exactly 1.
             assert!((total - 1.0).abs() < 1e-9, "{control}: sum = {total}");
+        }
+    }
+
+    #[test]
+    fn the_scripted_reach_holds_the_arms_weight_in_a_vertical_plane() {
+        for control in [ControlMode::Torque, ControlMode::Velocity] {
+            let cfg = EnvConfig {
+                control,
+                plane: crate::config::Plane::Vertical,
+                torque_limits: [12.0, 5.0, 1.5],
+                ..EnvConfig::default()
+            };
+            cfg.validate().unwrap();
+            let mut policy = ScriptedPolicy::new(cfg.clone(), ScriptedConfig::default());
+            for seed in 0..8 {
+                let (success, _) = episode(&cfg, &mut policy, seed);
+                assert!(success, "{control}, seed {seed}: the scripted reach failed");
+            }
         }
     }
 

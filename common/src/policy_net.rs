@@ -155,7 +155,7 @@ impl Policy for MlpPolicy {
     }
 
     fn reset(&mut self, seed: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9017_c1e5);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ crate::seeds::POLICY_NOISE);
     }
 
     fn act(&mut self, obs: &Observation) -> Joints {

@@ -125,6 +125,10 @@ impl Row {
     }
 }
 
+/// The agents of the reference rows: the human row, and the random policy an evaluation
+/// scores beside its agent. Every other row is a scored agent's.
+pub const REFERENCE_AGENTS: [&str; 2] = ["human", "random"];
+
 /// A scorecard: the human row first, then the evaluated rows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scorecard {
@@ -155,6 +159,13 @@ impl Scorecard {
 
     pub fn row(&self, agent: &str) -> Option<&Row> {
         self.rows.iter().find(|r| r.agent == agent)
+    }
+
+    /// The first row of an agent that is not a reference (the trained or planning agent's).
+    pub fn scored_row(&self) -> Option<&Row> {
+        self.rows
+            .iter()
+            .find(|r| !REFERENCE_AGENTS.contains(&r.agent.as_str()))
     }
 
     /// The Markdown table: one row per agent, `[min, max] ~ mean` per metric.
@@ -202,6 +213,23 @@ fn sig(v: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_scored_row_is_the_first_that_is_not_a_reference() {
+        let row = |agent: &str| Row {
+            agent: agent.into(),
+            episodes: 32,
+            success_rate: Some(1.0),
+            metrics: MetricTable::default(),
+        };
+        let card = Scorecard::with_human([row("random"), row("sac-crossq"), row("scripted")]);
+        assert_eq!(
+            card.scored_row().map(|r| r.agent.as_str()),
+            Some("sac-crossq")
+        );
+        let references = Scorecard::with_human([row("random")]);
+        assert!(references.scored_row().is_none());
+    }
 
     #[test]
     fn stat_is_range_and_mean() {

@@ -382,7 +382,7 @@ impl Agent for PlanningAgent {
         let fresh = self.zero_belief();
         *self.belief(arm) = fresh;
         // Per-episode noise stream, apart from the environment's and the random policy's.
-        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0xce11_91a7);
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ armprior_common::seeds::PLANNER_NOISE);
     }
 
     fn act(&mut self, arm: usize, obs: &Observation) -> Joints {

@@ -276,11 +276,7 @@ impl Table {
         if trial.seen && card.env_steps < trial.env_steps {
             return false;
         }
-        let row = card
-            .scorecard
-            .rows
-            .iter()
-            .find(|r| r.agent != "human" && r.agent != "random");
+        let row = card.scorecard.scored_row();
         trial.seen = true;
         trial.policy_version = card.policy_version;
         trial.env_steps = card.env_steps;

@@ -62,9 +62,7 @@ fn read_trial(run_dir: &Path, trial: Trial) -> anyhow::Result<Finished> {
     let card: Scorecard = serde_json::from_str(&text)
         .with_context(|| format!("{} is not a scorecard", path.display()))?;
     let row = card
-        .rows
-        .iter()
-        .find(|r| r.agent != "human" && r.agent != "random")
+        .scored_row()
         .cloned()
         .with_context(|| format!("{} has no trained agent's row", path.display()))?;
     let random = card.row("random").cloned();

@@ -42,6 +42,41 @@ pub struct Config {
     pub bus: BusConfig,
 }
 
+/// The plane the arm moves in, which says what gravity does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Plane {
+    /// A horizontal plane: gravity acts along the joint axes and does no work, so holding a
+    /// pose costs nothing. The default; the paper does not say which plane its arm moved in.
+    #[default]
+    Horizontal,
+    /// A vertical plane, +y up: `env.gravity` pulls every link toward -y, so holding a pose
+    /// costs torque and a quicker reach saves energy.
+    Vertical,
+}
+
+impl std::str::FromStr for Plane {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "horizontal" => Ok(Self::Horizontal),
+            "vertical" => Ok(Self::Vertical),
+            other => Err(Error::Config(format!(
+                "plane {other:?}: expected \"horizontal\" or \"vertical\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Plane {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Horizontal => "horizontal",
+            Self::Vertical => "vertical",
+        })
+    }
+}
+
 /// How actions drive the joints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -90,6 +125,15 @@ impl std::fmt::Display for ControlMode {
 pub struct EnvConfig {
     /// Torque or velocity control. Default `torque`.
     pub control: ControlMode,
+    /// The plane of motion: `horizontal` (gravity does no work) or `vertical` (+y up,
+    /// gravity in the plane). Default `horizontal`. A vertical arm must hold its own weight:
+    /// with the default links, the outstretched arm needs 8.5, 2.6 and 0.37 N m at its three
+    /// joints, above the default shoulder limit of 6 N m, so a vertical config raises
+    /// `torque_limits` or lowers `link_masses` (validation says by how much).
+    pub plane: Plane,
+    /// Gravitational acceleration in a vertical plane (m/s^2). Default `9.81`; unused in a
+    /// horizontal one.
+    pub gravity: f64,
     /// Link lengths, base to hand (m). Default `[0.40, 0.35, 0.25]`.
     pub link_lengths: [f64; N_JOINTS],
     /// Link masses (kg), each a uniform rod. Default `[1.0, 0.7, 0.3]`.
@@ -154,6 +198,8 @@ impl Default for EnvConfig {
     fn default() -> Self {
         Self {
             control: ControlMode::Torque,
+            plane: Plane::Horizontal,
+            gravity: 9.81,
             link_lengths: [0.40, 0.35, 0.25],
             link_masses: [1.0, 0.7, 0.3],
             link_radius: 0.03,
@@ -178,6 +224,26 @@ impl Default for EnvConfig {
 }
 
 impl EnvConfig {
+    /// The joint torques (N m) that hold the arm still at joint angles `q` against gravity:
+    /// zero in a horizontal plane. In a vertical one joint i carries every link from i on,
+    /// each a uniform rod whose weight m_j g acts at its centre c_j, at the horizontal lever
+    /// c_j,x - p_i,x from the joint p_i; a positive (counter-clockwise) torque holds a link
+    /// that points along +x.
+    pub fn holding_torques(&self, q: &[f64; N_JOINTS]) -> [f64; N_JOINTS] {
+        if self.plane == Plane::Horizontal {
+            return [0.0; N_JOINTS];
+        }
+        let points = crate::kinematics::joint_positions(&self.link_lengths, q);
+        std::array::from_fn(|i| {
+            (i..N_JOINTS)
+                .map(|j| {
+                    let centre_x = (points[j][0] + points[j + 1][0]) / 2.0;
+                    self.gravity * self.link_masses[j] * (centre_x - points[i][0])
+                })
+                .sum()
+        })
+    }
+
     /// Full reach: the sum of the link lengths (m).
     pub fn reach(&self) -> f64 {
         self.link_lengths.iter().sum()
@@ -1152,6 +1218,63 @@ fn merge(table: &mut toml::Table, given: toml::Table) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn holding_torques_carry_each_links_weight_at_its_lever() {
+        let vertical = EnvConfig {
+            plane: Plane::Vertical,
+            ..EnvConfig::default()
+        };
+        // Outstretched along +x: the centres at 0.2, 0.575 and 0.875 m from the shoulder,
+        // 0.175 and 0.475 m from the elbow, 0.125 m from the wrist.
+        let tau = vertical.holding_torques(&[0.0; 3]);
+        let expected = [
+            9.81 * (1.0 * 0.2 + 0.7 * 0.575 + 0.3 * 0.875),
+            9.81 * (0.7 * 0.175 + 0.3 * 0.475),
+            9.81 * 0.3 * 0.125,
+        ];
+        for j in 0..3 {
+            assert!((tau[j] - expected[j]).abs() < 1e-12, "{tau:?}");
+        }
+        assert!((tau[0] - 8.48565).abs() < 1e-9);
+        // Pointing straight up, no link has a lever; pointing along -x, the torques turn.
+        let up = vertical.holding_torques(&[std::f64::consts::FRAC_PI_2, 0.0, 0.0]);
+        assert!(up.iter().all(|t| t.abs() < 1e-12), "{up:?}");
+        let back = vertical.holding_torques(&[PI, 0.0, 0.0]);
+        assert!((back[0] + expected[0]).abs() < 1e-9, "{back:?}");
+        // A horizontal plane holds for free.
+        assert_eq!(EnvConfig::default().holding_torques(&[0.0; 3]), [0.0; 3]);
+    }
+
+    #[test]
+    fn a_vertical_arm_too_weak_to_hold_itself_is_refused_saying_what_it_needs() {
+        let weak = EnvConfig {
+            plane: Plane::Vertical,
+            ..EnvConfig::default()
+        };
+        let err = weak.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("needs 8.49 N m at joint 0, above env.torque_limits[0] = 6"),
+            "{err}"
+        );
+        let strong = EnvConfig {
+            torque_limits: [12.0, 5.0, 1.5],
+            ..weak
+        };
+        strong.validate().unwrap();
+        // The horizontal default needs nothing, and a negative gravity is refused.
+        EnvConfig::default().validate().unwrap();
+        let err = EnvConfig {
+            gravity: -1.0,
+            ..EnvConfig::default()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("env.gravity = -1"), "{err}");
+        assert_eq!("vertical".parse::<Plane>().unwrap(), Plane::Vertical);
+        assert!("sideways".parse::<Plane>().is_err());
+    }
 
     #[test]
     fn defaults_validate() {

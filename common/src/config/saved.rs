@@ -18,7 +18,7 @@
 use crate::{Error, Result};
 
 /// The version of the configs this build writes.
-pub const CONFIG_VERSION: u32 = 1;
+pub const CONFIG_VERSION: u32 = 2;
 
 /// The top-level key that carries the version.
 pub const VERSION_KEY: &str = "config_version";
@@ -212,6 +212,19 @@ pub const MIGRATIONS: &[Migration] = &[
         since: 1,
         before: Before::Value("1"),
         why: "807e19a; before it a training step ran on one thread",
+    },
+    Migration {
+        field: "env.plane",
+        since: 2,
+        before: Before::Value("\"horizontal\""),
+        why: "config version 2 added the vertical plane; before it every arm moved in a \
+              horizontal one, without gravity",
+    },
+    Migration {
+        field: "env.gravity",
+        since: 2,
+        before: Before::Value("9.81"),
+        why: "config version 2; read only in a vertical plane, which no earlier run had",
     },
 ];
 
@@ -496,6 +509,17 @@ mod tests {
             read(&without("sac.adam_betas")).sac.adam_betas,
             [0.9, 0.999]
         );
+    }
+
+    #[test]
+    fn an_old_file_without_a_plane_moved_in_a_horizontal_one() {
+        use crate::config::Plane;
+        assert_eq!(read(&without("env.plane")).env.plane, Plane::Horizontal);
+        // A file of version 1 (every field but the plane's) is migrated the same way.
+        let text = format!("{VERSION_KEY} = 1\n{}", without("env.plane"));
+        let text = text.replace("gravity = 9.81\n", "");
+        let c = Config::parse_saved(&text).unwrap();
+        assert_eq!((c.env.plane, c.env.gravity), (Plane::Horizontal, 9.81));
     }
 
     #[test]

@@ -78,6 +78,7 @@ impl EnvConfig {
         at_least_one("env.substeps", self.substeps)?;
         at_least_one("env.solver_iterations", self.solver_iterations)?;
         at_least_one("env.episode_steps", self.episode_steps)?;
+        self.validate_gravity()?;
         for (i, (limits, home)) in self.joint_limits.iter().zip(self.home_pose).enumerate() {
             finite(&format!("env.joint_limits[{i}]"), limits)?;
             if limits[0] >= limits[1] {
@@ -104,6 +105,26 @@ impl EnvConfig {
                 "env.target_angle_deg = {:?}: need finite start < end, at most 360 apart",
                 self.target_angle_deg
             )));
+        }
+        Ok(())
+    }
+}
+
+impl EnvConfig {
+    /// A vertical arm must be able to hold every pose it can reach: the outstretched
+    /// horizontal one (q = 0) needs the most torque at every joint.
+    fn validate_gravity(&self) -> Result<()> {
+        non_negative("env.gravity", self.gravity)?;
+        let needed = self.holding_torques(&[0.0; crate::N_JOINTS]);
+        for (i, (need, limit)) in needed.iter().zip(self.torque_limits).enumerate() {
+            if *need > limit {
+                return Err(Error::Config(format!(
+                    "env.plane = \"vertical\": holding the arm outstretched needs {need:.2} N m \
+                     at joint {i}, above env.torque_limits[{i}] = {limit}; raise \
+                     env.torque_limits (the outstretched arm needs {needed:.2?} N m) or lower \
+                     env.link_masses"
+                )));
+            }
         }
         Ok(())
     }
