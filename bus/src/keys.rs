@@ -105,6 +105,68 @@ impl Keys {
     }
 }
 
+/// How a role writes on a key expression, beyond reading (which every role may do on its
+/// run's keys): what the router's access-control list grants it (`secure::acl`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Write {
+    /// Put samples.
+    Put,
+    /// Put samples and delete them (the learner's weights cache and its own keys).
+    PutAndDelete,
+    /// Declare a queryable and reply to queries.
+    Answer,
+    /// Declare a liveliness token.
+    Alive,
+}
+
+impl Keys {
+    /// Every key expression `role` writes under this run's keys, and how: the one list of
+    /// who may write what, which the router's ACL is made from and which each role's keys
+    /// fall under (the tests hold both to it). `watch` only reads; a role not listed writes
+    /// nothing.
+    pub fn writes(&self, role: &str) -> Vec<(Write, Vec<String>)> {
+        match role {
+            // The learner role of either algorithm (`planner` is PlaNet's model trainer):
+            // it alone puts weights, acknowledgements and published versions, and answers
+            // for the config. zenoh-ext's late-joiner cache of the weights lives under the
+            // verbatim `@adv` chunk, which `**` does not match, so it is named in each.
+            "learner" | "planner" => vec![
+                (
+                    Write::PutAndDelete,
+                    vec![
+                        self.all_weights(),
+                        self.weights_cache(),
+                        self.all_learner(),
+                        self.metrics("learner", "**"),
+                    ],
+                ),
+                (Write::Answer, vec![self.config(), self.weights_cache()]),
+                (
+                    Write::Alive,
+                    vec![self.alive("learner", "**"), self.weights_cache()],
+                ),
+            ],
+            "actor" => vec![
+                (
+                    Write::Put,
+                    vec![self.transitions("**"), self.metrics("actor", "**")],
+                ),
+                (Write::Alive, vec![self.alive("actor", "**")]),
+            ],
+            "evaluator" => vec![
+                (
+                    Write::Put,
+                    vec![self.all_scorecards(), self.metrics("evaluator", "**")],
+                ),
+                (Write::Alive, vec![self.alive("evaluator", "**")]),
+            ],
+            // An operator sets the decision-time costs and nothing else.
+            "operator" => vec![(Write::Put, vec![self.planner_costs()])],
+            _ => Vec::new(),
+        }
+    }
+}
+
 /// Every run's scorecards, `armprior/*/scorecards/*`: what a sweep collects from its trials.
 pub const EVERY_RUNS_SCORECARDS: &str = "armprior/*/scorecards/*";
 /// Every run's published versions: what a sweep checks its trials' scorecards against.
@@ -158,6 +220,88 @@ pub fn chunk(what: &str, s: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The keys each role's code writes, one of each kind, as the roles build them
+    /// (`learner/src/role.rs`, `actor/src/lib.rs`, `evaluator/src/worker.rs`, `bus::session`
+    /// for the config, and an operator's `z_put` of the costs).
+    fn written_by(keys: &Keys, role: &str) -> Vec<(Write, String)> {
+        let session = "0123456789abcdef0123456789abcdef";
+        let actor = format!("a0.{session}");
+        match role {
+            "learner" | "planner" => vec![
+                (Write::Put, keys.weights(Algo::Sac)),
+                (Write::Put, keys.weights(Algo::Planet)),
+                (Write::Put, keys.progress()),
+                (Write::Put, keys.published()),
+                (Write::Put, keys.metrics("learner", "l0")),
+                (Write::Answer, keys.config()),
+                (Write::Alive, keys.alive("learner", session)),
+            ],
+            "actor" => vec![
+                (Write::Put, keys.transitions(&actor)),
+                (Write::Put, keys.metrics("actor", &actor)),
+                (Write::Alive, keys.alive("actor", &actor)),
+            ],
+            "evaluator" => vec![
+                (Write::Put, keys.scorecard(250)),
+                (Write::Put, keys.metrics("evaluator", "e0")),
+                (Write::Alive, keys.alive("evaluator", "e0")),
+            ],
+            "operator" => vec![(Write::Put, keys.planner_costs())],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Whether [`Keys::writes`] lets `role` write `key` the way `how` says.
+    fn allowed(keys: &Keys, role: &str, how: Write, key: &str) -> bool {
+        use zenoh::key_expr::keyexpr;
+        let key = keyexpr::new(key).unwrap();
+        keys.writes(role).iter().any(|(grant, exprs)| {
+            let covers = *grant == how || (*grant == Write::PutAndDelete && how == Write::Put);
+            covers
+                && exprs
+                    .iter()
+                    .any(|e| keyexpr::new(e.as_str()).unwrap().includes(key))
+        })
+    }
+
+    #[test]
+    fn every_key_a_role_writes_is_granted_to_it_and_to_no_role_whose_job_it_is_not() {
+        const ROLES: [&str; 6] = [
+            "learner",
+            "planner",
+            "actor",
+            "evaluator",
+            "watch",
+            "operator",
+        ];
+        for keys in [Keys::new("r1").unwrap(), Keys::every_run()] {
+            for role in ROLES {
+                for (how, key) in written_by(&keys, role) {
+                    assert!(
+                        allowed(&keys, role, how, &key),
+                        "{role} may not {how:?} {key}"
+                    );
+                    for other in ROLES {
+                        let its_own = written_by(&keys, other)
+                            .iter()
+                            .any(|(w, k)| *w == how && *k == key);
+                        if !its_own {
+                            assert!(
+                                !allowed(&keys, other, how, &key),
+                                "{other} may {how:?} {key}, {role}'s job"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        // A run's grants reach no other run's keys.
+        let r1 = Keys::new("r1").unwrap();
+        let r2 = Keys::new("r2").unwrap();
+        assert!(!allowed(&r1, "actor", Write::Put, &r2.transitions("a0")));
+        assert!(!allowed(&r1, "learner", Write::Put, &r2.weights(Algo::Sac)));
+    }
 
     #[test]
     fn keys_refuse_names_that_are_not_one_chunk() {

@@ -25,7 +25,7 @@ use rcgen::{
 };
 use serde_json::{json, Value};
 
-use crate::keys::Keys;
+use crate::keys::{Keys, Write};
 use crate::trust::{Signer, CREDENTIALS_VERSION};
 use crate::{Error, Result};
 
@@ -115,9 +115,9 @@ impl Subject {
 /// The access-control list the router enforces: deny by default; each subject may
 /// subscribe, query and receive under its run's keys (every run's, unscoped), and may put,
 /// declare queryables and liveliness tokens only where its role's job needs it, under its
-/// run's keys. Every key expression comes from [`Keys`]. It holds only where every process
-/// is a client of a router that enforces it: two peers that connect to each other directly,
-/// or a router without this config, check nothing.
+/// run's keys: what [`Keys::writes`] lists for its role, the one source of who writes what.
+/// It holds only where every process is a client of a router that enforces it: two peers
+/// that connect to each other directly, or a router without this config, check nothing.
 pub fn acl(subjects: &[Subject]) -> Value {
     let mut rules = Vec::new();
     let mut policies = Vec::new();
@@ -165,63 +165,14 @@ pub fn acl(subjects: &[Subject]) -> Value {
             ],
             read,
         );
-        match subject.role.as_str() {
-            // The learner role of either algorithm (`planner` is PlaNet's model trainer): it
-            // alone puts weights, acknowledgements and published versions, and answers for
-            // the config.
-            "learner" | "planner" => {
-                grant(
-                    format!("{name} puts"),
-                    "ingress",
-                    &["put", "delete"],
-                    vec![
-                        keys.all_weights(),
-                        keys.weights_cache(),
-                        keys.all_learner(),
-                        keys.metrics("learner", "**"),
-                    ],
-                );
-                grant(
-                    format!("{name} answers"),
-                    "ingress",
-                    &["declare_queryable", "reply"],
-                    vec![keys.config(), keys.weights_cache()],
-                );
-                grant(
-                    format!("{name} is alive"),
-                    "ingress",
-                    &["liveliness_token"],
-                    vec![keys.alive("learner", "**"), keys.weights_cache()],
-                );
-            }
-            "actor" | "evaluator" => {
-                let role = subject.role.as_str();
-                let output = if role == "actor" {
-                    keys.transitions("**")
-                } else {
-                    keys.all_scorecards()
-                };
-                grant(
-                    format!("{name} puts"),
-                    "ingress",
-                    &["put"],
-                    vec![output, keys.metrics(role, "**")],
-                );
-                grant(
-                    format!("{name} is alive"),
-                    "ingress",
-                    &["liveliness_token"],
-                    vec![keys.alive(role, "**")],
-                );
-            }
-            "operator" => grant(
-                format!("{name} puts"),
-                "ingress",
-                &["put"],
-                vec![keys.planner_costs()],
-            ),
-            // `watch` only reads.
-            _ => {}
+        for (write, key_exprs) in keys.writes(&subject.role) {
+            let (what, messages): (&str, &[&str]) = match write {
+                Write::Put => ("puts", &["put"][..]),
+                Write::PutAndDelete => ("puts", &["put", "delete"][..]),
+                Write::Answer => ("answers", &["declare_queryable", "reply"][..]),
+                Write::Alive => ("is alive", &["liveliness_token"][..]),
+            };
+            grant(format!("{name} {what}"), "ingress", messages, key_exprs);
         }
     }
     let subjects: Vec<Value> = subjects
@@ -472,14 +423,68 @@ fn set_private(dir: &Path) -> Result<()> {
     std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(file_error(dir))
 }
 
-/// The whole set, into `out`.
+/// The whole set, into `out`, in this order (the fault hook counts files): the CA, the
+/// router's and every subject's certificate and key, the password dictionary, each scope's
+/// signing key, the router's config, and every subject's config.
 fn write_set(out: &mut Files, options: &InitOptions) -> Result<()> {
-    let scopes: Vec<Option<String>> = if options.runs.is_empty() {
+    let scopes = scopes(options);
+    let subjects = subjects(options, &scopes);
+    for run in scopes.iter().flatten() {
+        out.folder(run)?;
+    }
+    let ca = Authority::create(out, options.days)?;
+    ca.issue(
+        out,
+        Path::new("router"),
+        "router",
+        options.hosts.clone(),
+        ExtendedKeyUsagePurpose::ServerAuth,
+    )?;
+    for subject in &subjects {
+        ca.issue(
+            out,
+            &subject.folder().join(&subject.role),
+            &subject.name(),
+            Vec::new(),
+            ExtendedKeyUsagePurpose::ClientAuth,
+        )?;
+    }
+    let passwords = write_passwords(out, &subjects)?;
+    let public_keys = write_signing_keys(out, &scopes)?;
+    let paths = Paths {
+        final_dir: out.final_dir.clone(),
+        mount: options.mount.clone(),
+    };
+    let router = router_config(&paths, &subjects);
+    out.write(
+        "router.json5",
+        config_text("router", "armprior router --zenoh-config", &router),
+        false,
+    )?;
+    for (subject, password) in subjects.iter().zip(&passwords) {
+        let scope = scopes.iter().position(|s| *s == subject.run).unwrap_or(0);
+        let client = Client {
+            subject,
+            password,
+            public_key: &public_keys[scope],
+        };
+        client.write(out, &paths)?;
+    }
+    Ok(())
+}
+
+/// The runs the credentials are scoped to, or one unscoped set (`None`).
+fn scopes(options: &InitOptions) -> Vec<Option<String>> {
+    if options.runs.is_empty() {
         vec![None]
     } else {
         options.runs.iter().cloned().map(Some).collect()
-    };
-    let subjects: Vec<Subject> = scopes
+    }
+}
+
+/// Every role of every scope.
+fn subjects(options: &InitOptions, scopes: &[Option<String>]) -> Vec<Subject> {
+    scopes
         .iter()
         .flat_map(|run| {
             options.roles.iter().map(|role| Subject {
@@ -487,44 +492,57 @@ fn write_set(out: &mut Files, options: &InitOptions) -> Result<()> {
                 run: run.clone(),
             })
         })
-        .collect();
-    for run in scopes.iter().flatten() {
-        out.folder(run)?;
+        .collect()
+}
+
+/// The deployment's certificate authority, for as long as `secure init` runs: its key is not
+/// kept (rerun `secure init --force` to rotate everything).
+struct Authority {
+    issuer: Issuer<'static, KeyPair>,
+    not_before: time::OffsetDateTime,
+    not_after: time::OffsetDateTime,
+}
+
+fn rcgen_error(e: rcgen::Error) -> Error {
+    Error::Invalid(format!("making certificates: {e}"))
+}
+
+impl Authority {
+    /// A new CA valid for `days` (from an hour ago, against clock skew), its certificate
+    /// written to `ca.pem`.
+    fn create(out: &mut Files, days: u32) -> Result<Self> {
+        let not_before = time::OffsetDateTime::now_utc() - time::Duration::hours(1);
+        let not_after = not_before + time::Duration::days(i64::from(days));
+        let mut ca = CertificateParams::new(Vec::<String>::new()).map_err(rcgen_error)?;
+        ca.distinguished_name
+            .push(DnType::CommonName, "armprior deployment CA");
+        ca.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
+        ca.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
+        ca.not_before = not_before;
+        ca.not_after = not_after;
+        let ca_key = KeyPair::generate().map_err(rcgen_error)?;
+        out.write(
+            "ca.pem",
+            ca.self_signed(&ca_key).map_err(rcgen_error)?.pem(),
+            false,
+        )?;
+        Ok(Self {
+            issuer: Issuer::new(ca, ca_key),
+            not_before,
+            not_after,
+        })
     }
-    // Where a role's config finds file `file` of folder `folder`: under the mount (a
-    // container sees its secrets flat there), or at its absolute path.
-    let final_dir = out.final_dir.clone();
-    let at = |folder: &Path, file: &str| match &options.mount {
-        Some(mount) => mount.join(file),
-        None => final_dir.join(folder).join(file),
-    };
-    let path = |folder: &Path, file: &str| at(folder, file).display().to_string();
 
-    let not_before = time::OffsetDateTime::now_utc() - time::Duration::hours(1);
-    let not_after = not_before + time::Duration::days(i64::from(options.days));
-    let rcgen_error = |e: rcgen::Error| Error::Invalid(format!("making certificates: {e}"));
-
-    let mut ca = CertificateParams::new(Vec::<String>::new()).map_err(rcgen_error)?;
-    ca.distinguished_name
-        .push(DnType::CommonName, "armprior deployment CA");
-    ca.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
-    ca.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign];
-    ca.not_before = not_before;
-    ca.not_after = not_after;
-    let ca_key = KeyPair::generate().map_err(rcgen_error)?;
-    out.write(
-        "ca.pem",
-        ca.self_signed(&ca_key).map_err(rcgen_error)?.pem(),
-        false,
-    )?;
-    // The CA's key is not kept: rerun `secure init --force` to rotate everything.
-    let issuer = Issuer::new(ca, ca_key);
-
-    let issue = |out: &mut Files,
-                 file: &Path,
-                 name: &str,
-                 sans: Vec<String>,
-                 usage: ExtendedKeyUsagePurpose| {
+    /// A certificate for `name` (its common name) and its key, as `<file>.pem` and
+    /// `<file>.key`.
+    fn issue(
+        &self,
+        out: &mut Files,
+        file: &Path,
+        name: &str,
+        sans: Vec<String>,
+        usage: ExtendedKeyUsagePurpose,
+    ) -> Result<()> {
         let mut params = CertificateParams::new(sans).map_err(rcgen_error)?;
         params.distinguished_name.push(DnType::CommonName, name);
         params.key_usages = vec![
@@ -533,31 +551,18 @@ fn write_set(out: &mut Files, options: &InitOptions) -> Result<()> {
         ];
         params.extended_key_usages = vec![usage];
         params.use_authority_key_identifier_extension = true;
-        params.not_before = not_before;
-        params.not_after = not_after;
+        params.not_before = self.not_before;
+        params.not_after = self.not_after;
         let key = KeyPair::generate().map_err(rcgen_error)?;
-        let cert = params.signed_by(&key, &issuer).map_err(rcgen_error)?;
+        let cert = params.signed_by(&key, &self.issuer).map_err(rcgen_error)?;
         let stem = file.display().to_string();
         out.write(&format!("{stem}.pem"), cert.pem(), false)?;
         out.write(&format!("{stem}.key"), key.serialize_pem(), true)
-    };
-    issue(
-        out,
-        Path::new("router"),
-        "router",
-        options.hosts.clone(),
-        ExtendedKeyUsagePurpose::ServerAuth,
-    )?;
-    for subject in &subjects {
-        issue(
-            out,
-            &subject.folder().join(&subject.role),
-            &subject.name(),
-            Vec::new(),
-            ExtendedKeyUsagePurpose::ClientAuth,
-        )?;
     }
+}
 
+/// One random password per subject, in `users.txt` (the router's dictionary).
+fn write_passwords(out: &mut Files, subjects: &[Subject]) -> Result<Vec<String>> {
     let passwords: Vec<String> = subjects
         .iter()
         .map(|_| random_password())
@@ -568,11 +573,14 @@ fn write_set(out: &mut Files, options: &InitOptions) -> Result<()> {
         .map(|(s, p)| format!("{}:{p}\n", s.name()))
         .collect();
     out.write("users.txt", dictionary, true)?;
+    Ok(passwords)
+}
 
-    // One signing key per scope: a run's learner signs its weights and config with its own,
-    // which no other run's credentials hold.
+/// One signing key per scope: a run's learner signs its weights and config with its own,
+/// which no other run's credentials hold. Returns each scope's public key (hex).
+fn write_signing_keys(out: &mut Files, scopes: &[Option<String>]) -> Result<Vec<String>> {
     let mut public_keys = Vec::new();
-    for run in &scopes {
+    for run in scopes {
         let folder = run.as_deref().map(PathBuf::from).unwrap_or_default();
         let (signer, pkcs8) = Signer::generate()?;
         out.write_bytes(
@@ -588,9 +596,37 @@ fn write_set(out: &mut Files, options: &InitOptions) -> Result<()> {
         )?;
         public_keys.push(public);
     }
+    Ok(public_keys)
+}
 
+/// Where a config finds its files: under the mount (a container sees its secrets flat
+/// there), or at their absolute paths in the credentials folder.
+struct Paths {
+    final_dir: PathBuf,
+    mount: Option<PathBuf>,
+}
+
+impl Paths {
+    /// File `file` of folder `folder`, as a role's config names it.
+    fn of(&self, folder: &Path, file: &str) -> String {
+        match &self.mount {
+            Some(mount) => mount.join(file),
+            None => self.final_dir.join(folder).join(file),
+        }
+        .display()
+        .to_string()
+    }
+
+    /// The same file at its path on this host, mount or not.
+    fn local(&self, folder: &Path, file: &str) -> String {
+        self.final_dir.join(folder).join(file).display().to_string()
+    }
+}
+
+/// The router's config: mTLS, the password dictionary, no scouting, and the ACL.
+fn router_config(paths: &Paths, subjects: &[Subject]) -> Value {
     let root = Path::new("");
-    let router = json!({
+    json!({
         "mode": "router",
         "metadata": { "armprior": { "role": "router", "credentials": CREDENTIALS_VERSION } },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
@@ -598,80 +634,88 @@ fn write_set(out: &mut Files, options: &InitOptions) -> Result<()> {
             "link": {
                 "protocols": ["tls"],
                 "tls": {
-                    "root_ca_certificate": path(root, "ca.pem"),
-                    "listen_certificate": path(root, "router.pem"),
-                    "listen_private_key": path(root, "router.key"),
+                    "root_ca_certificate": paths.of(root, "ca.pem"),
+                    "listen_certificate": paths.of(root, "router.pem"),
+                    "listen_private_key": paths.of(root, "router.key"),
                     "enable_mtls": true,
                     "close_link_on_expiration": true,
                 },
             },
-            "auth": { "usrpwd": { "dictionary_file": path(root, "users.txt") } },
+            "auth": { "usrpwd": { "dictionary_file": paths.of(root, "users.txt") } },
         },
-        "access_control": acl(&subjects),
-    });
-    out.write(
-        "router.json5",
-        config_text("router", "armprior router --zenoh-config", &router),
-        false,
-    )?;
-    for (subject, password) in subjects.iter().zip(&passwords) {
-        let role = subject.role.as_str();
-        let folder = subject.folder();
-        let scope = scopes.iter().position(|s| *s == subject.run).unwrap_or(0);
-        let client = |path: &dyn Fn(&Path, &str) -> String| {
-            let mut armprior = json!({ "role": role, "credentials": CREDENTIALS_VERSION });
-            if let Some(run) = &subject.run {
-                armprior["run"] = json!(run);
-            }
-            match role {
-                "learner" | "planner" => {
-                    armprior["weights_signing_key"] = json!(path(&folder, "weights.key"))
-                }
-                "actor" | "evaluator" => armprior["weights_public_key"] = json!(public_keys[scope]),
-                _ => {}
-            }
-            json!({
-                "mode": "client",
-                "metadata": { "armprior": armprior },
-                "scouting": { "multicast": { "enabled": false } },
-                "transport": {
-                    "link": {
-                        "protocols": ["tls"],
-                        "tls": {
-                            "root_ca_certificate": path(root, "ca.pem"),
-                            "connect_certificate": path(&folder, &format!("{role}.pem")),
-                            "connect_private_key": path(&folder, &format!("{role}.key")),
-                            "enable_mtls": true,
-                            "verify_name_on_connect": true,
-                        },
-                    },
-                    "auth": { "usrpwd": { "user": subject.name(), "password": password } },
-                },
-            })
-        };
+        "access_control": acl(subjects),
+    })
+}
+
+/// One subject's client config and what goes in it.
+struct Client<'a> {
+    subject: &'a Subject,
+    password: &'a str,
+    /// The public key of the subject's scope, which its actors and evaluators verify with.
+    public_key: &'a str,
+}
+
+impl Client<'_> {
+    /// `<role>.json5` in the subject's folder; with a mount, the roles an operator runs
+    /// from outside the containers (`watch`, `operator`) also get `<role>.local.json5` with
+    /// the host's paths, for the same credentials.
+    fn write(&self, out: &mut Files, paths: &Paths) -> Result<()> {
+        let role = self.subject.role.as_str();
+        let folder = self.subject.folder();
         let command = match role {
             "operator" => "any Zenoh client (`z_put -c`) putting armprior/RUN/planner/costs",
             _ => "armprior ROLE --zenoh-config",
         };
         let name = |suffix: &str| folder.join(format!("{role}{suffix}")).display().to_string();
-        out.write(
-            &name(".json5"),
-            config_text(role, command, &client(&path)),
-            true,
-        )?;
-        // The roles an operator runs from outside the containers also get a config with
-        // the host's paths, for the same credentials.
-        if options.mount.is_some() && matches!(role, "watch" | "operator") {
-            let local =
-                |folder: &Path, file: &str| final_dir.join(folder).join(file).display().to_string();
+        let config = self.config(&|folder, file| paths.of(folder, file));
+        out.write(&name(".json5"), config_text(role, command, &config), true)?;
+        if paths.mount.is_some() && matches!(role, "watch" | "operator") {
+            let config = self.config(&|folder, file| paths.local(folder, file));
             out.write(
                 &name(".local.json5"),
-                config_text(role, command, &client(&local)),
+                config_text(role, command, &config),
                 true,
             )?;
         }
+        Ok(())
     }
-    Ok(())
+
+    /// The config, its files named by `path`.
+    fn config(&self, path: &dyn Fn(&Path, &str) -> String) -> Value {
+        let subject = self.subject;
+        let role = subject.role.as_str();
+        let folder = subject.folder();
+        let root = Path::new("");
+        let mut armprior = json!({ "role": role, "credentials": CREDENTIALS_VERSION });
+        if let Some(run) = &subject.run {
+            armprior["run"] = json!(run);
+        }
+        match role {
+            "learner" | "planner" => {
+                armprior["weights_signing_key"] = json!(path(&folder, "weights.key"))
+            }
+            "actor" | "evaluator" => armprior["weights_public_key"] = json!(self.public_key),
+            _ => {}
+        }
+        json!({
+            "mode": "client",
+            "metadata": { "armprior": armprior },
+            "scouting": { "multicast": { "enabled": false } },
+            "transport": {
+                "link": {
+                    "protocols": ["tls"],
+                    "tls": {
+                        "root_ca_certificate": path(root, "ca.pem"),
+                        "connect_certificate": path(&folder, &format!("{role}.pem")),
+                        "connect_private_key": path(&folder, &format!("{role}.key")),
+                        "enable_mtls": true,
+                        "verify_name_on_connect": true,
+                    },
+                },
+                "auth": { "usrpwd": { "user": subject.name(), "password": self.password } },
+            },
+        })
+    }
 }
 
 fn config_text(role: &str, used_by: &str, value: &Value) -> String {
