@@ -158,6 +158,21 @@ struct Learner<A> {
 }
 
 impl<A: Algorithm> Learner<A> {
+    /// A new learner, or (resuming) the one `options.out`'s checkpoint holds.
+    fn open(config: &Validated<Config>, options: &LearnerOptions) -> Result<Self> {
+        let (algorithm, counters) = if options.resume {
+            checkpoint::load::<A>(config, &options.out)?
+        } else {
+            (A::create(config)?, Counters::default())
+        };
+        Ok(Self {
+            algorithm,
+            counters,
+            seconds_before: counters.seconds,
+            started: Instant::now(),
+        })
+    }
+
     fn seconds(&self) -> f64 {
         self.seconds_before + self.started.elapsed().as_secs_f64()
     }
@@ -233,6 +248,10 @@ impl<A: Algorithm> Learner<A> {
 /// Runs the learner until `train.steps` transitions are in (or `stop` is set: it then
 /// checkpoints and returns), calling `on_log` with every curve row. Returns the final
 /// counters.
+///
+/// Each pass of the loop does one piece of work ([`next_work`]: an update owed, or a batch
+/// taken in), then what fell due at the step count (weights for the evaluator, a curve row,
+/// a checkpoint), then the bus's housekeeping ([`Role::housekeeping`]).
 pub fn run<A: Algorithm>(
     session: &Session,
     keys: &Keys,
@@ -241,201 +260,387 @@ pub fn run<A: Algorithm>(
     stop: &AtomicBool,
     mut on_log: impl FnMut(&LearnerMetrics, Option<f64>),
 ) -> Result<Counters> {
-    let t = &config.train;
-    let b = &config.bus;
     std::fs::create_dir_all(&options.out).map_err(io(&options.out))?;
-    let (algorithm, counters) = if options.resume {
-        checkpoint::load::<A>(config, &options.out)?
-    } else {
-        (A::create(config)?, Counters::default())
-    };
-    let mut learner = Learner {
-        algorithm,
-        counters,
-        seconds_before: counters.seconds,
-        started: Instant::now(),
-    };
-    let algo = learner.algorithm.algo();
-    let mut curve = CurveWriter::open(
-        &options.out,
-        learner.algorithm.stat_names(),
-        options.resume,
-        counters.env_steps,
-    )?;
-    let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5ac ^ counters.env_steps.rotate_left(17));
-    let mut scheduler = Scheduler::new(A::schedule(config), t);
-    let checks = intake::Checks::new(config);
-    let mut refusals = bus::RefusalLog::new("a transitions message");
-    let mut card_refusals = bus::RefusalLog::new("a scorecard");
-
-    let limits = InboxLimits {
-        messages: b.inbox_capacity,
-        bytes: b.inbox_bytes,
-        message_bytes: TransitionBatch::max_encoded_len(b.batch_transitions, t.arms_per_actor),
-    };
-    let inbox = bus::subscribe(session, &keys.all_transitions(), limits)?;
+    // The learner exists before the role subscribes to anything: a resumed one loads its
+    // checkpoint (replay and all) first.
+    let learner = Learner::<A>::open(config, options)?;
+    let inbox = bus::subscribe(session, &keys.all_transitions(), transition_limits(config))?;
     let cards = bus::subscribe(session, &keys.all_scorecards(), 64)?;
-    let weights = WeightsPublisher::new(session, keys, algo)?;
-    let progress = bus::publisher(session, &keys.progress(), false)?;
-    let metrics_key = keys.metrics("learner", &options.id);
+    let actor_metrics = bus::subscribe(session, &keys.metrics("actor", "*"), 256)?;
     // Receivers believe weights and progress only from this session while its token lives.
     let me = bus::session_id(session);
     let _alive = bus::alive(session, keys, "learner", &me)?;
-    // Actors going away (a kill -9 included), and what each last said it had stepped.
-    let actors = bus::watch_role(session, keys, "actor")?;
-    let actor_metrics = bus::subscribe(session, &keys.metrics("actor", "*"), 256)?;
-    let mut reported: BTreeMap<String, u64> = BTreeMap::new();
-    let mut publication = Publication {
-        weights,
-        announce: bus::publisher(session, &keys.published(), true)?,
-        signer: options.signer.clone(),
-        ledger: bus::Ledger::default(),
-        recent: bus::PublishedVersions {
-            learner: me.clone(),
-            versions: Vec::new(),
-        },
+    let ears = Ears {
+        transitions: &inbox,
+        cards: &cards,
+        // Actors going away (a kill -9 included), and what each last said it had stepped.
+        actors: bus::watch_role(session, keys, "actor")?,
+        actor_metrics: &actor_metrics,
+        reported: BTreeMap::new(),
+        refusals: bus::RefusalLog::new("a transitions message"),
+        card_refusals: bus::RefusalLog::new("a scorecard"),
     };
-    let acknowledge = |streams: &Streams, learner: &Learner<A>, done: bool| {
-        progress.put(&Progress {
-            learner: me.clone(),
-            env_steps: learner.counters.env_steps,
-            updates: learner.algorithm.updates(),
-            acked: streams.iter().map(|(k, s)| (k.clone(), s.next)).collect(),
-            done,
-        })
-    };
-
-    let mut streams = Streams::new();
-    let mut window = Window::starting(&learner.counters, learner.algorithm.updates());
-    let mut last_progress = Instant::now();
-    let mut last_metrics = Instant::now();
-    let mut last_eval: Option<f64> = None;
-    let mut latest = learner.metrics(keys, &options.id, &window, (0, 0));
-    let progress_period = Duration::from_secs_f64(b.progress_period);
-    let metrics_period = Duration::from_secs_f64(b.metrics_period);
-    let mut span = tracing::info_span!("updates", from_step = counters.env_steps).entered();
-
+    let mut role = Role::open(session, keys, config, options, learner, me, ears)?;
     loop {
         let stopping = stop.load(Ordering::Relaxed);
-        if stopping {
-            // The updates the data in hand owes (at most a batch's worth) go into this
-            // checkpoint: a resumed run owes nothing for steps it took in before the stop.
-            // Their statistics go into the stop's curve row, as every update's go into its row.
-            while scheduler.update_owed() {
-                let stats = learner.update(&mut rng)?;
-                window.stats.add(&stats);
-                scheduler.updated(learner.algorithm.updates());
-            }
-            tracing::info!(
-                steps = learner.counters.env_steps,
-                "learner stopped: checkpointing"
-            );
-        } else if scheduler.finished(learner.counters.env_steps) {
-            break;
-        } else if scheduler.update_owed() {
-            let stats = learner.update(&mut rng)?;
-            window.stats.add(&stats);
-            if scheduler.updated(learner.algorithm.updates()) {
-                publication.publish(&learner, &me, false)?;
-            }
-        } else if let Some((key, bytes)) = inbox.recv_timeout(progress_period) {
-            let before = learner.counters.env_steps;
-            let algorithm = &mut learner.algorithm;
-            let intake = intake::ingest(
-                &bytes,
-                &key,
-                &checks,
-                &mut |batch, n| algorithm.push_batch(batch, n),
-                &mut learner.counters,
-                &mut streams,
-                t.steps,
-            );
-            match intake {
-                Ok(batch) => window.add(&batch),
-                Err(reject) => {
-                    learner.counters.rejected.count(&reject);
-                    refusals.refused(&key, &reject);
-                }
-            }
-            scheduler.took_in(before, learner.counters.env_steps);
+        let env_steps = role.learner.counters.env_steps;
+        match next_work(stopping, &role.scheduler, env_steps) {
+            Work::Finish => break,
+            Work::Stop => role.take_owed_updates()?,
+            Work::Update => role.update()?,
+            Work::Receive => role.receive(config),
         }
-        let due = scheduler.take_due();
-        if due.eval && !stopping && learner.algorithm.updates() > 0 {
-            publication.publish(&learner, &me, false)?;
+        let due = role.scheduler.take_due();
+        if due.eval && !stopping {
+            role.publish_for_evaluation()?;
         }
-        // A stop ends the curve at the steps its checkpoint holds, due or not. Rows wait for
-        // the updates owed, so a stop that came between the budget's last batch and its last
-        // update used to lose the budget's row, and the resumed run, already at its budget,
-        // wrote none: a sweep's trial resumed from there ended its curve at 2820 of 3000
-        // steps (seen once in tests/sweep.rs).
-        let stop_row = stopping && curve.last_step().unwrap_or(0) < learner.counters.env_steps;
-        if due.row || stop_row {
-            while let Some((key, card)) = cards.try_recv() {
-                match scorecard_of_published(&key, &card, keys, &publication.ledger) {
-                    Ok(card) => last_eval = Some(card.success_rate),
-                    Err(why) => {
-                        card_refusals.refused(&key, &why);
-                    }
-                }
-            }
-            latest = learner.metrics(keys, &options.id, &window, (inbox.dropped(), streams.len()));
-            curve.write(&latest, last_eval)?;
-            on_log(&latest, last_eval);
-            window = Window::starting(&learner.counters, learner.algorithm.updates());
-            drop(span);
-            span = tracing::info_span!("updates", from_step = learner.counters.env_steps).entered();
+        let env_steps = role.learner.counters.env_steps;
+        if row_now(due.row, stopping, role.curve.last_step(), env_steps) {
+            role.write_row(&mut on_log)?;
         }
         if stopping {
             break;
         }
         if due.checkpoint {
-            learner.save(options)?;
+            role.learner.save(options)?;
         }
-        if last_progress.elapsed() >= progress_period {
-            last_progress = Instant::now();
-            acknowledge(&streams, &learner, false)?;
+        role.housekeeping()?;
+    }
+    role.finish(config, stop)
+}
+
+/// The limits of the transitions inbox: `bus.inbox_capacity` messages, `bus.inbox_bytes` in
+/// all, and no message larger than the largest batch an actor of this run can send.
+fn transition_limits(config: &Config) -> InboxLimits {
+    let (t, b) = (&config.train, &config.bus);
+    InboxLimits {
+        messages: b.inbox_capacity,
+        bytes: b.inbox_bytes,
+        message_bytes: TransitionBatch::max_encoded_len(b.batch_transitions, t.arms_per_actor),
+    }
+}
+
+/// One pass's piece of work, in this order of precedence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Work {
+    /// A stop was asked for: take the updates the data in hand owes, then write the stop's
+    /// row and leave.
+    Stop,
+    /// The budget is in and every update it owes is taken.
+    Finish,
+    /// An update is owed before anything else is taken in.
+    Update,
+    /// Wait (at most `bus.progress_period`) for the next batch of transitions.
+    Receive,
+}
+
+fn next_work(stopping: bool, scheduler: &Scheduler, env_steps: u64) -> Work {
+    if stopping {
+        Work::Stop
+    } else if scheduler.finished(env_steps) {
+        Work::Finish
+    } else if scheduler.update_owed() {
+        Work::Update
+    } else {
+        Work::Receive
+    }
+}
+
+/// Whether this pass writes a curve row: when one fell due, and at a stop whose steps the
+/// curve does not end at yet, so a stop ends the curve at the steps its checkpoint holds.
+/// Rows wait for the updates owed, so a stop that came between the budget's last batch and
+/// its last update used to lose the budget's row, and the resumed run, already at its
+/// budget, wrote none: a sweep's trial resumed from there ended its curve at 2820 of 3000
+/// steps (seen once in tests/sweep.rs).
+fn row_now(due: bool, stopping: bool, curve_ends_at: Option<u64>, env_steps: u64) -> bool {
+    due || (stopping && curve_ends_at.unwrap_or(0) < env_steps)
+}
+
+/// What the role hears: transitions, scorecards, and the actors coming and going.
+struct Ears<'a> {
+    transitions: &'a bus::Inbox,
+    cards: &'a bus::Inbox,
+    actors: bus::Roster,
+    actor_metrics: &'a bus::Inbox,
+    /// The steps each actor taking part last said (in its metrics) it had taken.
+    reported: BTreeMap<String, u64>,
+    refusals: bus::RefusalLog,
+    card_refusals: bus::RefusalLog,
+}
+
+/// The learner role between passes of its loop: the learner, its schedule and curve, what it
+/// hears and what it says.
+struct Role<'a, A> {
+    session: &'a Session,
+    keys: &'a Keys,
+    options: &'a LearnerOptions,
+    learner: Learner<A>,
+    scheduler: Scheduler,
+    rng: ChaCha8Rng,
+    curve: CurveWriter,
+    checks: intake::Checks,
+    streams: Streams,
+    window: Window,
+    /// The last curve row's metrics, refreshed between rows for the live metrics.
+    latest: LearnerMetrics,
+    /// The success rate of the latest scorecard believed.
+    last_eval: Option<f64>,
+    ears: Ears<'a>,
+    publication: Publication,
+    progress: bus::Publisher,
+    metrics_key: String,
+    /// This session's id: what receivers believe the weights and progress of.
+    me: String,
+    last_progress: Instant,
+    last_metrics: Instant,
+    progress_period: Duration,
+    metrics_period: Duration,
+    span: tracing::span::EnteredSpan,
+}
+
+impl<'a, A: Algorithm> Role<'a, A> {
+    /// The role of `learner`: its curve, schedule and publishers.
+    fn open(
+        session: &'a Session,
+        keys: &'a Keys,
+        config: &Validated<Config>,
+        options: &'a LearnerOptions,
+        learner: Learner<A>,
+        me: String,
+        ears: Ears<'a>,
+    ) -> Result<Self> {
+        let (t, b) = (&config.train, &config.bus);
+        let counters = learner.counters;
+        let curve = CurveWriter::open(
+            &options.out,
+            learner.algorithm.stat_names(),
+            options.resume,
+            counters.env_steps,
+        )?;
+        let seed = t.seed ^ armprior_common::seeds::LEARNER ^ counters.env_steps.rotate_left(17);
+        let publication = Publication {
+            weights: WeightsPublisher::new(session, keys, learner.algorithm.algo())?,
+            announce: bus::publisher(session, &keys.published(), true)?,
+            signer: options.signer.clone(),
+            ledger: bus::Ledger::default(),
+            recent: bus::PublishedVersions {
+                learner: me.clone(),
+                versions: Vec::new(),
+            },
+        };
+        let window = Window::starting(&learner.counters, learner.algorithm.updates());
+        let latest = learner.metrics(keys, &options.id, &window, (0, 0));
+        Ok(Self {
+            session,
+            keys,
+            options,
+            scheduler: Scheduler::new(A::schedule(config), t),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            curve,
+            checks: intake::Checks::new(config),
+            streams: Streams::new(),
+            window,
+            latest,
+            last_eval: None,
+            ears,
+            publication,
+            progress: bus::publisher(session, &keys.progress(), false)?,
+            metrics_key: keys.metrics("learner", &options.id),
+            me,
+            last_progress: Instant::now(),
+            last_metrics: Instant::now(),
+            progress_period: Duration::from_secs_f64(b.progress_period),
+            metrics_period: Duration::from_secs_f64(b.metrics_period),
+            span: tracing::info_span!("updates", from_step = counters.env_steps).entered(),
+            learner,
+        })
+    }
+
+    /// One owed update, its statistics into the window, and the weights out when their
+    /// period says.
+    fn update(&mut self) -> Result<()> {
+        let stats = self.learner.update(&mut self.rng)?;
+        self.window.stats.add(&stats);
+        if self.scheduler.updated(self.learner.algorithm.updates()) {
+            self.publication.publish(&self.learner, &self.me, false)?;
         }
-        while let Some((_, bytes)) = actor_metrics.try_recv() {
-            if let Ok(m) = serde_json::from_slice::<bus::ActorMetrics>(&bytes) {
-                if streams.contains_key(&m.id) {
-                    reported.insert(m.id, m.env_steps);
+        Ok(())
+    }
+
+    /// At a stop, the updates the data in hand owes (at most a batch's worth) go into the
+    /// checkpoint: a resumed run owes nothing for steps it took in before the stop. Their
+    /// statistics go into the stop's curve row, as every update's go into its row.
+    fn take_owed_updates(&mut self) -> Result<()> {
+        while self.scheduler.update_owed() {
+            let stats = self.learner.update(&mut self.rng)?;
+            self.window.stats.add(&stats);
+            self.scheduler.updated(self.learner.algorithm.updates());
+        }
+        tracing::info!(
+            steps = self.learner.counters.env_steps,
+            "learner stopped: checkpointing"
+        );
+        Ok(())
+    }
+
+    /// The next batch of transitions, if one comes within a progress period: taken in
+    /// through [`intake::ingest`], or refused and counted.
+    fn receive(&mut self, config: &Config) {
+        let Some((key, bytes)) = self.ears.transitions.recv_timeout(self.progress_period) else {
+            return;
+        };
+        let before = self.learner.counters.env_steps;
+        let algorithm = &mut self.learner.algorithm;
+        let intake = intake::ingest(
+            &bytes,
+            &key,
+            &self.checks,
+            &mut |batch, n| algorithm.push_batch(batch, n),
+            &mut self.learner.counters,
+            &mut self.streams,
+            config.train.steps,
+        );
+        match intake {
+            Ok(batch) => self.window.add(&batch),
+            Err(reject) => {
+                self.learner.counters.rejected.count(&reject);
+                self.ears.refusals.refused(&key, &reject);
+            }
+        }
+        self.scheduler
+            .took_in(before, self.learner.counters.env_steps);
+    }
+
+    /// The weights for the evaluator at an evaluation period (once there are any).
+    fn publish_for_evaluation(&mut self) -> Result<()> {
+        if self.learner.algorithm.updates() > 0 {
+            self.publication.publish(&self.learner, &self.me, false)?;
+        }
+        Ok(())
+    }
+
+    /// A curve row: the scorecards that came in since the last (the latest believed one's
+    /// success), the window's metrics to `metrics.csv` and `on_log`, and a new window.
+    fn write_row(&mut self, on_log: &mut impl FnMut(&LearnerMetrics, Option<f64>)) -> Result<()> {
+        while let Some((key, card)) = self.ears.cards.try_recv() {
+            match scorecard_of_published(&key, &card, self.keys, &self.publication.ledger) {
+                Ok(card) => self.last_eval = Some(card.success_rate),
+                Err(why) => {
+                    self.ears.card_refusals.refused(&key, &why);
                 }
             }
         }
-        while let Some((id, up)) = actors.try_recv() {
+        let extra = (self.ears.transitions.dropped(), self.streams.len());
+        self.latest = self
+            .learner
+            .metrics(self.keys, &self.options.id, &self.window, extra);
+        self.curve.write(&self.latest, self.last_eval)?;
+        on_log(&self.latest, self.last_eval);
+        self.window = Window::starting(&self.learner.counters, self.learner.algorithm.updates());
+        let from_step = self.learner.counters.env_steps;
+        // The old span ends before the new one is entered.
+        self.span = tracing::Span::none().entered();
+        self.span = tracing::info_span!("updates", from_step).entered();
+        Ok(())
+    }
+
+    /// What the bus needs between pieces of work: acknowledgements every progress period,
+    /// the actors' reports, the transitions lost with actors that left, and the live metrics
+    /// every metrics period.
+    fn housekeeping(&mut self) -> Result<()> {
+        if self.last_progress.elapsed() >= self.progress_period {
+            self.last_progress = Instant::now();
+            self.acknowledge(false)?;
+        }
+        self.note_actor_reports();
+        self.forget_departed_actors();
+        if self.last_metrics.elapsed() >= self.metrics_period {
+            self.last_metrics = Instant::now();
+            self.put_live_metrics();
+        }
+        Ok(())
+    }
+
+    /// Acknowledges every actor's batches taken in (their flow control), with the learner's
+    /// counts; `done` once the run is finished.
+    fn acknowledge(&self, done: bool) -> Result<()> {
+        let acked = if done {
+            Vec::new()
+        } else {
+            self.streams
+                .iter()
+                .map(|(k, s)| (k.clone(), s.next))
+                .collect()
+        };
+        self.progress.put(&Progress {
+            learner: self.me.clone(),
+            env_steps: self.learner.counters.env_steps,
+            updates: self.learner.algorithm.updates(),
+            acked,
+            done,
+        })?;
+        Ok(())
+    }
+
+    /// The steps each actor taking part says it has taken, from its live metrics.
+    fn note_actor_reports(&mut self) {
+        while let Some((_, bytes)) = self.ears.actor_metrics.try_recv() {
+            if let Ok(m) = serde_json::from_slice::<bus::ActorMetrics>(&bytes) {
+                if self.streams.contains_key(&m.id) {
+                    self.ears.reported.insert(m.id, m.env_steps);
+                }
+            }
+        }
+    }
+
+    /// Actors that left: what one had stepped by its last metrics but never sent is lost
+    /// with it, and counted.
+    fn forget_departed_actors(&mut self) {
+        while let Some((id, up)) = self.ears.actors.try_recv() {
             if up {
                 continue;
             }
-            // What it had stepped by its last metrics but never sent is lost with it.
-            if let Some(stream) = streams.remove(&id) {
-                let lost = reported
-                    .remove(&id)
-                    .unwrap_or(0)
-                    .saturating_sub(stream.accounted);
-                learner.counters.transitions_lost += lost;
+            if let Some(stream) = self.streams.remove(&id) {
+                let reported = self.ears.reported.remove(&id).unwrap_or(0);
+                let lost = reported.saturating_sub(stream.accounted);
+                self.learner.counters.transitions_lost += lost;
                 tracing::warn!(actor = %id, transitions_lost = lost, "an actor left the run");
             }
         }
-        if last_metrics.elapsed() >= metrics_period {
-            last_metrics = Instant::now();
-            refresh(&mut latest, &learner, inbox.dropped());
-            bus::put_json(session, &metrics_key, &latest);
-        }
     }
-    drop(span);
 
-    learner.save(options)?;
-    if learner.counters.env_steps >= t.steps {
-        publication.publish(&learner, &me, true)?;
-        acknowledge(&Streams::new(), &learner, true)?;
-        if options.await_final_scorecard {
-            let wait = Duration::from_secs_f64(b.final_scorecard_wait);
-            await_final_scorecard(&cards, keys, &publication.ledger, stop, wait);
-        }
+    fn put_live_metrics(&mut self) {
+        refresh(
+            &mut self.latest,
+            &self.learner,
+            self.ears.transitions.dropped(),
+        );
+        bus::put_json(self.session, &self.metrics_key, &self.latest);
     }
-    refresh(&mut latest, &learner, inbox.dropped());
-    bus::put_json(session, &metrics_key, &latest);
-    Ok(learner.counters())
+
+    /// The end, finished or stopped: the checkpoint; when the budget is in, the final
+    /// weights, the last acknowledgement, and (if asked) the wait for their scorecard; the
+    /// last live metrics.
+    fn finish(mut self, config: &Config, stop: &AtomicBool) -> Result<Counters> {
+        self.span = tracing::Span::none().entered();
+        self.learner.save(self.options)?;
+        if self.learner.counters.env_steps >= config.train.steps {
+            self.publication.publish(&self.learner, &self.me, true)?;
+            self.acknowledge(true)?;
+            if self.options.await_final_scorecard {
+                let wait = Duration::from_secs_f64(config.bus.final_scorecard_wait);
+                await_final_scorecard(
+                    self.ears.cards,
+                    self.keys,
+                    &self.publication.ledger,
+                    stop,
+                    wait,
+                );
+            }
+        }
+        self.put_live_metrics();
+        Ok(self.learner.counters())
+    }
 }
 
 /// Stays on the bus until an evaluator's scorecard of the final weights arrives, a stop is
@@ -560,6 +765,59 @@ mod tests {
         assert!((values[0] - 0.3).abs() < 1e-12, "{values:?}");
         assert!((values[1] - 5.0).abs() < 1e-12, "{values:?}");
         assert_eq!(values[2], 11.0);
+    }
+
+    /// A budget of 100 steps, an update per step from the first.
+    fn scheduler() -> Scheduler {
+        let train = armprior_common::config::TrainConfig {
+            steps: 100,
+            ..Default::default()
+        };
+        let schedule = crate::algorithm::Schedule {
+            learning_starts: 0,
+            update_to_data_ratio: 1.0,
+            weight_publish_period: 1000,
+        };
+        Scheduler::new(schedule, &train)
+    }
+
+    #[test]
+    fn each_pass_takes_a_stop_then_the_end_then_an_owed_update_then_a_batch() {
+        let mut s = scheduler();
+        // Nothing in yet: wait for a batch; a stop comes first whatever is owed.
+        assert_eq!(next_work(false, &s, 0), Work::Receive);
+        assert_eq!(next_work(true, &s, 0), Work::Stop);
+        // A batch of 60 owes 60 updates: they come before the next batch.
+        s.took_in(0, 60);
+        assert_eq!(next_work(false, &s, 60), Work::Update);
+        assert_eq!(next_work(true, &s, 60), Work::Stop);
+        for u in 1..=60 {
+            s.updated(u);
+        }
+        assert_eq!(next_work(false, &s, 60), Work::Receive);
+        // The budget's last 40 steps are in, but the run ends only after their 40 updates.
+        s.took_in(60, 100);
+        assert_eq!(next_work(false, &s, 100), Work::Update);
+        for u in 61..=100 {
+            s.updated(u);
+        }
+        assert_eq!(next_work(false, &s, 100), Work::Finish);
+        assert_eq!(next_work(true, &s, 100), Work::Stop);
+    }
+
+    #[test]
+    fn a_stop_writes_a_row_only_where_the_curve_does_not_end_at_its_steps() {
+        // A row that fell due is written, stopping or not.
+        assert!(row_now(true, false, Some(250), 500));
+        assert!(row_now(true, true, Some(500), 500));
+        // A stop at 2820 steps of a curve that ends at 2500 (or has no row) writes one.
+        assert!(row_now(false, true, Some(2500), 2820));
+        assert!(row_now(false, true, None, 2820));
+        // Not where the curve already ends at the stop's steps, nor at 0 steps in.
+        assert!(!row_now(false, true, Some(2820), 2820));
+        assert!(!row_now(false, true, None, 0));
+        // Without a stop, only when due.
+        assert!(!row_now(false, false, Some(2500), 2820));
     }
 
     #[test]

@@ -20,7 +20,7 @@ pub fn actor_agent(config: &Config, id: &str) -> anyhow::Result<Box<dyn Agent>> 
         Algo::Sac => Box::new(SacAgent::new(
             "sac",
             true,
-            armprior_actor::episode_seed(config.train.seed, id, u64::MAX - 1),
+            armprior_actor::episode_seed(config.train.seed, id, armprior_actor::POLICY_EPISODE),
         )),
         Algo::Planet => planning_agent(config, true)?,
     })

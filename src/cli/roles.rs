@@ -137,11 +137,7 @@ pub fn learner(args: LearnerArgs) -> anyhow::Result<()> {
         );
     }
     let config = if resume {
-        let mut config = armprior_common::Config::read_saved(&out.join("config.toml"))?;
-        if let Some(steps) = args.steps {
-            config.train.steps = steps;
-        }
-        config.validated()?
+        run_folder::resumed_config(&out, args.steps)?
     } else {
         args.config.resolve_with(|config| {
             if let Some(seed) = args.seed {

@@ -15,6 +15,22 @@ use std::path::Path;
 use anyhow::{bail, Context as _};
 use armprior_common::Config;
 
+/// The config the run in `dir` was saved with (read with the meaning it had when saved, see
+/// `Config::read_saved`), its budget set to `steps` where given: what `--resume` continues,
+/// for `train` and the learner roles alike.
+#[cfg(feature = "torch")]
+pub fn resumed_config(
+    dir: &Path,
+    steps: Option<u64>,
+) -> anyhow::Result<armprior_common::Validated<Config>> {
+    let mut config = Config::read_saved(&dir.join("config.toml"))
+        .with_context(|| format!("{} is not a run folder to resume", dir.display()))?;
+    if let Some(steps) = steps {
+        config.train.steps = steps;
+    }
+    Ok(config.validated()?)
+}
+
 /// What makes a folder a run's, each with the words an error names it by.
 const RUN_PARTS: [(&str, &str); 5] = [
     ("checkpoint/counters.json", "a checkpoint (checkpoint/)"),

@@ -81,14 +81,11 @@ pub fn default_run_name(config: &Config) -> String {
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let (config, out, resume) = match &args.resume {
-        Some(dir) => {
-            let mut config = Config::read_saved(&dir.join("config.toml"))
-                .with_context(|| format!("{} is not a run folder to resume", dir.display()))?;
-            if let Some(steps) = args.steps {
-                config.train.steps = steps;
-            }
-            (config.validated()?, dir.clone(), true)
-        }
+        Some(dir) => (
+            run_folder::resumed_config(dir, args.steps)?,
+            dir.clone(),
+            true,
+        ),
         None => {
             let config = args.config.resolve_with(|config| {
                 if let Some(steps) = args.steps {
@@ -163,6 +160,9 @@ fn lock_run_folder(out: &Path) -> anyhow::Result<std::fs::File> {
     }
 }
 
+/// The learner, `train.actors` actors and an evaluator on `session`, each on its own thread,
+/// until the learner's budget is in or `stop_learner` is set; then the learning curve and the
+/// final scorecard.
 fn train(
     session: &Session,
     keys: &Keys,
@@ -172,93 +172,32 @@ fn train(
     signer: bus::Signer,
     stop_learner: &AtomicBool,
 ) -> anyhow::Result<()> {
-    let t = &config.train;
     let first_episode = if resume {
         read_counters(out)?.env_steps
     } else {
         0
     };
+    let bar = progress_bar(config.train.steps, first_episode);
+    let verify = bus::Verify::SignedBy(signer.public_key());
+    let options = LearnerOptions {
+        out: out.to_path_buf(),
+        resume,
+        id: "l0".into(),
+        signer: Some(std::sync::Arc::new(signer)),
+        await_final_scorecard: false,
+    };
     let stop_actors = AtomicBool::new(false);
     let stop_evaluator = AtomicBool::new(false);
-    let bar = ProgressBar::new(t.steps);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} steps {msg} (ETA {eta})",
-        )
-        .expect("a valid template")
-        .progress_chars("=> "),
-    );
-    bar.set_position(first_episode.min(t.steps));
-
-    let verify = bus::Verify::SignedBy(signer.public_key());
-    let signer = std::sync::Arc::new(signer);
     let (learned, card) = std::thread::scope(|s| {
-        let evaluator = s.spawn(|| -> anyhow::Result<_> {
-            let mut agent = super::agents::evaluator_agent(config)?;
-            let options = armprior_evaluator::worker::WorkerOptions {
-                out: Some(out),
-                id: "e0",
-                verify,
-                refused_before: Default::default(),
-            };
-            Ok(armprior_evaluator::worker::run(
-                session,
-                keys,
-                config,
-                agent.as_mut(),
-                options,
-                &stop_evaluator,
-            )?)
-        });
-        let actors: Vec<_> = (0..t.actors)
+        let evaluator = s.spawn(|| evaluate(session, keys, config, out, verify, &stop_evaluator));
+        let actors: Vec<_> = (0..config.train.actors)
             .map(|k| {
-                let options = ActorOptions {
-                    id: format!("a{k}"),
-                    first_episode,
-                    verify,
-                    refused_before: Default::default(),
-                };
                 let stop = &stop_actors;
-                s.spawn(move || -> anyhow::Result<_> {
-                    let mut agent = super::agents::actor_agent(config, &options.id)?;
-                    Ok(armprior_actor::run(
-                        session,
-                        keys,
-                        config,
-                        &options,
-                        agent.as_mut(),
-                        stop,
-                    )?)
-                })
+                s.spawn(move || act(session, keys, config, k, first_episode, verify, stop))
             })
             .collect();
-        let options = LearnerOptions {
-            out: out.to_path_buf(),
-            resume,
-            id: "l0".into(),
-            signer: Some(signer.clone()),
-            await_final_scorecard: false,
-        };
-        let learned =
-            evaluator_up(session, keys, "e0", || evaluator.is_finished()).and_then(|()| {
-                super::agents::run_learner(
-                    session,
-                    keys,
-                    config,
-                    &options,
-                    stop_learner,
-                    |m, eval| {
-                        bar.set_position(m.env_steps);
-                        bar.set_message(format!(
-                            "{:.0} upd/s, train success {:.0}%{}",
-                            m.updates_per_second,
-                            100.0 * m.success_rate,
-                            eval.map_or(String::new(), |e| format!(", eval {:.0}%", 100.0 * e))
-                        ));
-                    },
-                )
-                .map_err(anyhow::Error::from)
-            });
+        let learned = evaluator_up(session, keys, "e0", || evaluator.is_finished())
+            .and_then(|()| learn(session, keys, config, &options, stop_learner, &bar));
         // The actors stop on the learner's last weights; a failed or stopped learner stops
         // them (and the evaluator, which will get no last weights) here.
         stop_actors.store(true, Ordering::Relaxed);
@@ -272,8 +211,7 @@ fn train(
                 Ok(Ok(_)) => {}
             }
         }
-        let card = evaluator.join();
-        (learned, card)
+        (learned, evaluator.join())
     });
     bar.finish_and_clear();
     let counters = match learned {
@@ -300,6 +238,107 @@ fn train(
         Ok(card) => card?,
         Err(_) => bail!("the evaluator panicked"),
     };
+    finish(out, config, card, &counters)
+}
+
+/// The progress bar of a run of `steps` steps, `done` of them in already.
+fn progress_bar(steps: u64, done: u64) -> ProgressBar {
+    let bar = ProgressBar::new(steps);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} steps {msg} (ETA {eta})",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(done.min(steps));
+    bar
+}
+
+/// The run's evaluator, `e0`: it scores each published version into `out/scorecards/` and
+/// returns the final scorecard (none when stopped first).
+fn evaluate(
+    session: &Session,
+    keys: &Keys,
+    config: &Validated<Config>,
+    out: &Path,
+    verify: bus::Verify,
+    stop: &AtomicBool,
+) -> anyhow::Result<Option<bus::ScorecardMessage>> {
+    let mut agent = super::agents::evaluator_agent(config)?;
+    let options = armprior_evaluator::worker::WorkerOptions {
+        out: Some(out),
+        id: "e0",
+        verify,
+        refused_before: Default::default(),
+    };
+    Ok(armprior_evaluator::worker::run(
+        session,
+        keys,
+        config,
+        agent.as_mut(),
+        options,
+        stop,
+    )?)
+}
+
+/// Actor `a{k}`, its episodes numbered from `first_episode`.
+fn act(
+    session: &Session,
+    keys: &Keys,
+    config: &Validated<Config>,
+    k: usize,
+    first_episode: u64,
+    verify: bus::Verify,
+    stop: &AtomicBool,
+) -> anyhow::Result<armprior_actor::ActorReport> {
+    let options = ActorOptions {
+        id: format!("a{k}"),
+        first_episode,
+        verify,
+        refused_before: Default::default(),
+    };
+    let mut agent = super::agents::actor_agent(config, &options.id)?;
+    Ok(armprior_actor::run(
+        session,
+        keys,
+        config,
+        &options,
+        agent.as_mut(),
+        stop,
+    )?)
+}
+
+/// The learner, its rows shown on the progress bar.
+fn learn(
+    session: &Session,
+    keys: &Keys,
+    config: &Validated<Config>,
+    options: &LearnerOptions,
+    stop: &AtomicBool,
+    bar: &ProgressBar,
+) -> anyhow::Result<armprior_learner::Counters> {
+    let show = |m: &bus::LearnerMetrics, eval: Option<f64>| {
+        bar.set_position(m.env_steps);
+        bar.set_message(format!(
+            "{:.0} upd/s, train success {:.0}%{}",
+            m.updates_per_second,
+            100.0 * m.success_rate,
+            eval.map_or(String::new(), |e| format!(", eval {:.0}%", 100.0 * e))
+        ));
+    };
+    Ok(super::agents::run_learner(
+        session, keys, config, options, stop, show,
+    )?)
+}
+
+/// A finished run: its learning curve drawn, its final scorecard printed.
+fn finish(
+    out: &Path,
+    config: &Config,
+    card: Option<bus::ScorecardMessage>,
+    counters: &armprior_learner::Counters,
+) -> anyhow::Result<()> {
     std::fs::write(
         out.join("learning_curve.svg"),
         learning_curve(&out.join("metrics.csv"), config)?,
