@@ -304,6 +304,25 @@ fn a_quick_reproduction_in_both_settings_reports_them_side_by_side_and_rebuilds_
         (minutes - expected).abs() <= 0.1,
         "{minutes} against {expected}: {line}"
     );
+    // The plan keeps its estimate, and its report shows it; a second is refused.
+    assert!(plan.join("estimate.toml").is_file());
+    armprior_ok(&["reproduce", "--report", plan.to_str().unwrap()]);
+    let planned = std::fs::read_to_string(plan.join("report.md")).unwrap();
+    assert!(
+        planned.contains("### The estimate made before the run")
+            && planned.contains("when 0 of the plan's trials were done"),
+        "{planned}"
+    );
+    let again = Command::new(env!("CARGO_BIN_EXE_armprior"))
+        .args(["reproduce", "--estimate", plan.to_str().unwrap()])
+        .args(["--times-from", copy_arg])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        !again.status.success() && stderr.contains("already holds the estimate made on"),
+        "{stderr}"
+    );
 
     // A finished reproduction, and its copy, resume to nothing left to run.
     armprior_ok(&["reproduce", "--resume", copy_arg]);

@@ -24,6 +24,7 @@
 //! ([`export`]).
 
 mod claims;
+mod estimate;
 mod export;
 mod figures;
 mod report;
@@ -70,7 +71,8 @@ const PAPER_PLANNER_GRID: (u32, u32) = (1, 8);
     armprior reproduce --resume repro/paper\n  \
     armprior reproduce --report repro/paper          # rewrite report.md from what is done\n  \
     armprior reproduce --export repro/paper --out docs/results/r  # the files to commit\n  \
-    armprior reproduce --plan --times-from docs/results/r --out r2  # with a time estimate")]
+    armprior reproduce --plan --times-from docs/results/r --out r2  # with a time estimate\n  \
+    armprior reproduce --estimate r2 --times-from docs/results/s     # estimate a plan made before")]
 pub struct ReproduceArgs {
     /// Which setting: `paper` (src/reproduce/paper.toml over the defaults: the paper's SAC,
     /// fixed weights, SPEC.md's continuity scale, the paper's planner objective, the original
@@ -137,16 +139,23 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub confidence: Option<f64>,
     /// The reproduction's folder (with --export: where the copy goes).
-    #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "report"])]
+    #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "report", "estimate"])]
     pub out: Option<PathBuf>,
     /// Write the reproduction's folder (every sweep's trials) but run nothing; `--resume DIR`
     /// runs it.
     #[arg(long)]
     pub plan: bool,
-    /// With --plan: estimate the wall time from the per-trial times of the reproduction in
-    /// DIR (a finished one, or a committed copy), scaled to this plan's budgets and grids.
-    #[arg(long, value_name = "DIR", requires = "plan")]
-    pub times_from: Option<PathBuf>,
+    /// With --plan or --estimate: estimate the wall time from the per-trial times of the
+    /// reproduction or sweep in DIR (a finished one, a partial one, or a committed copy),
+    /// scaled to the plan's budgets and grids; repeat it for more sources (each part takes
+    /// the first that ran its config). The estimate is kept in the plan's `estimate.toml`,
+    /// which the report shows.
+    #[arg(long, value_name = "DIR")]
+    pub times_from: Vec<PathBuf>,
+    /// Estimate the wall time of the plan in DIR from --times-from, into DIR/estimate.toml
+    /// (for a plan made without one); runs nothing.
+    #[arg(long, value_name = "DIR", requires = "times_from", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "resume", "report", "export"])]
+    pub estimate: Option<PathBuf>,
     /// Continue the reproduction in DIR (--parallel and --retries may be given again). DIR
     /// may be a committed copy (`--export`): its finished trials count as done.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report", "export"])]
@@ -354,6 +363,21 @@ impl ReproduceSpec {
 }
 
 pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
+    if !args.times_from.is_empty() && !args.plan && args.estimate.is_none() {
+        bail!("--times-from goes with --plan (a new plan) or --estimate DIR (one made before)");
+    }
+    if let Some(dir) = &args.estimate {
+        let spec = ReproduceSpec::read(dir)?;
+        let estimate = estimate::estimate(dir, &spec, &args.times_from)?;
+        let path = estimate.write_new(dir)?;
+        eprint!("{}", estimate.text());
+        eprintln!(
+            "wrote {}; the report shows it (`armprior reproduce --report {}` rewrites it now)",
+            path.display(),
+            dir.display()
+        );
+        return Ok(());
+    }
     if let Some(dir) = &args.report {
         let spec = ReproduceSpec::read(dir)?;
         let path = report::write(dir, &spec)?;
@@ -393,17 +417,22 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         None => {
             let dir = args.out.clone().expect("clap requires --out here");
             let (spec, sweeps) = resolve(&args)?;
+            estimate::check_sources(&args.times_from)?;
             create(&dir, &spec, &sweeps, args.plan)?;
             if args.plan {
                 for (part, sweep) in &sweeps {
                     eprintln!("{}: {} trials", part.label(), sweep.trials()?.len());
                 }
-                match &args.times_from {
-                    Some(from) => eprint!("{}", export::estimate(&dir, &spec, from)?),
-                    None => eprintln!(
-                        "no time estimate: give --times-from DIR, a finished reproduction \
-                         (a committed one will do) to scale its per-trial times"
-                    ),
+                if args.times_from.is_empty() {
+                    eprintln!(
+                        "no time estimate: give --times-from DIR, a finished reproduction or \
+                         sweep of the same configs (a committed one will do), to scale its \
+                         per-trial times"
+                    );
+                } else {
+                    let estimate = estimate::estimate(&dir, &spec, &args.times_from)?;
+                    estimate.write_new(&dir)?;
+                    eprint!("{}", estimate.text());
                 }
                 eprintln!(
                     "planned; run it with `armprior reproduce --resume {}`",

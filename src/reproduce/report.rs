@@ -33,6 +33,50 @@ struct Data {
 
 /// Writes the figures and `DIR/report.md`; returns the report's path.
 pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
+    let data = read_parts(dir, spec)?;
+    let mut md = heading(spec);
+    what_ran(&mut md, spec, &data);
+    if spec.settings.contains(&Setting::Paper) {
+        let get = |setting, half| part_of(&data, setting, half);
+        side_by_side(
+            &mut md,
+            dir,
+            [
+                (
+                    "model-free",
+                    get(Setting::Paper, Half::ModelFree),
+                    get(Setting::Armprior, Half::ModelFree),
+                ),
+                (
+                    "model-based",
+                    get(Setting::Paper, Half::ModelBased),
+                    get(Setting::Armprior, Half::ModelBased),
+                ),
+            ],
+        )?;
+    }
+    progress(&mut md, &data);
+    timing(&mut md, &data);
+    if let Some(estimate) = super::estimate::Estimate::read(dir)? {
+        md.push_str(&estimate.markdown());
+    }
+    for &setting in &spec.settings {
+        table1_section(&mut md, &data, setting);
+    }
+    for &setting in &spec.settings {
+        weights_section(&mut md, &data, setting);
+    }
+    for &setting in &spec.settings {
+        figures_section(&mut md, dir, &data, setting)?;
+    }
+    claims_section(&mut md, spec, &data);
+    let path = dir.join("report.md");
+    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+/// Every part's sweep, ledger, finished trials and recorded config.
+fn read_parts(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<Vec<Data>> {
     let mut data = Vec::new();
     for part in spec.parts(dir) {
         let sub = part.dir(dir);
@@ -49,11 +93,16 @@ pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
             ran,
         });
     }
-    let get = |setting: Setting, half: Half| {
-        data.iter()
-            .find(|d| d.part.setting == setting && d.part.half == half)
-    };
+    Ok(data)
+}
 
+fn part_of(data: &[Data], setting: Setting, half: Half) -> Option<&Data> {
+    data.iter()
+        .find(|d| d.part.setting == setting && d.part.half == half)
+}
+
+/// The title, what the report is, and the warning of a quick run.
+fn heading(spec: &ReproduceSpec) -> String {
     let mut md = String::from(
         "# The paper's experiments, reproduced\n\n\
          *Incorporating Human Priors into Deep Reinforcement Learning for Robotic Control*: \
@@ -69,112 +118,102 @@ pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
              Its numbers say nothing about the paper.\n\n",
         );
     }
-    what_ran(&mut md, spec, &data);
-    if spec.settings.contains(&Setting::Paper) {
-        let free = get(Setting::Paper, Half::ModelFree);
-        let based = get(Setting::Paper, Half::ModelBased);
-        let other = |half| get(Setting::Armprior, half);
-        side_by_side(
-            &mut md,
-            dir,
-            [
-                ("model-free", free, other(Half::ModelFree)),
-                ("model-based", based, other(Half::ModelBased)),
-            ],
-        )?;
-    }
-    progress(&mut md, &data);
-    timing(&mut md, &data);
+    md
+}
 
-    for &setting in &spec.settings {
-        let _ = write!(md, "\n## Table 1, {}\n\n{CELLS}", setting.title());
-        if let Some(d) = get(setting, Half::ModelFree) {
-            let _ = write!(md, "### Model-free agents, w = {TABLE_WEIGHT}\n\n");
-            table1(&mut md, &d.finished);
-        }
-        if let Some(d) = get(setting, Half::ModelBased) {
-            let _ = write!(
-                md,
-                "\n### Model-based: the costs at decision time, w = {TABLE_WEIGHT}\n\n\
-                 One model per seed, trained on the task reward alone; each row plans with its \
-                 cost added to the planner's objective.\n\n"
-            );
-            table1(&mut md, &d.finished);
-        }
-        if let Some(d) = get(setting, Half::PaperPlanner) {
-            let _ = write!(
-                md,
-                "\n### The paper's planner at decision time, w = {TABLE_WEIGHT}\n\n\
-                 {} of the model-based sweep planning with {} on the {} grid.\n\n",
-                capitalised(&models_of(&d.sweep)),
-                d.ran.config.planet.planner_label(),
-                grid(&d.ran.config)
-            );
-            table1(&mut md, &d.finished);
-        }
+/// A setting's Table 1s: the model-free agents, the costs at decision time, and the paper's
+/// planner.
+fn table1_section(md: &mut String, data: &[Data], setting: Setting) {
+    let _ = write!(md, "\n## Table 1, {}\n\n{CELLS}", setting.title());
+    if let Some(d) = part_of(data, setting, Half::ModelFree) {
+        let _ = write!(md, "### Model-free agents, w = {TABLE_WEIGHT}\n\n");
+        table1(md, &d.finished);
     }
-
-    for &setting in &spec.settings {
+    if let Some(d) = part_of(data, setting, Half::ModelBased) {
         let _ = write!(
             md,
-            "\n## The weights, {}\n\nEach cost at each weight against the baseline, cells as \
-             in Table 1.\n",
-            setting.title()
+            "\n### Model-based: the costs at decision time, w = {TABLE_WEIGHT}\n\n\
+             One model per seed, trained on the task reward alone; each row plans with its \
+             cost added to the planner's objective.\n\n"
         );
-        for (title, half) in [
-            ("Model-free", Half::ModelFree),
-            ("Model-based", Half::ModelBased),
-        ] {
-            let Some(d) = get(setting, half) else {
-                continue;
-            };
-            let _ = write!(md, "\n### {title}\n");
-            for cost in COST_NAMES {
-                let _ = write!(md, "\n**{cost}**\n\n{}", table_header());
-                let baseline = rows_of(&d.finished, "none", None);
-                if !baseline.is_empty() {
-                    md.push_str(&table_row("baseline", &baseline));
-                }
-                for &w in &d.sweep.weights {
-                    let rows = rows_of(&d.finished, cost, Some(w));
-                    if !rows.is_empty() {
-                        md.push_str(&table_row(&format!("{cost} w = {w}"), &rows));
-                    }
-                }
-            }
-        }
+        table1(md, &d.finished);
     }
+    if let Some(d) = part_of(data, setting, Half::PaperPlanner) {
+        let _ = write!(
+            md,
+            "\n### The paper's planner at decision time, w = {TABLE_WEIGHT}\n\n\
+             {} of the model-based sweep planning with {} on the {} grid.\n\n",
+            capitalised(&models_of(&d.sweep)),
+            d.ran.config.planet.planner_label(),
+            grid(&d.ran.config)
+        );
+        table1(md, &d.finished);
+    }
+}
 
-    for &setting in &spec.settings {
-        let Some(d) = get(setting, Half::ModelFree) else {
+/// A setting's weight tables: each cost at each weight against the baseline, per half.
+fn weights_section(md: &mut String, data: &[Data], setting: Setting) {
+    let _ = write!(
+        md,
+        "\n## The weights, {}\n\nEach cost at each weight against the baseline, cells as \
+         in Table 1.\n",
+        setting.title()
+    );
+    for (title, half) in [
+        ("Model-free", Half::ModelFree),
+        ("Model-based", Half::ModelBased),
+    ] {
+        let Some(d) = part_of(data, setting, half) else {
             continue;
         };
-        let _ = write!(md, "\n## Figures, {}\n", setting.title());
-        let folder = dir.join(setting.name());
-        for figure in figures::write(&folder, &d.part.dir(dir), &d.sweep)? {
-            let _ = write!(md, "\n### {}\n\n", figure.title);
-            match &figure.drawn {
-                Ok(from) => {
-                    let _ = writeln!(
-                        md,
-                        "![{}]({}/figures/{})\n\nThe trained policies of {from}, run again on \
-                         their grid.",
-                        figure.title,
-                        setting.name(),
-                        figure.file
-                    );
-                }
-                Err(why) => {
-                    let _ = writeln!(md, "Not drawn: {}.", inside(&why.to_string(), dir));
+        let _ = write!(md, "\n### {title}\n");
+        for cost in COST_NAMES {
+            let _ = write!(md, "\n**{cost}**\n\n{}", table_header());
+            let baseline = rows_of(&d.finished, "none", None);
+            if !baseline.is_empty() {
+                md.push_str(&table_row("baseline", &baseline));
+            }
+            for &w in &d.sweep.weights {
+                let rows = rows_of(&d.finished, cost, Some(w));
+                if !rows.is_empty() {
+                    md.push_str(&table_row(&format!("{cost} w = {w}"), &rows));
                 }
             }
         }
     }
+}
 
-    claims_section(&mut md, spec, &data);
-    let path = dir.join("report.md");
-    std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
-    Ok(path)
+/// A setting's figures, redrawn from its model-free policies where they are there.
+fn figures_section(
+    md: &mut String,
+    dir: &Path,
+    data: &[Data],
+    setting: Setting,
+) -> anyhow::Result<()> {
+    let Some(d) = part_of(data, setting, Half::ModelFree) else {
+        return Ok(());
+    };
+    let _ = write!(md, "\n## Figures, {}\n", setting.title());
+    let folder = dir.join(setting.name());
+    for figure in figures::write(&folder, &d.part.dir(dir), &d.sweep)? {
+        let _ = write!(md, "\n### {}\n\n", figure.title);
+        match &figure.drawn {
+            Ok(from) => {
+                let _ = writeln!(
+                    md,
+                    "![{}]({}/figures/{})\n\nThe trained policies of {from}, run again on \
+                     their grid.",
+                    figure.title,
+                    setting.name(),
+                    figure.file
+                );
+            }
+            Err(why) => {
+                let _ = writeln!(md, "Not drawn: {}.", inside(&why.to_string(), dir));
+            }
+        }
+    }
+    Ok(())
 }
 
 const CELLS: &str = "Each metric is [min, max] ~ mean over every seed's grid, ± the sample \
