@@ -128,6 +128,38 @@ if [[ "$(cat "$venv/armprior-installed" 2>/dev/null)" != "$PYTHON_TEST_PACKAGES"
     echo "$PYTHON_TEST_PACKAGES" >"$venv/armprior-installed"
 fi
 
+# Slurm and munge for tests/slurm.rs, which starts a one-node cluster of its own (munged,
+# slurmctld, slurmd) from a temporary folder, on ports of its own. Installed with apt-get as
+# root when missing. Debian's packages would start their own munge, slurmctld and slurmd on
+# the default socket and ports (6817, 6818) where PID 1 is systemd: a policy-rc.d that says
+# no keeps them from starting during the install, and they are disabled after it, so nothing
+# but a test's own cluster ever runs.
+if ! command -v slurmctld >/dev/null 2>&1 || ! command -v munged >/dev/null 2>&1; then
+    if [[ $(id -u) -ne 0 ]]; then
+        echo "warning: Slurm and munge are not installed and this is not root: tests/slurm.rs" \
+            "will fail; run this script as root, or apt-get install slurm-wlm munge" >&2
+    else
+        policy=/usr/sbin/policy-rc.d
+        own_policy=false
+        if [[ ! -e $policy ]]; then
+            printf '#!/bin/sh\nexit 101\n' >"$policy"
+            chmod +x "$policy"
+            own_policy=true
+        fi
+        install_slurm() {
+            DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
+                slurm-wlm munge >/dev/null
+        }
+        install_slurm || { apt-get update -q >/dev/null && install_slurm; }
+        if $own_policy; then rm -f "$policy"; fi
+        if [[ -d /run/systemd/system ]]; then
+            for service in slurmctld slurmd munge; do
+                systemctl disable --now "$service" >/dev/null 2>&1 || true
+            done
+        fi
+    fi
+fi
+
 # Download every crate the workspace pins in Cargo.lock, so the build itself is offline.
 cargo fetch --locked
 echo "armprior set-up done."

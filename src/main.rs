@@ -59,6 +59,15 @@ enum Command {
     Planbench(PlanbenchArgs),
     /// Measure the learner's intake of transitions over Zenoh against in-process.
     Busbench(BusbenchArgs),
+    /// One array task of a Slurm sweep (the command of the batch scripts `armprior sweep
+    /// --backend slurm` writes): runs trial SLURM_ARRAY_TASK_ID of submission N.
+    #[command(hide = true)]
+    SlurmTask {
+        /// The sweep folder.
+        dir: std::path::PathBuf,
+        /// The submission (`DIR/slurm/sub-N.trials`).
+        submission: usize,
+    },
 }
 
 // The commands that need libtorch; a build without it (`--no-default-features`) keeps their
@@ -111,6 +120,13 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),
         Command::Simbench(args) => cli::simbench::run(args),
+        Command::SlurmTask { dir, submission } => {
+            let code = sweep::slurm::task::run(&dir, submission)?;
+            if code != 0 {
+                anyhow::bail!("the trial did not finish (exit status {code})");
+            }
+            Ok(())
+        }
     }
 }
 
@@ -122,7 +138,14 @@ fn main() -> std::process::ExitCode {
         )
         .with_writer(cli::logging::Stderr)
         .init();
-    let result = run(Cli::parse().command);
+    let result = match Cli::parse().command {
+        // Its own exit status says how the trial ended (sweep::slurm::task::STOPPED).
+        Command::SlurmTask { dir, submission } => match sweep::slurm::task::run(&dir, submission) {
+            Ok(code) => return std::process::ExitCode::from(code),
+            Err(e) => Err(e),
+        },
+        command => run(command),
+    };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

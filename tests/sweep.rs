@@ -280,6 +280,31 @@ fn bad_sweep_specs_are_refused_before_anything_runs() {
             ]),
             "sac.cost_warmup = -0.5",
         ),
+        (
+            with(&["--costs", "none", "--partition", "cpu"]),
+            "go with --backend slurm",
+        ),
+        (
+            with(&[
+                "--costs",
+                "none",
+                "--backend",
+                "slurm",
+                "--partition",
+                "cpu\n#SBATCH --uid=0",
+            ]),
+            "give a name of letters, digits",
+        ),
+        (
+            with(&[
+                "--costs",
+                "none",
+                "--backend",
+                "slurm",
+                "--sbatch=--array=0-9",
+            ]),
+            "the slurm backend sets --array itself",
+        ),
     ] {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         refused(&args, expected);

@@ -156,6 +156,20 @@ fn lock_run_folder(out: &Path) -> anyhow::Result<std::fs::File> {
             out.display(),
             path.display()
         ),
+        // flock(2) is what the lock relies on: local filesystems and NFS (Linux emulates it
+        // there with byte-range locks that hold across clients) have it; Lustre mounted
+        // without -o flock refuses it (ENOSYS). There the run goes on unlocked: on Slurm one
+        // instance of an array task runs at a time, and the watcher never submits a trial
+        // that is queued or running (docs/sweeps.md).
+        Err(std::fs::TryLockError::Error(e)) if e.kind() == std::io::ErrorKind::Unsupported => {
+            tracing::warn!(
+                "{} cannot be locked here ({e}: a Lustre mount without -o flock?); nothing \
+                 else may train into {} while this run does",
+                path.display(),
+                out.display()
+            );
+            Ok(file)
+        }
         Err(e) => Err(anyhow::Error::from(e).context(format!("locking {}", path.display()))),
     }
 }

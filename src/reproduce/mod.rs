@@ -129,6 +129,8 @@ pub struct ReproduceArgs {
     /// The swarm backend's image [default armprior:latest].
     #[arg(long)]
     pub image: Option<String>,
+    #[command(flatten)]
+    pub slurm: crate::sweep::SlurmArgs,
     /// Starts of a failed trial beyond its first [default 1].
     #[arg(long)]
     pub retries: Option<u32>,
@@ -154,20 +156,20 @@ pub struct ReproduceArgs {
     pub times_from: Vec<PathBuf>,
     /// Estimate the wall time of the plan in DIR from --times-from, into DIR/estimate.toml
     /// (for a plan made without one); runs nothing.
-    #[arg(long, value_name = "DIR", requires = "times_from", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "resume", "report", "export"])]
+    #[arg(long, value_name = "DIR", requires = "times_from", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "resume", "report", "export", "partition", "time", "cpus_per_trial", "mem_per_trial", "account", "qos", "signal_before", "sbatch", "live_endpoint"])]
     pub estimate: Option<PathBuf>,
     /// Continue the reproduction in DIR (--parallel and --retries may be given again). DIR
     /// may be a committed copy (`--export`): its finished trials count as done.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report", "export"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "threads", "backend", "image", "resamples", "confidence", "out", "plan", "report", "export", "partition", "time", "cpus_per_trial", "mem_per_trial", "account", "qos", "signal_before", "sbatch", "live_endpoint"])]
     pub resume: Option<PathBuf>,
     /// Rewrite DIR/report.md (and its figures, where the policies are there) from the trials
     /// done so far; runs nothing.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "export"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "export", "partition", "time", "cpus_per_trial", "mem_per_trial", "account", "qos", "signal_before", "sbatch", "live_endpoint"])]
     pub report: Option<PathBuf>,
     /// Copy the reproduction in DIR to --out without checkpoints, replay or policies: the
     /// files its report is made from, and what a resume elsewhere needs (docs/reproduce.md,
     /// "Committing a reproduction").
-    #[arg(long, value_name = "DIR", requires = "out", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "plan"])]
+    #[arg(long, value_name = "DIR", requires = "out", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "plan", "partition", "time", "cpus_per_trial", "mem_per_trial", "account", "qos", "signal_before", "sbatch", "live_endpoint"])]
     pub export: Option<PathBuf>,
 }
 
@@ -680,7 +682,8 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
     )?;
     let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
     let backend = args.backend.unwrap_or_default();
-    let threads = crate::sweep::resolve_threads(args.threads, parallel, backend)?;
+    let (slurm, threads) = crate::sweep::slurm_options(&args.slurm, None, backend, args.threads)?;
+    let threads = crate::sweep::resolve_threads(threads, parallel, backend)?;
     let costs: Vec<String> = std::iter::once("none")
         .chain(COST_NAMES)
         .map(String::from)
@@ -703,6 +706,7 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
                 .image
                 .clone()
                 .unwrap_or_else(crate::sweep::spec::default_image),
+            slurm: slurm.clone(),
             base,
         }
     };
@@ -738,7 +742,11 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
             ));
         }
     }
-    for (part, sweep) in &sweeps {
+    for (part, sweep) in &mut sweeps {
+        if backend == Backend::Slurm && args.parallel.is_none() {
+            // On Slurm the scheduler decides how many run at once: no throttle.
+            sweep.parallel = sweep.trials()?.len().max(1);
+        }
         sweep
             .validate()
             .with_context(|| format!("the {} sweep", part.label()))?;
@@ -801,12 +809,9 @@ fn create(
             dir.display()
         );
     }
-    if sweeps
-        .first()
-        .is_some_and(|(_, s)| s.backend == Backend::Swarm)
-        && !plan
-    {
-        crate::sweep::swarm::preflight(&sweeps[0].1.image)?;
+    if let (Some((_, first)), false) = (sweeps.first(), plan) {
+        // No swarm or image, no Slurm controller: refused before the folder is made.
+        crate::sweep::preflight(first)?;
     }
     for (part, sweep) in sweeps {
         crate::sweep::create(&part.dir(dir), sweep)?;

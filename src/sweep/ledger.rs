@@ -38,6 +38,11 @@ pub struct Record {
     pub ended: String,
     /// Why the last attempt failed or stopped; empty when it did not.
     pub reason: String,
+    /// Starts after the scheduler requeued the trial (Slurm: a time limit, `scontrol requeue`,
+    /// preemption), counted among `attempts`; 0 on the local and swarm backends. A ledger
+    /// written before this column reads as 0.
+    #[serde(default)]
+    pub requeues: u32,
 }
 
 pub struct Ledger {
@@ -59,6 +64,7 @@ impl Ledger {
                     started: String::new(),
                     ended: String::new(),
                     reason: String::new(),
+                    requeues: 0,
                 })
                 .collect(),
         };

@@ -72,6 +72,25 @@ impl Live {
         Self::collect(dir, ids, endpoint, Some(session))
     }
 
+    /// Opens a peer session listening on `listen` (the slurm backend's: every interface, so
+    /// compute nodes reach it) whose trials connect to `advertised`, and collects their
+    /// scorecards.
+    pub fn listen(
+        dir: &Path,
+        ids: Vec<String>,
+        listen: String,
+        advertised: String,
+    ) -> anyhow::Result<Self> {
+        let session = BusOptions {
+            mode: Mode::Peer,
+            listen: vec![listen],
+            connect: Vec::new(),
+            config_file: None,
+        }
+        .open()?;
+        Self::collect(dir, ids, advertised, Some(session))
+    }
+
     /// Collects the scorecards from the router at `endpoint` (the swarm stack's, which its
     /// trials connect to), connecting as a client once it is up.
     pub fn through_router(dir: &Path, ids: Vec<String>, endpoint: String) -> anyhow::Result<Self> {

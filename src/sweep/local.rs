@@ -108,7 +108,7 @@ impl Executor for Local {
 }
 
 /// The last `error:` line the trial printed, or how it exited.
-fn failure_reason(log: &Path, status: &str) -> String {
+pub(crate) fn failure_reason(log: &Path, status: &str) -> String {
     let text = std::fs::read_to_string(log).unwrap_or_default();
     let attempt = text.rsplit("--- attempt ").next().unwrap_or_default();
     attempt

@@ -8,8 +8,9 @@
 //! - `results.csv`, `table.md`, `plots/`: the results of the finished trials ([`results`]).
 //!
 //! The trials run on a backend ([`local`] child processes, or a Docker [`swarm`] stack) under
-//! the one scheduling loop of [`run`]; while they run, [`live`] collects their scorecards off
-//! the bus into a table any Zenoh client can read.
+//! the one scheduling loop of [`run`], or as [`slurm`] job arrays that a watcher follows;
+//! while they run, [`live`] collects their scorecards off the bus into a table any Zenoh
+//! client can read.
 
 pub mod ledger;
 pub mod live;
@@ -17,6 +18,7 @@ pub mod local;
 pub mod plots;
 pub mod results;
 pub mod run;
+pub mod slurm;
 pub mod spec;
 pub mod swarm;
 
@@ -37,7 +39,9 @@ use spec::{parse_list, Backend, SweepSpec, Trial, WeightSeeds};
 #[command(after_help = "Examples:\n  \
     armprior sweep --costs none,energy,directness --weights 0.01,0.1,0.5 --seeds 1,2,3 --out sweeps/s1\n  \
     armprior sweep --resume sweeps/s1\n  \
-    armprior sweep --status sweeps/s1")]
+    armprior sweep --status sweeps/s1\n  \
+    armprior sweep --backend slurm --partition cpu --time 4:00:00 --costs none,energy --weights 0.1 --seeds 0,1,2 --out /shared/sweeps/s2\n  \
+    armprior sweep --cancel /shared/sweeps/s2")]
 pub struct SweepArgs {
     /// The cost axis: `none` (the baseline), cost names (each crossed with --weights), or
     /// fixed mixes such as `energy=0.1+smoothness=0.1` [spec: costs].
@@ -102,18 +106,81 @@ pub struct SweepArgs {
     #[arg(long)]
     pub retries: Option<u32>,
     /// The sweep folder.
-    #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "status"])]
+    #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "status", "cancel"])]
     pub out: Option<PathBuf>,
     /// Write the sweep folder and list its trials, but run nothing (`--resume DIR` runs it).
     #[arg(long)]
     pub plan: bool,
     /// Continue the sweep in DIR: done trials are kept, interrupted ones continue from their
     /// checkpoints, failed ones are retried (--parallel and --retries may be given again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "weight_seeds", "algo", "control", "sac_variant", "cost_warmup", "planner", "config", "spec", "steps", "threads", "backend", "image", "out", "status"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "weight_seeds", "algo", "control", "sac_variant", "cost_warmup", "planner", "config", "spec", "steps", "threads", "backend", "image", "out", "status", "partition", "time", "cpus_per_trial", "mem_per_trial", "account", "qos", "signal_before", "sbatch", "live_endpoint"])]
     pub resume: Option<PathBuf>,
     /// Print what is done, running and failed (and why) in the sweep in DIR.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "weight_seeds", "out", "resume", "plan"])]
     pub status: Option<PathBuf>,
+    /// Cancel every Slurm job of the sweep in DIR (killing the watcher does not); the trials
+    /// stay resumable, and `--resume DIR` submits them again.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["costs", "weights", "seeds", "weight_seeds", "out", "resume", "plan", "status"])]
+    pub cancel: Option<PathBuf>,
+    #[command(flatten)]
+    pub slurm: SlurmArgs,
+}
+
+/// The slurm backend's sbatch options; each overrides the spec file's `[slurm]` table.
+#[derive(clap::Args, Debug, Default, Clone)]
+#[command(next_help_heading = "Slurm (--backend slurm)")]
+pub struct SlurmArgs {
+    /// The partition of every trial's job [slurm: partition; default the cluster's].
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Each trial's time limit, as sbatch takes it (e.g. 4:00:00); a trial that reaches it
+    /// checkpoints and is requeued [slurm: time; default the partition's].
+    #[arg(long, value_name = "TIME")]
+    pub time: Option<String>,
+    /// CPUs of each trial [slurm: cpus_per_trial; default its libtorch threads, --threads].
+    #[arg(long, value_name = "N")]
+    pub cpus_per_trial: Option<usize>,
+    /// Memory of each trial, as sbatch's --mem takes it (e.g. 4G) [slurm: mem_per_trial;
+    /// default the config's own memory estimate, half again, and 1 GiB].
+    #[arg(long, value_name = "MEM")]
+    pub mem_per_trial: Option<String>,
+    /// The account charged [slurm: account].
+    #[arg(long)]
+    pub account: Option<String>,
+    /// The quality of service [slurm: qos].
+    #[arg(long)]
+    pub qos: Option<String>,
+    /// Seconds before the time limit a trial is told to checkpoint and requeue [slurm:
+    /// signal_before; default 300].
+    #[arg(long, value_name = "SECONDS")]
+    pub signal_before: Option<u32>,
+    /// A further #SBATCH line, one option, e.g. --sbatch=--constraint=avx2; give it once per
+    /// line [slurm: sbatch = [...]].
+    #[arg(long, value_name = "--OPTION[=VALUE]", allow_hyphen_values = true)]
+    pub sbatch: Vec<String>,
+    /// Where the trials reach the live table, tcp/HOST:PORT [slurm: live_endpoint; default
+    /// this host's name and a free port].
+    #[arg(long, value_name = "ENDPOINT")]
+    pub live_endpoint: Option<String>,
+}
+
+impl SlurmArgs {
+    /// The options of `file` (the spec file's `[slurm]`), each flag given laid over it.
+    pub fn over(&self, file: slurm::SlurmOptions) -> slurm::SlurmOptions {
+        let mut sbatch = file.sbatch;
+        sbatch.extend(self.sbatch.iter().cloned());
+        slurm::SlurmOptions {
+            partition: self.partition.clone().or(file.partition),
+            time: self.time.clone().or(file.time),
+            cpus_per_trial: self.cpus_per_trial.or(file.cpus_per_trial),
+            mem_per_trial: self.mem_per_trial.clone().or(file.mem_per_trial),
+            account: self.account.clone().or(file.account),
+            qos: self.qos.clone().or(file.qos),
+            signal_before: self.signal_before.or(file.signal_before),
+            sbatch,
+            live_endpoint: self.live_endpoint.clone().or(file.live_endpoint),
+        }
+    }
 }
 
 /// A spec file: every field optional, the command line overrides it.
@@ -130,20 +197,24 @@ struct SpecFile {
     retries: Option<u32>,
     image: Option<String>,
     config: Option<PathBuf>,
+    slurm: Option<slurm::SlurmOptions>,
 }
 
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     if let Some(dir) = &args.status {
         return status(dir);
     }
+    if let Some(dir) = &args.cancel {
+        return slurm::cancel(dir);
+    }
     if let Some(dir) = &args.resume {
         return resume(dir, args.parallel, args.retries);
     }
     let out = args.out.clone().expect("clap requires --out here");
     let spec = resolve(&args)?;
-    if spec.backend == Backend::Swarm && !args.plan {
-        // No swarm or no image: refused before the folder is made.
-        swarm::preflight(&spec.image)?;
+    if !args.plan {
+        // No swarm or image, no Slurm controller: refused before the folder is made.
+        preflight(&spec)?;
     }
     let trials = create(&out, &spec)?;
     eprintln!(
@@ -165,6 +236,36 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     }
     let stop = crate::cli::stop::on_signal()?;
     execute(&out, &spec, &BTreeMap::new(), &stop)
+}
+
+/// Refuses a backend that cannot run here (no swarm manager or image; no Slurm controller).
+pub(crate) fn preflight(spec: &SweepSpec) -> anyhow::Result<()> {
+    match spec.backend {
+        Backend::Local => Ok(()),
+        Backend::Swarm => swarm::preflight(&spec.image),
+        Backend::Slurm => slurm::cluster::preflight(),
+    }
+}
+
+/// The slurm backend's options and trial threads: the options from the spec file's `[slurm]`
+/// and the flags, refused on another backend; without --threads a Slurm trial has
+/// --cpus-per-trial threads, or 1 (the learner is one thread).
+pub(crate) fn slurm_options(
+    args: &SlurmArgs,
+    file: Option<slurm::SlurmOptions>,
+    backend: Backend,
+    threads: Option<usize>,
+) -> anyhow::Result<(slurm::SlurmOptions, Option<usize>)> {
+    let options = args.over(file.unwrap_or_default());
+    if backend != Backend::Slurm && !options.is_unset() {
+        bail!("the Slurm options (--partition, --time, ... or [slurm]) go with --backend slurm");
+    }
+    options.validate()?;
+    let threads = match backend {
+        Backend::Slurm => Some(threads.or(options.cpus_per_trial).unwrap_or(1)),
+        _ => threads,
+    };
+    Ok((options, threads))
 }
 
 /// The spec from the spec file and the flags, validated.
@@ -198,9 +299,16 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
             .map(|s| WeightSeeds::parse(s))
             .collect::<anyhow::Result<_>>()?
     };
-    let parallel = args.parallel.or(file.parallel).unwrap_or_else(cores);
     let backend = args.backend.or(file.backend).unwrap_or_default();
-    let threads = resolve_threads(args.threads.or(file.threads), parallel, backend)?;
+    let given_parallel = args.parallel.or(file.parallel);
+    let parallel = given_parallel.unwrap_or_else(cores);
+    let (slurm, threads) = slurm_options(
+        &args.slurm,
+        file.slurm,
+        backend,
+        args.threads.or(file.threads),
+    )?;
+    let threads = resolve_threads(threads, parallel, backend)?;
     let base = ConfigArgs {
         config: args.config.clone().or(file.config),
         saved: false,
@@ -219,7 +327,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
         give_threads(config, threads);
     })
     .context("the base config")?;
-    let spec = SweepSpec {
+    let mut spec = SweepSpec {
         costs,
         weights,
         seeds,
@@ -232,8 +340,13 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
             .clone()
             .or(file.image)
             .unwrap_or_else(spec::default_image),
+        slurm,
         base: Config::clone(&base),
     };
+    if backend == Backend::Slurm && given_parallel.is_none() {
+        // On Slurm the scheduler decides how many run at once: no throttle.
+        spec.parallel = spec.trials()?.len().max(1);
+    }
     spec.validate()?;
     Ok(spec)
 }
@@ -351,6 +464,7 @@ pub(crate) fn prepare_resume(
     retries: Option<u32>,
 ) -> anyhow::Result<(SweepSpec, BTreeMap<String, u32>)> {
     let (mut spec, mut ledger) = open(dir)?;
+    let slurm = spec.backend == Backend::Slurm;
     if let Some(p) = parallel {
         spec.parallel = p;
     }
@@ -378,6 +492,8 @@ pub(crate) fn prepare_resume(
     let mut before = BTreeMap::new();
     for record in &mut ledger.records {
         match record.state {
+            // A Slurm trial may still be queued or running: its watcher decides from the queue.
+            State::Running if slurm => {}
             State::Running => {
                 record.state = State::Pending;
                 record.reason = "interrupted: the sweep stopped while it ran".into();
@@ -414,8 +530,9 @@ pub(crate) fn execute(
             let live = live::Live::start(dir, ids)?;
             let endpoint = live.endpoint().to_owned();
             let runs = dir.join("runs");
-            let arguments =
-                |trial: &Trial, resume: bool| run::trial_arguments(trial, resume, &runs, &endpoint);
+            let arguments = |trial: &Trial, resume: bool| {
+                run::trial_arguments(trial, resume, &runs, Some(&endpoint))
+            };
             let mut sweep = run::Sweep {
                 dir,
                 spec,
@@ -429,6 +546,7 @@ pub(crate) fn execute(
             result
         }
         Backend::Swarm => swarm::run(dir, spec, trials, ledger, before, stop),
+        Backend::Slurm => slurm::run(dir, spec, trials, ledger, stop),
     };
     let ledger = Ledger::open(dir)?;
     let written = results::write(dir, spec, &ledger)?;
@@ -453,6 +571,7 @@ fn status(dir: &Path) -> anyhow::Result<()> {
     let (spec, ledger) = open(dir)?;
     let services = match spec.backend {
         Backend::Swarm => swarm::service_states(dir, &spec),
+        Backend::Slurm => slurm::queue_states(dir),
         Backend::Local => BTreeMap::new(),
     };
     let mut text = format!(
@@ -474,15 +593,20 @@ fn status(dir: &Path) -> anyhow::Result<()> {
         });
         let service = services
             .get(&record.id)
-            .map_or(String::new(), |s| format!(" [swarm: {s}]"));
+            .map_or(String::new(), |s| format!(" [{}: {s}]", spec.backend));
         let reason = if record.reason.is_empty() {
             String::new()
         } else {
             format!(" ({})", record.reason)
         };
+        let requeues = if record.requeues > 0 {
+            format!(" ({} requeued)", record.requeues)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             text,
-            "{:<8} {:<44} attempts {}{progress}{service}{reason}",
+            "{:<8} {:<44} attempts {}{requeues}{progress}{service}{reason}",
             record.state.name(),
             record.id,
             record.attempts
@@ -519,6 +643,7 @@ mod tests {
             backend: Backend::Local,
             retries: 0,
             image: spec::default_image(),
+            slurm: Default::default(),
             base: Config::default(),
         };
         create(dir, &spec).unwrap();

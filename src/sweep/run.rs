@@ -233,8 +233,14 @@ impl Sweep<'_> {
 }
 
 /// The `armprior` arguments of a trial's start, whichever backend runs it: `runs` is the
-/// sweep's `runs/` folder as the trial sees it, `connect` the endpoint of the live table.
-pub fn trial_arguments(trial: &Trial, resume: bool, runs: &Path, connect: &str) -> Vec<String> {
+/// sweep's `runs/` folder as the trial sees it, `connect` the endpoint of the live table (none:
+/// the trial publishes its scorecards to no one but its files).
+pub fn trial_arguments(
+    trial: &Trial,
+    resume: bool,
+    runs: &Path,
+    connect: Option<&str>,
+) -> Vec<String> {
     let run_dir = runs.join(&trial.id);
     let path = |p: &Path| p.display().to_string();
     let mut args: Vec<String> = match &trial.kind {
@@ -259,7 +265,9 @@ pub fn trial_arguments(trial: &Trial, resume: bool, runs: &Path, connect: &str) 
         }
     };
     args.extend(["--run".into(), trial.id.clone()]);
-    args.extend(["--connect".into(), connect.to_owned()]);
+    if let Some(connect) = connect {
+        args.extend(["--connect".into(), connect.to_owned()]);
+    }
     args
 }
 

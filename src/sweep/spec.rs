@@ -19,6 +19,8 @@ pub enum Backend {
     Local,
     /// A Docker stack: one replicated-job service per trial.
     Swarm,
+    /// Slurm job arrays, submitted with the `sbatch` on PATH; the sweep only watches.
+    Slurm,
 }
 
 impl fmt::Display for Backend {
@@ -26,6 +28,7 @@ impl fmt::Display for Backend {
         f.write_str(match self {
             Self::Local => "local",
             Self::Swarm => "swarm",
+            Self::Slurm => "slurm",
         })
     }
 }
@@ -54,6 +57,9 @@ pub struct SweepSpec {
     // Before `base`: an array of tables must come after the plain values in TOML.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub weight_seeds: Vec<WeightSeeds>,
+    /// The slurm backend's sbatch options (partition, time limit, ...), empty for the others.
+    #[serde(default, skip_serializing_if = "super::slurm::SlurmOptions::is_unset")]
+    pub slurm: super::slurm::SlurmOptions,
     /// The config every trial starts from (algorithm, control mode and `train.steps`
     /// included); a trial sets only its costs and seed.
     pub base: Config,
@@ -135,6 +141,7 @@ impl SweepSpec {
         if self.parallel == 0 {
             bail!("--parallel 0: at least one trial must run at a time");
         }
+        self.slurm.validate()?;
         duplicates("cost", &self.costs)?;
         duplicates("weight", &self.weights)?;
         duplicates("seed", &self.seeds)?;
@@ -350,6 +357,7 @@ mod tests {
             backend: Backend::Local,
             retries: 0,
             image: default_image(),
+            slurm: Default::default(),
             base: Config::default(),
         }
     }

@@ -124,7 +124,7 @@ fn router_config() -> String {
 
 /// The `armprior` arguments of a trial inside its container.
 fn container_arguments(trial: &Trial, resume: bool) -> Vec<String> {
-    super::run::trial_arguments(trial, resume, &Path::new(MOUNT).join("runs"), ROUTER)
+    super::run::trial_arguments(trial, resume, &Path::new(MOUNT).join("runs"), Some(ROUTER))
 }
 
 struct Job {

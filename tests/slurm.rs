@@ -1,0 +1,556 @@
+//! `armprior sweep --backend slurm` on a real one-node Slurm cluster that the test starts
+//! itself (Debian's slurm-wlm and munge, which scripts/setup.sh installs): munged, slurmctld
+//! and slurmd run as root from a temporary folder, on ports of their own, without an
+//! accounting database. A 4-trial sweep runs from a relocated bundle (deploy/bundle.sh), two
+//! trials at a time; one running trial is requeued mid-way (`scontrol requeue`), the watcher
+//! is SIGKILLed and resumed, and the test checks that every trial was done once, the requeued
+//! one continued from its checkpoint on one learning curve, nothing ran twice at once and
+//! nothing queued or running was submitted again. Every daemon is stopped by its PID and no
+//! job is left behind, whatever the outcome.
+
+mod support;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use support::{curve_steps, eventually, write_tiny};
+
+/// A one-node cluster in a temporary folder; dropping it cancels every job and stops the
+/// daemons.
+struct Cluster {
+    dir: PathBuf,
+    conf: PathBuf,
+}
+
+fn free_port() -> u16 {
+    support::free_port()
+}
+
+impl Cluster {
+    fn start(dir: &Path) -> Self {
+        for program in ["munged", "slurmctld", "slurmd", "sbatch"] {
+            assert!(
+                Command::new("sh")
+                    .args(["-c", &format!("command -v {program}")])
+                    .stdout(Stdio::null())
+                    .status()
+                    .unwrap()
+                    .success(),
+                "{program} is not installed: run scripts/setup.sh as root (it installs \
+                 slurm-wlm and munge)"
+            );
+        }
+        // SAFETY: geteuid has no preconditions.
+        assert_eq!(
+            unsafe { libc::geteuid() },
+            0,
+            "tests/slurm.rs runs its cluster as root (SlurmUser=root)"
+        );
+        // Debian's own daemons must not be running on the default ports.
+        for port in [6817, 6818] {
+            assert!(
+                std::net::TcpStream::connect(("127.0.0.1", port)).is_err(),
+                "something listens on Slurm's default port {port}: the packages' own \
+                 services are running (scripts/setup.sh disables them)"
+            );
+        }
+        let host = String::from_utf8(Command::new("hostname").arg("-s").output().unwrap().stdout)
+            .unwrap()
+            .trim()
+            .to_owned();
+        for sub in ["state", "spool", "munge"] {
+            std::fs::create_dir_all(dir.join(sub)).unwrap();
+        }
+        let key = dir.join("munge/munge.key");
+        let mut random = vec![0u8; 1024];
+        use std::io::Read as _;
+        std::fs::File::open("/dev/urandom")
+            .unwrap()
+            .read_exact(&mut random)
+            .unwrap();
+        std::fs::write(&key, random).unwrap();
+        use std::os::unix::fs::PermissionsExt as _;
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o400)).unwrap();
+        let d = |name: &str| dir.join(name).display().to_string();
+        let socket = d("munge/munge.socket");
+        run(Command::new("munged").args([
+            "-f",
+            &format!("--key-file={}", key.display()),
+            &format!("--socket={socket}"),
+            &format!("--pid-file={}", d("munge/munged.pid")),
+            &format!("--log-file={}", d("munge/munged.log")),
+            &format!("--seed-file={}", d("munge/munge.seed")),
+        ]));
+        let (ctld, slurmd) = (free_port(), free_port());
+        let conf = dir.join("slurm.conf");
+        std::fs::write(
+            &conf,
+            format!(
+                "ClusterName=armprior-test\n\
+                 SlurmctldHost={host}(127.0.0.1)\n\
+                 SlurmUser=root\nSlurmdUser=root\n\
+                 SlurmctldPort={ctld}\nSlurmdPort={slurmd}\n\
+                 AuthType=auth/munge\nCredType=cred/munge\nAuthInfo=socket={socket}\n\
+                 StateSaveLocation={state}\nSlurmdSpoolDir={spool}\n\
+                 SlurmctldPidFile={ctld_pid}\nSlurmdPidFile={slurmd_pid}\n\
+                 SlurmctldLogFile={ctld_log}\nSlurmdLogFile={slurmd_log}\n\
+                 ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\n\
+                 MpiDefault=none\nReturnToService=2\n\
+                 SchedulerType=sched/builtin\nSchedulerParameters=sched_interval=2\n\
+                 SelectType=select/cons_tres\nSelectTypeParameters=CR_CPU\n\
+                 AccountingStorageType=accounting_storage/none\n\
+                 JobAcctGatherType=jobacct_gather/none\nJobCompType=jobcomp/none\n\
+                 SlurmdParameters=config_overrides\n\
+                 NodeName={host} NodeAddr=127.0.0.1 CPUs=2 RealMemory=16000 State=UNKNOWN\n\
+                 PartitionName=test Nodes={host} Default=YES MaxTime=INFINITE State=UP\n",
+                state = d("state"),
+                spool = d("spool"),
+                ctld_pid = d("slurmctld.pid"),
+                slurmd_pid = d("slurmd.pid"),
+                ctld_log = d("slurmctld.log"),
+                slurmd_log = d("slurmd.log"),
+            ),
+        )
+        .unwrap();
+        let cluster = Self {
+            dir: dir.to_owned(),
+            conf,
+        };
+        run(cluster.command("slurmctld").args(["-f", &d("slurm.conf")]));
+        run(cluster.command("slurmd").args(["-f", &d("slurm.conf")]));
+        eventually(Duration::from_secs(60), "the node to be idle", || {
+            let out = cluster
+                .command("sinfo")
+                .args(["-h", "-o", "%T"])
+                .output()
+                .ok()?;
+            String::from_utf8_lossy(&out.stdout)
+                .trim()
+                .starts_with("idle")
+                .then_some(())
+        });
+        cluster
+    }
+
+    /// A Slurm command (or armprior) talking to this cluster.
+    fn command(&self, program: &str) -> Command {
+        let mut command = Command::new(program);
+        command.env("SLURM_CONF", &self.conf);
+        command
+    }
+
+    fn output(&self, program: &str, args: &[&str]) -> String {
+        let out = self.command(program).args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{program} {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    /// squeue's tasks: (job_task, state).
+    fn queue(&self) -> Vec<(String, String)> {
+        self.output("squeue", &["-h", "-r", "-o", "%F_%K|%T"])
+            .lines()
+            .filter_map(|l| l.split_once('|'))
+            .map(|(a, b)| (a.to_owned(), b.to_owned()))
+            .collect()
+    }
+}
+
+/// Runs a daemon's start command (each forks into the background) and asserts it started.
+fn run(command: &mut Command) {
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{command:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn pid_of(file: &Path) -> Option<i32> {
+    std::fs::read_to_string(file).ok()?.trim().parse().ok()
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        let _ = self
+            .command("scancel")
+            .args(["--full", "--quiet", "--user=root"])
+            .status();
+        // The jobs' processes end with their cancellation; give slurmd the time to kill them.
+        for _ in 0..100 {
+            let queue = self.command("squeue").args(["-h"]).output();
+            if queue.is_ok_and(|o| o.status.success() && o.stdout.is_empty()) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        for pid_file in ["slurmd.pid", "slurmctld.pid", "munge/munged.pid"] {
+            let Some(pid) = pid_of(&self.dir.join(pid_file)) else {
+                continue;
+            };
+            // SAFETY: kill(2) on a daemon this test started.
+            unsafe {
+                libc::kill(pid, libc::SIGTERM);
+            }
+            for _ in 0..100 {
+                // SAFETY: signal 0 only asks whether the process exists.
+                if unsafe { libc::kill(pid, 0) } != 0 {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+    }
+}
+
+/// A trial's attempts as (job, restart, time, event, detail), from its slurm-attempts.csv.
+fn attempts(run: &Path) -> Vec<(String, u32, String, String, String)> {
+    let Ok(mut reader) = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_path(run.join("slurm-attempts.csv"))
+    else {
+        return Vec::new();
+    };
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (
+                r[0].to_owned(),
+                r[2].parse().unwrap(),
+                r[4].to_owned(),
+                r[5].to_owned(),
+                r[6].to_owned(),
+            )
+        })
+        .collect()
+}
+
+fn ledger_of(dir: &Path) -> BTreeMap<String, (String, u32, u32)> {
+    let mut reader = csv::Reader::from_path(dir.join("trials.csv")).unwrap();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (
+                r[0].to_owned(),
+                (
+                    r[1].to_owned(),
+                    r[2].parse().unwrap(),
+                    r[6].parse().unwrap(),
+                ),
+            )
+        })
+        .collect()
+}
+
+/// A watcher process, killed when dropped (a failed assertion leaves none behind).
+struct Watcher(Child);
+
+impl Watcher {
+    fn try_wait(&mut self) -> std::io::Result<Option<std::process::ExitStatus>> {
+        self.0.try_wait()
+    }
+
+    /// SIGKILL, and waits for it.
+    fn kill(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Drop for Watcher {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The watcher, its output in a file.
+fn watcher(cluster: &Cluster, exe: &Path, dir: &Path, args: &[&str], log: &str) -> Watcher {
+    Watcher(
+        cluster
+            .command(exe.to_str().unwrap())
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(dir.join(log)).unwrap())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+#[test]
+fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cluster = Cluster::start(&tmp.path().join("cluster"));
+    // The sweep runs from a bundle moved away from the checkout, as on a cluster's shared
+    // filesystem.
+    let bundle = tmp.path().join("bundle");
+    let status = Command::new(concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/bundle.sh"))
+        .arg(&bundle)
+        .args(["--binary", env!("CARGO_BIN_EXE_armprior")])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "deploy/bundle.sh failed");
+    let exe = bundle.join("bin/armprior");
+    let config = write_tiny(tmp.path());
+    let dir = tmp.path().join("sweep");
+    let dir_arg = dir.to_str().unwrap();
+    let mut first = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &[
+            "sweep",
+            "--backend",
+            "slurm",
+            "--config",
+            &config,
+            "--costs",
+            "none,energy",
+            "--weights",
+            "0.1",
+            "--seeds",
+            "1,2",
+            "--steps",
+            "3000",
+            "--parallel",
+            "2",
+            "--out",
+            dir_arg,
+        ],
+        "watcher-1.log",
+    );
+    let watcher_log =
+        |name: &str| std::fs::read_to_string(tmp.path().join(name)).unwrap_or_default();
+
+    // One array of the 4 trials, 2 at a time: requeue a running one once it checkpointed
+    // part of the way.
+    let (requeued, task) = eventually(
+        Duration::from_secs(600),
+        "a running trial part of the way",
+        || {
+            if let Ok(Some(status)) = first.try_wait() {
+                panic!(
+                    "the watcher exited ({status}):\n{}",
+                    watcher_log("watcher-1.log")
+                );
+            }
+            std::thread::sleep(Duration::from_millis(500));
+            let queue = cluster.queue();
+            let running: Vec<&(String, String)> =
+                queue.iter().filter(|q| q.1 == "RUNNING").collect();
+            assert!(running.len() <= 2, "more than 2 trials at once: {queue:?}");
+            let trials = std::fs::read_to_string(dir.join("slurm/sub-0.trials")).ok()?;
+            running.iter().find_map(|(job_task, _)| {
+                let index: usize = job_task.rsplit('_').next()?.parse().ok()?;
+                let id = trials.lines().nth(index)?.to_owned();
+                let counters = std::fs::read_to_string(
+                    dir.join("runs").join(&id).join("checkpoint/counters.json"),
+                )
+                .ok()?;
+                let v: serde_json::Value = serde_json::from_str(&counters).ok()?;
+                (v["env_steps"].as_u64()? < 2400).then(|| (id, job_task.clone()))
+            })
+        },
+    );
+    cluster.output("scontrol", &["requeue", &task]);
+    // The watcher dies without a word; the jobs go on.
+    first.kill();
+    let queued_at_kill = cluster.queue();
+    assert!(
+        !queued_at_kill.is_empty(),
+        "killing the watcher ended the jobs"
+    );
+    // --status shows each trial's Slurm state beside the ledger's, from the queue.
+    let status = cluster
+        .command(exe.to_str().unwrap())
+        .args(["sweep", "--status", dir_arg])
+        .output()
+        .unwrap();
+    let status = String::from_utf8_lossy(&status.stdout);
+    assert!(
+        status
+            .lines()
+            .any(|l| l.contains(&requeued) && l.contains("[slurm: ") && l.contains(&task)),
+        "{status}"
+    );
+
+    let mut second = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &["sweep", "--resume", dir_arg],
+        "watcher-2.log",
+    );
+    let status = eventually(Duration::from_secs(900), "the resumed sweep to end", || {
+        second.try_wait().unwrap()
+    });
+    assert!(
+        status.success(),
+        "the resumed watcher failed:\n{}",
+        watcher_log("watcher-2.log")
+    );
+
+    // Nothing queued or running was submitted again: the one array holds every trial.
+    let submissions = std::fs::read_to_string(dir.join("slurm/submissions.csv")).unwrap();
+    assert_eq!(submissions.lines().count(), 2, "{submissions}");
+    let script = std::fs::read_to_string(dir.join("slurm/sub-0.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-3%2\n"), "{script}");
+
+    let ledger = ledger_of(&dir);
+    assert_eq!(ledger.len(), 4);
+    for (id, (state, starts, requeues)) in &ledger {
+        let run = dir.join("runs").join(id);
+        assert_eq!(state, "done", "{id}");
+        assert!(run.join("scorecard.json").is_file(), "{id}");
+        let events = attempts(&run);
+        let (want_starts, want_requeues) = if *id == requeued { (2, 1) } else { (1, 0) };
+        assert_eq!(
+            (*starts, *requeues),
+            (want_starts, want_requeues),
+            "{id}: {events:?}"
+        );
+        // Never twice at once: each start follows the end of the one before.
+        let kinds: Vec<&str> = events.iter().map(|e| e.3.as_str()).collect();
+        let expected: &[&str] = if *id == requeued {
+            &["started", "stopped", "started", "done"]
+        } else {
+            &["started", "done"]
+        };
+        assert_eq!(kinds, expected, "{id}: {events:?}");
+        assert!(
+            events.windows(2).all(|w| w[0].2 <= w[1].2),
+            "{id}: {events:?}"
+        );
+        if *id == requeued {
+            // The same job, run again by Slurm, continued from the checkpoint.
+            assert_eq!(events[2].0, events[0].0);
+            assert_eq!(events[2].1, 1);
+            assert_eq!(events[2].4, "resumed from its checkpoint");
+        }
+        // One learning curve, strictly increasing, ending at the budget: no step twice.
+        let steps = curve_steps(&run);
+        assert!(steps.windows(2).all(|w| w[0] < w[1]), "{id}: {steps:?}");
+        assert_eq!(steps.last(), Some(&3000), "{id}: {steps:?}");
+    }
+
+    // The results as the local backend writes them: one row a trial, the table beside.
+    let results = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    assert_eq!(results.lines().count(), 5, "{results}");
+    assert!(results.starts_with("id,"), "{results}");
+    let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    for id in ledger.keys() {
+        assert!(
+            table.contains(id.as_str()) || results.contains(id.as_str()),
+            "{id}"
+        );
+    }
+    assert!(
+        cluster.queue().is_empty(),
+        "jobs left behind: {:?}",
+        cluster.queue()
+    );
+
+    // `sweep --cancel` cancels on purpose: the running trial checkpoints, the queued one is
+    // withdrawn (not a failure), and --resume submits both again.
+    let dir = tmp.path().join("cancelled");
+    let dir_arg = dir.to_str().unwrap();
+    let mut third = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &[
+            "sweep",
+            "--backend",
+            "slurm",
+            "--config",
+            &config,
+            "--costs",
+            "none",
+            "--seeds",
+            "1,2",
+            "--steps",
+            "3000",
+            "--parallel",
+            "1",
+            "--retries",
+            "0",
+            "--out",
+            dir_arg,
+        ],
+        "watcher-3.log",
+    );
+    let running = eventually(Duration::from_secs(300), "a trial part of the way", || {
+        std::thread::sleep(Duration::from_millis(500));
+        let trials = std::fs::read_to_string(dir.join("slurm/sub-0.trials")).ok()?;
+        trials
+            .lines()
+            .find(|id| {
+                dir.join("runs")
+                    .join(id)
+                    .join("checkpoint/counters.json")
+                    .is_file()
+            })
+            .map(str::to_owned)
+    });
+    let out = cluster
+        .command(exe.to_str().unwrap())
+        .args(["sweep", "--cancel", dir_arg])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let status = eventually(
+        Duration::from_secs(60),
+        "the watcher to see the cancel",
+        || third.try_wait().unwrap(),
+    );
+    assert!(status.success(), "{}", watcher_log("watcher-3.log"));
+    eventually(
+        Duration::from_secs(120),
+        "the cancelled jobs to end",
+        || cluster.queue().is_empty().then_some(()),
+    );
+    for (id, (state, _, _)) in &ledger_of(&dir) {
+        assert_eq!(state, "pending", "{id}");
+    }
+    let mut fourth = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &["sweep", "--resume", dir_arg],
+        "watcher-4.log",
+    );
+    let status = eventually(Duration::from_secs(600), "the resumed sweep to end", || {
+        fourth.try_wait().unwrap()
+    });
+    assert!(status.success(), "{}", watcher_log("watcher-4.log"));
+    for (id, (state, starts, _)) in &ledger_of(&dir) {
+        assert_eq!(state, "done", "{id}");
+        let kinds: Vec<String> = attempts(&dir.join("runs").join(id))
+            .into_iter()
+            .map(|e| e.3)
+            .collect();
+        if *id == running {
+            assert_eq!(kinds, ["started", "stopped", "started", "done"], "{id}");
+            assert_eq!(*starts, 2);
+        } else {
+            assert_eq!(kinds, ["withdrawn", "started", "done"], "{id}");
+            assert_eq!(*starts, 1);
+        }
+    }
+    assert!(
+        cluster.queue().is_empty(),
+        "jobs left behind: {:?}",
+        cluster.queue()
+    );
+}
