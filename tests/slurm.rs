@@ -5,7 +5,8 @@
 //! trials at a time; one running trial is requeued mid-way (`scontrol requeue`), the watcher
 //! is SIGKILLed and resumed, and the test checks that every trial was done once, the requeued
 //! one continued from its checkpoint on one learning curve, nothing ran twice at once and
-//! nothing queued or running was submitted again. Every daemon is stopped by its PID and no
+//! nothing queued or running was submitted again. Then `sweep --cancel` and a resume, and a
+//! trial that reaches its time limit, checkpoints, requeues itself and continues. Every daemon is stopped by its PID and no
 //! job is left behind, whatever the outcome.
 
 mod support;
@@ -149,6 +150,14 @@ impl Cluster {
             String::from_utf8_lossy(&out.stderr)
         );
         String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+
+    /// Waits (up to a minute) until no job is queued or running.
+    fn wait_until_empty(&self) {
+        eventually(Duration::from_secs(60), "the queue to empty", || {
+            std::thread::sleep(Duration::from_millis(200));
+            self.queue().is_empty().then_some(())
+        });
     }
 
     /// squeue's tasks: (job_task, state).
@@ -451,11 +460,8 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
             "{id}"
         );
     }
-    assert!(
-        cluster.queue().is_empty(),
-        "jobs left behind: {:?}",
-        cluster.queue()
-    );
+    // A task whose trial is done may still be writing its last line as the watcher ends.
+    cluster.wait_until_empty();
 
     // `sweep --cancel` cancels on purpose: the running trial checkpoints, the queued one is
     // withdrawn (not a failure), and --resume submits both again.
@@ -548,9 +554,74 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
             assert_eq!(*starts, 1);
         }
     }
+    // A task whose trial is done may still be writing its last line as the watcher ends.
+    cluster.wait_until_empty();
+
+    // A time limit: signalled 60 s before its 2 minutes, the trial checkpoints and its task
+    // requeues the job, which continues it from the checkpoint. Cancelled once it did.
+    let dir = tmp.path().join("limited");
+    let dir_arg = dir.to_str().unwrap();
+    let _fifth = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &[
+            "sweep",
+            "--backend",
+            "slurm",
+            "--config",
+            &config,
+            "--costs",
+            "none",
+            "--seeds",
+            "1",
+            "--steps",
+            "1000000",
+            "--time",
+            "2",
+            "--signal-before",
+            "60",
+            "--out",
+            dir_arg,
+        ],
+        "watcher-5.log",
+    );
+    let run = dir.join("runs/sac-torque-none-seed1");
+    let events = eventually(
+        Duration::from_secs(600),
+        "a requeue at the time limit and its rerun",
+        || {
+            std::thread::sleep(Duration::from_millis(500));
+            let events = attempts(&run);
+            (events.len() >= 3).then_some(events)
+        },
+    );
+    let kinds: Vec<&str> = events.iter().map(|e| e.3.as_str()).collect();
+    assert_eq!(kinds[..3], ["started", "requeued", "started"], "{events:?}");
+    assert_eq!(
+        (events[2].0.as_str(), events[2].1),
+        (events[0].0.as_str(), 1),
+        "{events:?}"
+    );
+    assert_eq!(events[2].4, "resumed from its checkpoint");
+    let out = cluster
+        .command(exe.to_str().unwrap())
+        .args(["sweep", "--cancel", dir_arg])
+        .output()
+        .unwrap();
     assert!(
-        cluster.queue().is_empty(),
-        "jobs left behind: {:?}",
-        cluster.queue()
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eventually(Duration::from_secs(120), "the cancelled job to end", || {
+        cluster.queue().is_empty().then_some(())
+    });
+    let steps = curve_steps(&run);
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    assert_eq!(
+        ledger_of(&dir)["sac-torque-none-seed1"].2,
+        1,
+        "one requeue in the ledger"
     );
 }

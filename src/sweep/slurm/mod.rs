@@ -655,6 +655,10 @@ pub fn cancel(dir: &Path) -> anyhow::Result<()> {
         }
     }
     for record in &mut ledger.records {
+        // The counts from the trials' own records, which no watcher may have read yet.
+        let (starts, requeues) = task::starts(&dir.join("runs").join(&record.id));
+        record.attempts = starts;
+        record.requeues = requeues;
         if record.state == State::Running {
             record.state = State::Pending;
             record.reason = "cancelled by sweep --cancel".into();

@@ -90,6 +90,16 @@ pub fn read_attempts(run_dir: &Path) -> Vec<Attempt> {
     reader.deserialize().filter_map(Result::ok).collect()
 }
 
+/// A trial's starts on Slurm, and how many of them followed a requeue of its job.
+pub fn starts(run_dir: &Path) -> (u32, u32) {
+    let started: Vec<Attempt> = read_attempts(run_dir)
+        .into_iter()
+        .filter(|a| a.event == Event::Started)
+        .collect();
+    let requeued = started.iter().filter(|a| a.restart > 0).count();
+    (started.len() as u32, requeued as u32)
+}
+
 /// Records that the watcher took task `task` of job `job` out of the queue before it ran.
 pub fn withdraw(run_dir: &Path, job: &str, task: usize, why: &str) -> anyhow::Result<()> {
     append(
