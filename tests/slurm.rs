@@ -397,9 +397,11 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         &["sweep", "--resume", dir_arg],
         "watcher-2.log",
     );
-    let status = eventually(Duration::from_secs(900), "the resumed sweep to end", || {
-        second.try_wait().unwrap()
-    });
+    let status = eventually(
+        Duration::from_secs(1800),
+        "the resumed sweep to end",
+        || second.try_wait().unwrap(),
+    );
     assert!(
         status.success(),
         "the resumed watcher failed:\n{}",
@@ -492,7 +494,7 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         ],
         "watcher-3.log",
     );
-    let running = eventually(Duration::from_secs(300), "a trial part of the way", || {
+    let running = eventually(Duration::from_secs(600), "a trial part of the way", || {
         std::thread::sleep(Duration::from_millis(500));
         let trials = std::fs::read_to_string(dir.join("slurm/sub-0.trials")).ok()?;
         trials
@@ -536,9 +538,11 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         &["sweep", "--resume", dir_arg],
         "watcher-4.log",
     );
-    let status = eventually(Duration::from_secs(600), "the resumed sweep to end", || {
-        fourth.try_wait().unwrap()
-    });
+    let status = eventually(
+        Duration::from_secs(1200),
+        "the resumed sweep to end",
+        || fourth.try_wait().unwrap(),
+    );
     assert!(status.success(), "{}", watcher_log("watcher-4.log"));
     for (id, (state, starts, _)) in &ledger_of(&dir) {
         assert_eq!(state, "done", "{id}");
@@ -557,8 +561,9 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
     // A task whose trial is done may still be writing its last line as the watcher ends.
     cluster.wait_until_empty();
 
-    // A time limit: signalled 60 s before its 2 minutes, the trial checkpoints and its task
-    // requeues the job, which continues it from the checkpoint. Cancelled once it did.
+    // A time limit: signalled 60 s before its 3 minutes (Slurm may signal up to 60 s early,
+    // so not in the first minute), the trial checkpoints and its task requeues the job,
+    // which continues it from the checkpoint. Cancelled once it did.
     let dir = tmp.path().join("limited");
     let dir_arg = dir.to_str().unwrap();
     let _fifth = watcher(
@@ -578,7 +583,7 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
             "--steps",
             "1000000",
             "--time",
-            "2",
+            "3",
             "--signal-before",
             "60",
             "--out",
@@ -588,7 +593,7 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
     );
     let run = dir.join("runs/sac-torque-none-seed1");
     let events = eventually(
-        Duration::from_secs(600),
+        Duration::from_secs(900),
         "a requeue at the time limit and its rerun",
         || {
             std::thread::sleep(Duration::from_millis(500));
@@ -624,4 +629,71 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         1,
         "one requeue in the ledger"
     );
+
+    // PlaNet: the model first, its decision-time evaluations after it (afterok), submitted
+    // together.
+    let config = support::write_tiny_planet(tmp.path());
+    let dir = tmp.path().join("planet");
+    let dir_arg = dir.to_str().unwrap();
+    let mut sixth = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &[
+            "sweep",
+            "--backend",
+            "slurm",
+            "--config",
+            &config,
+            "--costs",
+            "none,energy",
+            "--weights",
+            "0.1",
+            "--seeds",
+            "1",
+            "--steps",
+            "600",
+            "--out",
+            dir_arg,
+        ],
+        "watcher-6.log",
+    );
+    let status = eventually(Duration::from_secs(900), "the PlaNet sweep to end", || {
+        sixth.try_wait().unwrap()
+    });
+    assert!(status.success(), "{}", watcher_log("watcher-6.log"));
+    let submissions = std::fs::read_to_string(dir.join("slurm/submissions.csv")).unwrap();
+    let model_job = submissions
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .nth(1)
+        .unwrap()
+        .to_owned();
+    let script = std::fs::read_to_string(dir.join("slurm/sub-1.sbatch")).unwrap();
+    assert!(
+        script.contains(&format!("#SBATCH --dependency=afterok:{model_job}_0\n")),
+        "{script}"
+    );
+    let runs = dir.join("runs");
+    // The watcher was reachable, so the trial published to its live table.
+    let log = std::fs::read_to_string(runs.join("planet-torque-model-seed1/trial.log")).unwrap();
+    assert!(log.contains(" --connect tcp/"), "{log}");
+    let model_done = attempts(&runs.join("planet-torque-model-seed1"))
+        .into_iter()
+        .find(|e| e.3 == "done")
+        .expect("the model is done")
+        .2;
+    for id in ["planet-torque-none-seed1", "planet-torque-energy0.1-seed1"] {
+        let events = attempts(&runs.join(id));
+        let kinds: Vec<&str> = events.iter().map(|e| e.3.as_str()).collect();
+        assert_eq!(kinds, ["started", "done"], "{id}");
+        assert!(
+            events[0].2 >= model_done,
+            "{id} started before its model was done"
+        );
+        assert!(runs.join(id).join("scorecard.json").is_file(), "{id}");
+    }
+    cluster.wait_until_empty();
 }

@@ -698,6 +698,12 @@ fn parse(t: &str) -> Option<OffsetDateTime> {
     OffsetDateTime::parse(t, &Rfc3339).ok()
 }
 
+/// The sum of `walls`: 0 for none, where an empty f64 sum is -0.0 (printed "-0.0" for a part
+/// not run yet).
+fn seconds_sum(walls: &[f64]) -> f64 {
+    walls.iter().sum::<f64>() + 0.0
+}
+
 /// Minutes from the first start to the last end of `records`.
 fn span<'a>(records: impl Iterator<Item = &'a Record> + Clone) -> Option<f64> {
     let starts = records.clone().filter_map(|r| parse(&r.started));
@@ -733,7 +739,7 @@ fn timing(md: &mut String, data: &[Data]) {
         };
         for (name, trials) in kinds {
             let walls: Vec<f64> = trials.iter().filter_map(|f| f.wall_seconds).collect();
-            let sum: f64 = walls.iter().sum();
+            let sum = seconds_sum(&walls);
             total += sum;
             count += trials.len();
             let per = if walls.is_empty() {
@@ -879,6 +885,12 @@ fn claims_section(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_part_not_run_yet_took_zero_minutes_not_minus_zero() {
+        assert_eq!(format!("{:.1}", seconds_sum(&[]) / 60.0), "0.0");
+        assert_eq!(seconds_sum(&[60.0, 30.0]), 90.0);
+    }
 
     #[test]
     fn paths_in_the_report_are_relative_to_the_reproduction() {

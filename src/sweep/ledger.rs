@@ -84,16 +84,7 @@ impl Ledger {
     }
 
     pub fn save(&self) -> anyhow::Result<()> {
-        let tmp = self.path.with_extension("csv.tmp");
-        let mut writer =
-            csv::Writer::from_path(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
-        for record in &self.records {
-            writer.serialize(record)?;
-        }
-        writer.flush()?;
-        drop(writer);
-        std::fs::rename(&tmp, &self.path)
-            .with_context(|| format!("writing {}", self.path.display()))
+        write_csv(&self.path, &self.records)
     }
 
     pub fn get(&self, id: &str) -> Option<&Record> {
@@ -111,6 +102,33 @@ impl Ledger {
     pub fn count(&self, state: State) -> usize {
         self.records.iter().filter(|r| r.state == state).count()
     }
+}
+
+/// Writes `rows` to the CSV file `path` through a temporary file and a rename, so that a
+/// process killed at any moment leaves the old file or the new one, never half of one.
+pub fn write_csv<T: Serialize>(path: &Path, rows: &[T]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("csv.tmp");
+    let mut writer =
+        csv::Writer::from_path(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
+    for row in rows {
+        writer.serialize(row)?;
+    }
+    writer.flush()?;
+    drop(writer);
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Appends one line, after the time, to the sweep's `DIR/sweep.log`.
+pub fn log_line(dir: &Path, line: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let path = dir.join("sweep.log");
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    writeln!(file, "{} {line}", now())?;
+    Ok(())
 }
 
 /// Now, as RFC 3339 in UTC.

@@ -34,37 +34,13 @@ impl Executor for Local {
         let run_dir = &launch.run_dir;
         wait_for_lock(run_dir)?;
         let log = run_dir.join("trial.log");
-        let mut file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&log)
-            .with_context(|| format!("opening {}", log.display()))?;
-        use std::io::Write as _;
-        writeln!(
-            file,
+        let header = format!(
             "--- attempt {} at {}: armprior {}",
             launch.attempt,
             super::ledger::now(),
             launch.args.join(" ")
-        )?;
-        let mut command = Command::new(&self.exe);
-        command
-            .args(&launch.args)
-            .stdin(Stdio::null())
-            .stdout(file.try_clone()?)
-            .stderr(file);
-        // SAFETY: prctl is async-signal-safe and touches only the child's own state.
-        unsafe {
-            command.pre_exec(|| {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
-            });
-        }
-        let child = command
-            .spawn()
-            .with_context(|| format!("starting {}", self.exe.display()))?;
+        );
+        let child = spawn_logged(&self.exe, &launch.args, &log, &header)?;
         self.children.insert(launch.id.clone(), (child, log));
         Ok(())
     }
@@ -105,6 +81,42 @@ impl Executor for Local {
     fn running(&self) -> usize {
         self.children.len()
     }
+}
+
+/// Starts `exe args` with its output appended to `log`, after the line `header`. The child gets
+/// SIGTERM when this process dies, however it dies (`PR_SET_PDEATHSIG`), and then
+/// checkpoints: a sweep's local trial, or a Slurm task's trial.
+pub(crate) fn spawn_logged(
+    exe: &Path,
+    args: &[String],
+    log: &Path,
+    header: &str,
+) -> anyhow::Result<Child> {
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .with_context(|| format!("opening {}", log.display()))?;
+    use std::io::Write as _;
+    writeln!(file, "{header}")?;
+    let mut command = Command::new(exe);
+    command
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(file.try_clone()?)
+        .stderr(file);
+    // SAFETY: prctl is async-signal-safe and touches only the child's own state.
+    unsafe {
+        command.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    command
+        .spawn()
+        .with_context(|| format!("starting {}", exe.display()))
 }
 
 /// The last `error:` line the trial printed, or how it exited.

@@ -3,12 +3,10 @@
 //! reason and retried up to `retries` times), show progress, and on SIGINT/SIGTERM stop the
 //! running trials (they checkpoint) and leave them pending for `--resume`.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::Context as _;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::ledger::{now, Ledger, State};
@@ -221,14 +219,7 @@ impl Sweep<'_> {
 
     /// One line of `DIR/sweep.log`.
     fn log(&self, line: &str) -> anyhow::Result<()> {
-        let path = self.dir.join("sweep.log");
-        let mut file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .with_context(|| format!("writing {}", path.display()))?;
-        writeln!(file, "{} {line}", now())?;
-        Ok(())
+        super::ledger::log_line(self.dir, line)
     }
 }
 

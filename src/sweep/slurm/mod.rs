@@ -83,16 +83,7 @@ impl Submissions {
 
     /// Rewritten whole through a temporary file, as the ledger is.
     fn save(&self) -> anyhow::Result<()> {
-        let tmp = self.path.with_extension("csv.tmp");
-        let mut writer =
-            csv::Writer::from_path(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
-        for row in &self.rows {
-            writer.serialize(row)?;
-        }
-        writer.flush()?;
-        drop(writer);
-        std::fs::rename(&tmp, &self.path)
-            .with_context(|| format!("writing {}", self.path.display()))
+        super::ledger::write_csv(&self.path, &self.rows)
     }
 }
 
@@ -460,23 +451,10 @@ impl Watcher<'_> {
                 format!(", after {}", after.join(", "))
             }
         );
-        log(&self.dir, &message)?;
+        super::ledger::log_line(&self.dir, &message)?;
         say(&message);
         Ok(())
     }
-}
-
-/// One line of `DIR/sweep.log`.
-fn log(dir: &Path, line: &str) -> anyhow::Result<()> {
-    use std::io::Write as _;
-    let path = dir.join("sweep.log");
-    let mut file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .with_context(|| format!("writing {}", path.display()))?;
-    writeln!(file, "{} {line}", now())?;
-    Ok(())
 }
 
 /// Watches the sweep's trials on Slurm until every one has ended, `stop` is set, or

@@ -19,9 +19,7 @@
 //! be running at all.
 
 use std::io::Write as _;
-use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -208,36 +206,13 @@ pub fn run(dir: &Path, submission: usize) -> anyhow::Result<u8> {
     let connect = reachable_live_endpoint(&slurm_dir);
     let args = trial_arguments(trial, resume, &dir.join("runs"), connect.as_deref());
     let log = run_dir.join("trial.log");
-    let mut file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log)
-        .with_context(|| format!("opening {}", log.display()))?;
-    writeln!(
-        file,
+    let header = format!(
         "--- slurm job {job}_{index} (restart {restart}) on {node} at {}: armprior {}",
         super::super::ledger::now(),
         args.join(" ")
-    )?;
+    );
     let exe = std::env::current_exe().context("finding the armprior binary")?;
-    let mut command = Command::new(&exe);
-    command
-        .args(&args)
-        .stdin(Stdio::null())
-        .stdout(file.try_clone()?)
-        .stderr(file);
-    // SAFETY: prctl is async-signal-safe and touches only the child's own state.
-    unsafe {
-        command.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
-    let mut child = command
-        .spawn()
-        .with_context(|| format!("starting {}", exe.display()))?;
+    let mut child = super::super::local::spawn_logged(&exe, &args, &log, &header)?;
     record(
         Event::Started,
         if resume {
