@@ -150,7 +150,9 @@ if ! command -v slurmctld >/dev/null 2>&1 || ! command -v munged >/dev/null 2>&1
             DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
                 slurm-wlm munge >/dev/null
         }
-        install_slurm || { apt-get update -q >/dev/null && install_slurm; }
+        install_slurm || { apt-get update -q >/dev/null && install_slurm; } ||
+            echo "warning: apt-get could not install slurm-wlm and munge: tests/slurm.rs" \
+                "will fail; everything else is set up" >&2
         if $own_policy; then rm -f "$policy"; fi
         if [[ -d /run/systemd/system ]]; then
             for service in slurmctld slurmd munge; do
