@@ -267,22 +267,14 @@ mod tests {
 
     #[test]
     fn every_key_a_role_writes_is_granted_to_it_and_to_no_role_whose_job_it_is_not() {
-        const ROLES: [&str; 6] = [
-            "learner",
-            "planner",
-            "actor",
-            "evaluator",
-            "watch",
-            "operator",
-        ];
         for keys in [Keys::new("r1").unwrap(), Keys::every_run()] {
-            for role in ROLES {
+            for role in crate::secure::ROLES {
                 for (how, key) in written_by(&keys, role) {
                     assert!(
                         allowed(&keys, role, how, &key),
                         "{role} may not {how:?} {key}"
                     );
-                    for other in ROLES {
+                    for other in crate::secure::ROLES {
                         let its_own = written_by(&keys, other)
                             .iter()
                             .any(|(w, k)| *w == how && *k == key);

@@ -61,6 +61,17 @@ pub struct Queued {
     pub comment: String,
 }
 
+impl Queued {
+    /// `JOB_TASK STATE (reason)`, the reason left out when squeue gives none.
+    pub fn describe(&self, job: &str, task: usize) -> String {
+        if self.reason.is_empty() || self.reason == "None" {
+            format!("{job}_{task} {}", self.state)
+        } else {
+            format!("{job}_{task} {} ({})", self.state, self.reason)
+        }
+    }
+}
+
 /// The queued and running tasks of the jobs named `name`, by (array job id, task index).
 /// Jobs that ended are not listed: the controller forgets them after `MinJobAge` (300 s by
 /// default) and, without an accounting database, nothing remembers them after that.

@@ -111,6 +111,24 @@ fn token(slurm_dir: &Path) -> anyhow::Result<String> {
 /// Where a trial stands in the queue: (array job, task index, its queue entry).
 type Place = (String, usize, cluster::Queued);
 
+/// Where each trial is queued, from the submissions and the queue: the newest submission
+/// that holds it wins.
+fn places(
+    rows: &[Row],
+    queue: &BTreeMap<(String, usize), cluster::Queued>,
+    trials_of: impl Fn(usize) -> Vec<String>,
+) -> BTreeMap<String, Place> {
+    let mut places = BTreeMap::new();
+    for row in rows.iter().filter(|r| !r.job.is_empty()) {
+        for (task, id) in trials_of(row.n).into_iter().enumerate() {
+            if let Some(q) = queue.get(&(row.job.clone(), task)) {
+                places.insert(id, (row.job.clone(), task, q.clone()));
+            }
+        }
+    }
+    places
+}
+
 /// What the files say of one trial.
 #[derive(Debug, Default, PartialEq)]
 struct Seen {
@@ -217,15 +235,7 @@ impl Watcher<'_> {
         if adopted {
             self.subs.save()?;
         }
-        let mut places = BTreeMap::new();
-        for row in self.subs.rows.iter().filter(|r| !r.job.is_empty()) {
-            for (task, id) in self.trials_of(row.n).into_iter().enumerate() {
-                if let Some(q) = queue.get(&(row.job.clone(), task)) {
-                    places.insert(id, (row.job.clone(), task, q.clone()));
-                }
-            }
-        }
-        Ok(places)
+        Ok(places(&self.subs.rows, queue, |n| self.trials_of(n)))
     }
 
     /// Whether `sweep --cancel` cancelled the sweep's jobs (it leaves `slurm/cancelled`).
@@ -240,10 +250,10 @@ impl Watcher<'_> {
         let mut places = self.places(&queue)?;
         let mut to_submit = Vec::new();
         let trials = self.trials.clone();
+        let rows = self.subs.rows.clone();
         for trial in &trials {
             let run_dir = self.dir.join("runs").join(&trial.id);
             let place = places.get(&trial.id).cloned();
-            let rows = self.subs.rows.clone();
             let seen = Seen::of(
                 &run_dir,
                 &trial.id,
@@ -291,11 +301,7 @@ impl Watcher<'_> {
                     say(&format!("{} running as slurm job {job}_{task}", trial.id));
                 }
                 record.state = State::Running;
-                record.reason = if q.reason.is_empty() || q.reason == "None" {
-                    format!("slurm {job}_{task} {}", q.state)
-                } else {
-                    format!("slurm {job}_{task} {} ({})", q.state, q.reason)
-                };
+                record.reason = format!("slurm {}", q.describe(job, *task));
                 continue;
             }
             if record.state == State::Failed {
@@ -579,21 +585,12 @@ pub fn queue_states(dir: &Path) -> BTreeMap<String, String> {
     ) else {
         return BTreeMap::new();
     };
-    let mut states = BTreeMap::new();
-    for row in subs.rows.iter().filter(|r| !r.job.is_empty()) {
-        let ids = task::submission_trials(&slurm_dir, row.n).unwrap_or_default();
-        for (i, id) in ids.into_iter().enumerate() {
-            if let Some(q) = queue.get(&(row.job.clone(), i)) {
-                let reason = if q.reason.is_empty() || q.reason == "None" {
-                    String::new()
-                } else {
-                    format!(" ({})", q.reason)
-                };
-                states.insert(id, format!("{}_{i} {}{reason}", row.job, q.state));
-            }
-        }
-    }
-    states
+    places(&subs.rows, &queue, |n| {
+        task::submission_trials(&slurm_dir, n).unwrap_or_default()
+    })
+    .into_iter()
+    .map(|(id, (job, task, q))| (id, q.describe(&job, task)))
+    .collect()
 }
 
 /// `armprior sweep --cancel DIR`: cancels every job of the sweep; the trials stay resumable
