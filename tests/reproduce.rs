@@ -353,7 +353,8 @@ fn a_quick_reproduction_in_both_settings_reports_them_side_by_side_and_rebuilds_
         .lines()
         .map(|l| {
             if l.starts_with(&format!("{id},")) {
-                format!("{id},running,1,,,\n")
+                // id, state, attempts, started, ended, reason, requeues
+                format!("{id},running,1,,,,0\n")
             } else {
                 format!("{l}\n")
             }
