@@ -152,6 +152,22 @@ impl Cluster {
         String::from_utf8_lossy(&out.stdout).into_owned()
     }
 
+    /// Sets `MaxArraySize` (array indices 0 to `n` - 1) and has the daemons read it.
+    fn set_max_array_size(&self, n: usize) {
+        let conf = std::fs::read_to_string(&self.conf).unwrap();
+        std::fs::write(&self.conf, format!("{conf}MaxArraySize={n}\n")).unwrap();
+        self.output("scontrol", &["reconfigure"]);
+        eventually(Duration::from_secs(30), "the new MaxArraySize", || {
+            self.output("scontrol", &["show", "config"])
+                .lines()
+                .any(|l| {
+                    l.split_whitespace().collect::<Vec<_>>()
+                        == ["MaxArraySize", "=", &n.to_string()]
+                })
+                .then_some(())
+        });
+    }
+
     /// Waits (up to a minute) until no job is queued or running.
     fn wait_until_empty(&self) {
         eventually(Duration::from_secs(60), "the queue to empty", || {
@@ -694,6 +710,124 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
             "{id} started before its model was done"
         );
         assert!(runs.join(id).join("scorecard.json").is_file(), "{id}");
+    }
+    cluster.wait_until_empty();
+
+    // A reproduction: each part's sweep on Slurm in turn, the paper's planner adopting the
+    // model-based part's models when its turn comes, and the report written at the end.
+    let dir = tmp.path().join("reproduction");
+    let dir_arg = dir.to_str().unwrap();
+    let mut reproduction = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &[
+            "reproduce",
+            "--backend",
+            "slurm",
+            "--quick",
+            "--setting",
+            "paper",
+            "--seeds",
+            "1",
+            "--parallel",
+            "2",
+            "--out",
+            dir_arg,
+        ],
+        "reproduction.log",
+    );
+    let status = eventually(Duration::from_secs(1800), "the reproduction to end", || {
+        reproduction.try_wait().unwrap()
+    });
+    assert!(status.success(), "{}", watcher_log("reproduction.log"));
+    for (part, count) in [
+        ("model-free", 16),
+        ("model-based", 17),
+        ("paper-planner", 7),
+    ] {
+        let part_dir = dir.join("paper").join(part);
+        let ledger = ledger_of(&part_dir);
+        assert_eq!(ledger.len(), count, "{part}");
+        for (id, (state, starts, _)) in &ledger {
+            if part == "paper-planner" && id.contains("-model-") {
+                // Adopted from model-based/, never trained here.
+                assert_eq!((state.as_str(), *starts), ("done", 0), "{part} {id}");
+                continue;
+            }
+            assert_eq!((state.as_str(), *starts), ("done", 1), "{part} {id}");
+            assert_eq!(
+                attempts(&part_dir.join("runs").join(id))
+                    .iter()
+                    .map(|e| e.3.as_str())
+                    .collect::<Vec<_>>(),
+                ["started", "done"],
+                "{part} {id} ran as a Slurm task"
+            );
+        }
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("paper/paper-planner"), "{report}");
+    cluster.wait_until_empty();
+
+    // An array larger than the cluster's MaxArraySize goes in pieces, the second after the
+    // first (afterany), so that the throttle still holds across them.
+    cluster.set_max_array_size(2);
+    let config = write_tiny(tmp.path());
+    let dir = tmp.path().join("split");
+    let dir_arg = dir.to_str().unwrap();
+    let mut seventh = watcher(
+        &cluster,
+        &exe,
+        tmp.path(),
+        &[
+            "sweep",
+            "--backend",
+            "slurm",
+            "--config",
+            &config,
+            "--costs",
+            "none",
+            "--seeds",
+            "1,2,3",
+            "--steps",
+            "600",
+            "--parallel",
+            "1",
+            "--out",
+            dir_arg,
+        ],
+        "watcher-7.log",
+    );
+    let status = eventually(Duration::from_secs(900), "the split sweep to end", || {
+        let queue = cluster.queue();
+        let running = queue.iter().filter(|q| q.1 == "RUNNING").count();
+        assert!(running <= 1, "more than 1 trial at once: {queue:?}");
+        std::thread::sleep(Duration::from_millis(200));
+        seventh.try_wait().unwrap()
+    });
+    assert!(status.success(), "{}", watcher_log("watcher-7.log"));
+    let submissions = std::fs::read_to_string(dir.join("slurm/submissions.csv")).unwrap();
+    let first_job = submissions
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .nth(1)
+        .unwrap()
+        .to_owned();
+    assert_eq!(submissions.lines().count(), 3, "{submissions}");
+    let first = std::fs::read_to_string(dir.join("slurm/sub-0.sbatch")).unwrap();
+    assert!(first.contains("#SBATCH --array=0-1%1\n"), "{first}");
+    assert!(!first.contains("--dependency"), "{first}");
+    let second = std::fs::read_to_string(dir.join("slurm/sub-1.sbatch")).unwrap();
+    assert!(second.contains("#SBATCH --array=0-0\n"), "{second}");
+    assert!(
+        second.contains(&format!("#SBATCH --dependency=afterany:{first_job}\n")),
+        "{second}"
+    );
+    for (id, (state, starts, _)) in &ledger_of(&dir) {
+        assert_eq!((state.as_str(), *starts), ("done", 1), "{id}");
     }
     cluster.wait_until_empty();
 }

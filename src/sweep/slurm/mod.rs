@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 pub use options::SlurmOptions;
 
-use super::ledger::{now, Ledger, State};
+use super::ledger::{now, Ledger, Record, State};
 use super::spec::{SweepSpec, Trial, TrialKind};
 use task::Event;
 
@@ -56,8 +56,11 @@ struct Row {
     /// again by the job's comment).
     job: String,
     trials: usize,
-    /// The model tasks its evaluations wait for (`afterok`), `:`-separated.
-    after: String,
+    /// The job's `--dependency` (its evaluations' models, `afterok`, and the piece of a split
+    /// array before it, `afterany`); empty without one. Folders written before the split
+    /// pieces had dependencies named it `after`.
+    #[serde(alias = "after")]
+    dependency: String,
     submitted: String,
 }
 
@@ -248,79 +251,12 @@ impl Watcher<'_> {
     fn poll(&mut self, say: &dyn Fn(&str)) -> anyhow::Result<bool> {
         let queue = cluster::queue(&self.name)?;
         let mut places = self.places(&queue)?;
-        let mut to_submit = Vec::new();
-        let trials = self.trials.clone();
         let rows = self.subs.rows.clone();
-        for trial in &trials {
-            let run_dir = self.dir.join("runs").join(&trial.id);
-            let place = places.get(&trial.id).cloned();
-            let seen = Seen::of(
-                &run_dir,
-                &trial.id,
-                &rows,
-                &|n| self.trials_of(n),
-                place.as_ref(),
-            );
-            let base = *self
-                .base_failures
-                .entry(trial.id.clone())
-                .or_insert(seen.failures);
-            let retries = self.spec.retries;
-            let record = self.ledger.get_mut(&trial.id);
-            // The trial's own record of its starts, whoever watched them.
-            record.attempts = seen.starts;
-            record.requeues = seen.requeues;
-            if !seen.first.is_empty() {
-                record.started = seen.first.clone();
+        let mut to_submit = Vec::new();
+        for trial in self.trials.clone() {
+            if self.review(&trial, &rows, &mut places, say)? {
+                to_submit.push(trial);
             }
-            if record.state == State::Done {
-                continue;
-            }
-            if run_dir.join("scorecard.json").is_file() {
-                record.state = State::Done;
-                record.ended = if seen.last.is_empty() {
-                    now()
-                } else {
-                    seen.last.clone()
-                };
-                record.reason.clear();
-                say(&format!("{} done", trial.id));
-                continue;
-            }
-            if let Some((job, task, q)) = &place {
-                if q.reason.starts_with("DependencyNeverSatisfied") {
-                    // Its model failed: out of the queue; it goes in again after the model.
-                    let _ = cluster::cancel_task(job, *task);
-                    task::withdraw(&run_dir, job, *task, "its model failed")?;
-                    places.remove(&trial.id);
-                    record.state = State::Pending;
-                    record.reason = "waits for its model".into();
-                    continue;
-                }
-                if q.state == "RUNNING" && !record.reason.contains("RUNNING") {
-                    say(&format!("{} running as slurm job {job}_{task}", trial.id));
-                }
-                record.state = State::Running;
-                record.reason = format!("slurm {}", q.describe(job, *task));
-                continue;
-            }
-            if record.state == State::Failed {
-                continue;
-            }
-            if seen.failures > base + retries {
-                record.state = State::Failed;
-                record.ended = now();
-                record.reason = seen.reason.clone();
-                say(&format!(
-                    "{} failed, no retries left: {}",
-                    trial.id, seen.reason
-                ));
-                continue;
-            }
-            if seen.failures > base {
-                say(&format!("{} failed, will retry: {}", trial.id, seen.reason));
-            }
-            to_submit.push(trial.clone());
         }
         if self.cancelled() {
             // `sweep --cancel` came while this pass read the queue: it owns the ledger now,
@@ -337,6 +273,78 @@ impl Watcher<'_> {
             .all(|r| matches!(r.state, State::Done | State::Failed)))
     }
 
+    /// Brings `trial`'s ledger record up to date from its attempts, its scorecard and its
+    /// place in the queue; true when it is neither done, queued nor failed for good, and so
+    /// is to be submitted.
+    fn review(
+        &mut self,
+        trial: &Trial,
+        rows: &[Row],
+        places: &mut BTreeMap<String, Place>,
+        say: &dyn Fn(&str),
+    ) -> anyhow::Result<bool> {
+        let run_dir = self.dir.join("runs").join(&trial.id);
+        let place = places.get(&trial.id).cloned();
+        let seen = Seen::of(
+            &run_dir,
+            &trial.id,
+            rows,
+            &|n| self.trials_of(n),
+            place.as_ref(),
+        );
+        // Failures counted before this watcher started are not charged to its retries.
+        let base = *self
+            .base_failures
+            .entry(trial.id.clone())
+            .or_insert(seen.failures);
+        let retries = self.spec.retries;
+        let record = self.ledger.get_mut(&trial.id);
+        // The trial's own record of its starts, whoever watched them.
+        record.attempts = seen.starts;
+        record.requeues = seen.requeues;
+        if !seen.first.is_empty() {
+            record.started = seen.first.clone();
+        }
+        if record.state == State::Done {
+            return Ok(false);
+        }
+        if let Some((job, task, q)) = &place {
+            if q.reason.starts_with("DependencyNeverSatisfied") {
+                // Its model failed: out of the queue; it goes in again after the model.
+                let _ = cluster::cancel_task(job, *task);
+                task::withdraw(&run_dir, job, *task, "its model failed")?;
+                places.remove(&trial.id);
+                record.state = State::Pending;
+                record.reason = "waits for its model".into();
+                return Ok(false);
+            }
+            if q.state == "RUNNING" && !record.reason.contains("RUNNING") {
+                say(&format!("{} running as slurm job {job}_{task}", trial.id));
+            }
+            record.state = State::Running;
+            record.reason = format!("slurm {}", q.describe(job, *task));
+            return Ok(false);
+        }
+        // Done once its task has left the queue, not when the scorecard appears: the task
+        // records the trial's end (and its time, the ledger's `ended`) after the trial exits,
+        // and a watcher that ended in between left the trial's attempts without their end.
+        if run_dir.join("scorecard.json").is_file() {
+            record.state = State::Done;
+            record.ended = if seen.last.is_empty() {
+                now()
+            } else {
+                seen.last.clone()
+            };
+            record.reason.clear();
+            say(&format!("{} done", trial.id));
+            return Ok(false);
+        }
+        if record.state == State::Failed {
+            return Ok(false);
+        }
+        Ok(retry_or_fail(record, &seen, base, retries, say))
+    }
+
     /// Submits the training trials in arrays, then each evaluation after its model.
     fn submit(
         &mut self,
@@ -348,9 +356,7 @@ impl Watcher<'_> {
             .iter()
             .filter(|t| t.kind == TrialKind::Train)
             .collect();
-        for chunk in train.chunks(self.max_array) {
-            self.submit_one(chunk, Vec::new(), places, say)?;
-        }
+        self.submit_array(&train, Vec::new(), places, say)?;
         let mut groups: BTreeMap<Vec<String>, Vec<&Trial>> = BTreeMap::new();
         for trial in trials {
             let TrialKind::Evaluate { model } = &trial.kind else {
@@ -373,9 +379,26 @@ impl Watcher<'_> {
             }
         }
         for (after, group) in groups {
-            for chunk in group.chunks(self.max_array) {
-                self.submit_one(chunk, after.clone(), places, say)?;
-            }
+            self.submit_array(&group, after, places, say)?;
+        }
+        Ok(())
+    }
+
+    /// Submits `trials` as one array, or in pieces of at most `MaxArraySize` tasks. The pieces
+    /// of a throttled array run one after the other (`afterany` the piece before), so that
+    /// no more than `--parallel` of its trials run at once however it was split.
+    fn submit_array(
+        &mut self,
+        trials: &[&Trial],
+        after: Vec<String>,
+        places: &mut BTreeMap<String, Place>,
+        say: &dyn Fn(&str),
+    ) -> anyhow::Result<()> {
+        let throttled = self.spec.parallel < trials.len();
+        let mut follows = None;
+        for chunk in trials.chunks(self.max_array) {
+            let job = self.submit_one(chunk, after.clone(), follows.take(), places, say)?;
+            follows = throttled.then_some(job);
         }
         Ok(())
     }
@@ -384,9 +407,10 @@ impl Watcher<'_> {
         &mut self,
         trials: &[&Trial],
         after: Vec<String>,
+        follows: Option<String>,
         places: &mut BTreeMap<String, Place>,
         say: &dyn Fn(&str),
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<String> {
         let n = self.subs.rows.iter().map(|r| r.n + 1).max().unwrap_or(0);
         let ids: Vec<String> = trials.iter().map(|t| t.id.clone()).collect();
         let list = self.slurm_dir.join(format!("sub-{n}.trials"));
@@ -408,13 +432,15 @@ impl Watcher<'_> {
             n,
             count: trials.len(),
             throttle: (self.spec.parallel < trials.len()).then_some(self.spec.parallel),
-            after: after.clone(),
+            after,
+            follows,
             name: &self.name,
             comment: format!("armprior-{}-{n}", self.token),
             cpus,
             mem_mib,
             mem: options.mem_per_trial.as_deref(),
         };
+        let dependency = submission.dependency().unwrap_or_default();
         let text = script::write(&submission, options, &self.exe, &self.dir)?;
         let path = self.slurm_dir.join(format!("sub-{n}.sbatch"));
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
@@ -424,7 +450,7 @@ impl Watcher<'_> {
             n,
             job: String::new(),
             trials: trials.len(),
-            after: after.join(":"),
+            dependency: dependency.clone(),
             submitted: now(),
         });
         self.subs.save()?;
@@ -451,16 +477,45 @@ impl Watcher<'_> {
         let message = format!(
             "submitted {} trials as slurm job {job} (slurm/sub-{n}.sbatch){}",
             trials.len(),
-            if after.is_empty() {
+            if dependency.is_empty() {
                 String::new()
             } else {
-                format!(", after {}", after.join(", "))
+                format!(", dependency {dependency}")
             }
         );
         super::ledger::log_line(&self.dir, &message)?;
         say(&message);
-        Ok(())
+        Ok(job)
     }
+}
+
+/// A trial out of the queue and not done: failed for good once it failed more than
+/// `retries` times since `base` (the failures this watcher found when it started), and marked
+/// so; otherwise true, to be submitted (again).
+fn retry_or_fail(
+    record: &mut Record,
+    seen: &Seen,
+    base: u32,
+    retries: u32,
+    say: &dyn Fn(&str),
+) -> bool {
+    if seen.failures > base + retries {
+        record.state = State::Failed;
+        record.ended = now();
+        record.reason = seen.reason.clone();
+        say(&format!(
+            "{} failed, no retries left: {}",
+            record.id, seen.reason
+        ));
+        return false;
+    }
+    if seen.failures > base {
+        say(&format!(
+            "{} failed, will retry: {}",
+            record.id, seen.reason
+        ));
+    }
+    true
 }
 
 /// Watches the sweep's trials on Slurm until every one has ended, `stop` is set, or
@@ -657,9 +712,32 @@ mod tests {
             n,
             job: job.into(),
             trials: 2,
-            after: String::new(),
+            dependency: String::new(),
             submitted: String::new(),
         }
+    }
+
+    #[test]
+    fn a_trial_is_retried_until_it_failed_retries_times_more_than_when_the_watcher_started() {
+        let mut record = Ledger::create(tempfile::tempdir().unwrap().path(), ["t".to_owned()])
+            .unwrap()
+            .records
+            .remove(0);
+        let seen = |failures| Seen {
+            failures,
+            reason: "exit status: 1".into(),
+            ..Seen::default()
+        };
+        // Two failures found at the start (base 2), one retry allowed: a third is retried,
+        // a fourth is the end.
+        assert!(retry_or_fail(&mut record, &seen(2), 2, 1, &|_| ()));
+        assert!(retry_or_fail(&mut record, &seen(3), 2, 1, &|_| ()));
+        assert_eq!(record.state, State::Pending);
+        assert!(!retry_or_fail(&mut record, &seen(4), 2, 1, &|_| ()));
+        assert_eq!(
+            (record.state, record.reason.as_str()),
+            (State::Failed, "exit status: 1")
+        );
     }
 
     #[test]

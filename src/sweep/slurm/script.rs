@@ -20,6 +20,10 @@ pub struct Submission<'a> {
     pub throttle: Option<usize>,
     /// `afterok:JOB_TASK:...`: the model tasks its evaluations wait for.
     pub after: Vec<String>,
+    /// `afterany:JOB`: the piece of the same array before this one, when a throttled array
+    /// was split at `MaxArraySize`, so that the pieces run one after the other and the
+    /// array's trials stay within its throttle.
+    pub follows: Option<String>,
     /// The job's name, the sweep's (squeue --name finds its jobs).
     pub name: &'a str,
     /// The job's comment, `armprior-<sweep token>-<n>`, which finds a submission whose job id
@@ -28,6 +32,16 @@ pub struct Submission<'a> {
     pub cpus: usize,
     pub mem_mib: Option<u64>,
     pub mem: Option<&'a str>,
+}
+
+impl Submission<'_> {
+    /// Its `--dependency` value, every condition required (`,`); none without one.
+    pub fn dependency(&self) -> Option<String> {
+        let after = (!self.after.is_empty()).then(|| format!("afterok:{}", self.after.join(":")));
+        let follows = self.follows.as_ref().map(|job| format!("afterany:{job}"));
+        let all: Vec<String> = after.into_iter().chain(follows).collect();
+        (!all.is_empty()).then(|| all.join(","))
+    }
 }
 
 /// A path as a single-quoted shell word.
@@ -98,11 +112,8 @@ pub fn write(
             lines.push(format!("#SBATCH --{flag}={v}"));
         }
     }
-    if !sub.after.is_empty() {
-        lines.push(format!(
-            "#SBATCH --dependency=afterok:{}",
-            sub.after.join(":")
-        ));
+    if let Some(dependency) = sub.dependency() {
+        lines.push(format!("#SBATCH --dependency={dependency}"));
     }
     for line in &options.sbatch {
         lines.push(format!("#SBATCH {line}"));
@@ -126,6 +137,7 @@ mod tests {
             count: 4,
             throttle: Some(2),
             after: vec!["17_0".into(), "17_2".into()],
+            follows: None,
             name,
             comment: "armprior-abc-3".into(),
             cpus: 1,
@@ -167,6 +179,21 @@ mod tests {
             #SBATCH --constraint=avx2\n\
             exec '/opt/it'\\''s/armprior' slurm-task '/shared/sweeps/s1' 3\n";
         assert_eq!(text, expected);
+    }
+
+    #[test]
+    fn a_piece_of_a_split_array_runs_after_the_piece_before_it_and_after_its_models() {
+        let mut sub = submission("n");
+        assert_eq!(sub.dependency().as_deref(), Some("afterok:17_0:17_2"));
+        sub.follows = Some("18".into());
+        assert_eq!(
+            sub.dependency().as_deref(),
+            Some("afterok:17_0:17_2,afterany:18")
+        );
+        sub.after.clear();
+        assert_eq!(sub.dependency().as_deref(), Some("afterany:18"));
+        sub.follows = None;
+        assert_eq!(sub.dependency(), None);
     }
 
     #[test]

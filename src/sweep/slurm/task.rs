@@ -28,7 +28,7 @@ use anyhow::{bail, Context as _};
 use serde::{Deserialize, Serialize};
 
 use super::super::run::{has_checkpoint, trial_arguments};
-use super::super::spec::{SweepSpec, TrialKind};
+use super::super::spec::{SweepSpec, Trial, TrialKind};
 
 /// The exit status of a task whose trial stopped (checkpointed) before its end: not 0, so
 /// that an evaluation waiting on this model (`afterok`) does not start on a model that is not
@@ -147,21 +147,185 @@ fn env_var(name: &str) -> anyhow::Result<String> {
     })
 }
 
+/// Where this task runs, from the variables Slurm sets in every array task.
+struct TaskEnv {
+    /// `SLURM_ARRAY_TASK_ID`: the line of `sub-N.trials` it runs.
+    index: usize,
+    /// `SLURM_ARRAY_JOB_ID`: the array's job id, the one the watcher recorded.
+    job: String,
+    /// `SLURM_JOB_ID`: this task's own job id, the one `scontrol requeue` takes.
+    own_job: String,
+    /// `SLURM_RESTART_COUNT`: how many times Slurm requeued it (0 when unset).
+    restart: u32,
+    node: String,
+}
+
+impl TaskEnv {
+    fn read() -> anyhow::Result<Self> {
+        Ok(Self {
+            index: env_var("SLURM_ARRAY_TASK_ID")?
+                .parse()
+                .context("SLURM_ARRAY_TASK_ID is not a number")?,
+            job: env_var("SLURM_ARRAY_JOB_ID")?,
+            own_job: env_var("SLURM_JOB_ID")?,
+            restart: std::env::var("SLURM_RESTART_COUNT")
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(0),
+            node: std::env::var("SLURMD_NODENAME").unwrap_or_default(),
+        })
+    }
+
+    /// Appends `event` to the trial's attempts, as this task's.
+    fn record(
+        &self,
+        run_dir: &Path,
+        event: Event,
+        detail: impl Into<String>,
+    ) -> anyhow::Result<()> {
+        append(
+            run_dir,
+            &Attempt {
+                job: self.job.clone(),
+                task: self.index,
+                restart: self.restart,
+                node: self.node.clone(),
+                time: super::super::ledger::now(),
+                event,
+                detail: detail.into(),
+            },
+        )
+    }
+}
+
+/// The signals a task acts on, as flags set by their handlers.
+struct Signals {
+    /// SIGUSR1: the time limit is near.
+    usr1: Arc<AtomicBool>,
+    /// SIGTERM or SIGINT: a requeue, a preemption or a cancel, sent to the trial too.
+    term: Arc<AtomicBool>,
+}
+
+impl Signals {
+    fn install() -> anyhow::Result<Self> {
+        let signals = Self {
+            usr1: Arc::new(AtomicBool::new(false)),
+            term: Arc::new(AtomicBool::new(false)),
+        };
+        signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&signals.usr1))?;
+        signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&signals.term))?;
+        signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&signals.term))?;
+        Ok(signals)
+    }
+
+    fn terminated(&self) -> bool {
+        self.term.load(Ordering::Relaxed)
+    }
+}
+
+/// How a task ends, from how its trial ended.
+#[derive(Debug, PartialEq, Eq)]
+enum Outcome {
+    /// The trial's scorecard is there.
+    Done,
+    /// It failed on its own (not stopped by a signal).
+    Failed,
+    /// A signal stopped it and it checkpointed; it continues when the job runs again.
+    Stopped,
+    /// It checkpointed at the time limit: the task requeues its own job.
+    Requeue,
+}
+
+/// What a task does after its trial ended. `finished`: the scorecard is there; `success`: the
+/// trial exited 0; `terminated`: Slurm sent SIGTERM (it requeues, preempts or cancels the
+/// job itself); `time_limit`: SIGUSR1 came and the task stopped the trial.
+fn outcome(finished: bool, success: bool, terminated: bool, time_limit: bool) -> Outcome {
+    match (finished, success, terminated, time_limit) {
+        (true, ..) => Outcome::Done,
+        (false, false, false, false) => Outcome::Failed,
+        (false, true, false, true) => Outcome::Requeue,
+        _ => Outcome::Stopped,
+    }
+}
+
 /// `armprior slurm-task DIR N`: runs this array task's trial; returns the process's exit
 /// status.
 pub fn run(dir: &Path, submission: usize) -> anyhow::Result<u8> {
-    let index: usize = env_var("SLURM_ARRAY_TASK_ID")?
-        .parse()
-        .context("SLURM_ARRAY_TASK_ID is not a number")?;
-    let job = env_var("SLURM_ARRAY_JOB_ID")?;
-    let own_job = env_var("SLURM_JOB_ID")?;
-    let restart = std::env::var("SLURM_RESTART_COUNT")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
-    let node = std::env::var("SLURMD_NODENAME").unwrap_or_default();
+    let task = TaskEnv::read()?;
     let slurm_dir = dir.join("slurm");
-    let ids = submission_trials(&slurm_dir, submission)?;
+    let trial = this_trial(dir, submission, task.index)?;
+    let run_dir = dir.join("runs").join(&trial.id);
+    let finished = || run_dir.join("scorecard.json").is_file();
+    if finished() {
+        // A requeue after the trial's end: nothing is trained twice.
+        task.record(&run_dir, Event::Done, "already done")?;
+        return Ok(0);
+    }
+    // Installed before the child starts, so no signal falls between.
+    let signals = Signals::install()?;
+    let resume = trial.kind == TrialKind::Train && has_checkpoint(&run_dir);
+    let connect = reachable_live_endpoint(&slurm_dir);
+    let args = trial_arguments(&trial, resume, &dir.join("runs"), connect.as_deref());
+    let log = run_dir.join("trial.log");
+    let header = format!(
+        "--- slurm job {}_{} (restart {}) on {} at {}: armprior {}",
+        task.job,
+        task.index,
+        task.restart,
+        task.node,
+        super::super::ledger::now(),
+        args.join(" ")
+    );
+    let exe = std::env::current_exe().context("finding the armprior binary")?;
+    let child = super::super::local::spawn_logged(&exe, &args, &log, &header)?;
+    let started = if resume {
+        "resumed from its checkpoint"
+    } else {
+        "started"
+    };
+    task.record(&run_dir, Event::Started, started)?;
+    let (status, time_limit) = supervise(child, &signals)?;
+    let reason = || super::super::local::failure_reason(&log, &status.to_string());
+    match outcome(
+        finished(),
+        status.success(),
+        signals.terminated(),
+        time_limit,
+    ) {
+        Outcome::Done => {
+            task.record(&run_dir, Event::Done, "")?;
+            Ok(0)
+        }
+        Outcome::Failed => {
+            task.record(&run_dir, Event::Failed, reason())?;
+            Ok(1)
+        }
+        Outcome::Stopped if !status.success() => {
+            // Stopped from outside while it saved: it resumes from its last checkpoint.
+            task.record(&run_dir, Event::Stopped, reason())?;
+            Ok(STOPPED)
+        }
+        Outcome::Stopped => {
+            task.record(&run_dir, Event::Stopped, "checkpointed on a signal")?;
+            Ok(STOPPED)
+        }
+        Outcome::Requeue => match super::cluster::requeue(&task.own_job) {
+            Ok(()) => {
+                task.record(&run_dir, Event::Requeued, "its time limit came")?;
+                Ok(0)
+            }
+            Err(e) => {
+                // The job ends; the watcher resubmits the trial.
+                task.record(&run_dir, Event::Stopped, format!("requeue refused: {e:#}"))?;
+                Ok(STOPPED)
+            }
+        },
+    }
+}
+
+/// The trial on line `index` of submission `submission`'s list, from the sweep's spec.
+fn this_trial(dir: &Path, submission: usize, index: usize) -> anyhow::Result<Trial> {
+    let ids = submission_trials(&dir.join("slurm"), submission)?;
     let Some(id) = ids.get(index) else {
         bail!(
             "task {index} of submission {submission}: sub-{submission}.trials lists {} trials",
@@ -169,64 +333,25 @@ pub fn run(dir: &Path, submission: usize) -> anyhow::Result<u8> {
         );
     };
     let spec = SweepSpec::read(&dir.join("sweep.toml"))?;
-    let trials = spec.trials()?;
-    let Some(trial) = trials.iter().find(|t| &t.id == id) else {
-        bail!("trial {id} is not in {}", dir.join("sweep.toml").display());
-    };
-    let run_dir = dir.join("runs").join(id);
-    let record = |event: Event, detail: String| {
-        append(
-            &run_dir,
-            &Attempt {
-                job: job.clone(),
-                task: index,
-                restart,
-                node: node.clone(),
-                time: super::super::ledger::now(),
-                event,
-                detail,
-            },
-        )
-    };
-    let finished = || run_dir.join("scorecard.json").is_file();
-    if finished() {
-        // A requeue after the trial's end: nothing is trained twice.
-        record(Event::Done, "already done".into())?;
-        return Ok(0);
-    }
+    spec.trials()?
+        .into_iter()
+        .find(|t| &t.id == id)
+        .with_context(|| format!("trial {id} is not in {}", dir.join("sweep.toml").display()))
+}
 
-    // Installed before the child starts, so no signal falls between.
-    let usr1 = Arc::new(AtomicBool::new(false));
-    let term = Arc::new(AtomicBool::new(false));
-    signal_hook::flag::register(signal_hook::consts::SIGUSR1, Arc::clone(&usr1))?;
-    signal_hook::flag::register(signal_hook::consts::SIGTERM, Arc::clone(&term))?;
-    signal_hook::flag::register(signal_hook::consts::SIGINT, Arc::clone(&term))?;
-
-    let resume = trial.kind == TrialKind::Train && has_checkpoint(&run_dir);
-    let connect = reachable_live_endpoint(&slurm_dir);
-    let args = trial_arguments(trial, resume, &dir.join("runs"), connect.as_deref());
-    let log = run_dir.join("trial.log");
-    let header = format!(
-        "--- slurm job {job}_{index} (restart {restart}) on {node} at {}: armprior {}",
-        super::super::ledger::now(),
-        args.join(" ")
-    );
-    let exe = std::env::current_exe().context("finding the armprior binary")?;
-    let mut child = super::super::local::spawn_logged(&exe, &args, &log, &header)?;
-    record(
-        Event::Started,
-        if resume {
-            "resumed from its checkpoint".into()
-        } else {
-            "started".into()
-        },
-    )?;
+/// Waits for the trial to end. On SIGUSR1 (the time limit near) it stops the trial once
+/// (SIGTERM; the trial checkpoints); on SIGTERM it does nothing, since Slurm signalled the
+/// trial too. Returns the trial's exit status and whether the time limit stopped it.
+fn supervise(
+    mut child: std::process::Child,
+    signals: &Signals,
+) -> anyhow::Result<(std::process::ExitStatus, bool)> {
     let mut time_limit = false;
-    let status = loop {
+    loop {
         if let Some(status) = child.try_wait()? {
-            break status;
+            return Ok((status, time_limit));
         }
-        if usr1.swap(false, Ordering::Relaxed) && !time_limit {
+        if signals.usr1.swap(false, Ordering::Relaxed) && !time_limit {
             time_limit = true;
             if let Ok(pid) = i32::try_from(child.id()) {
                 // SAFETY: kill(2) on our own child's pid.
@@ -236,36 +361,7 @@ pub fn run(dir: &Path, submission: usize) -> anyhow::Result<u8> {
             }
         }
         std::thread::sleep(Duration::from_millis(200));
-    };
-    if finished() {
-        record(Event::Done, String::new())?;
-        return Ok(0);
     }
-    if !status.success() {
-        let reason = super::super::local::failure_reason(&log, &status.to_string());
-        if term.load(Ordering::Relaxed) || time_limit {
-            // Stopped from outside while it saved: it resumes from its last checkpoint.
-            record(Event::Stopped, reason)?;
-            return Ok(STOPPED);
-        }
-        record(Event::Failed, reason)?;
-        return Ok(1);
-    }
-    if time_limit && !term.load(Ordering::Relaxed) {
-        return match super::cluster::requeue(&own_job) {
-            Ok(()) => {
-                record(Event::Requeued, "its time limit came".into())?;
-                Ok(0)
-            }
-            Err(e) => {
-                // The job ends; the watcher resubmits the trial.
-                record(Event::Stopped, format!("requeue refused: {e:#}"))?;
-                Ok(STOPPED)
-            }
-        };
-    }
-    record(Event::Stopped, "checkpointed on a signal".into())?;
-    Ok(STOPPED)
 }
 
 /// The live table's endpoint the watcher left in `DIR/slurm/live-endpoint`, when a TCP
@@ -286,6 +382,24 @@ fn reachable_live_endpoint(slurm_dir: &Path) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_trial_stopped_by_a_signal_resumes_and_only_the_time_limit_requeues_from_the_task() {
+        // (finished, exited 0, SIGTERM from Slurm, SIGUSR1 stopped it)
+        assert_eq!(outcome(true, false, true, true), Outcome::Done);
+        assert_eq!(outcome(true, true, false, false), Outcome::Done);
+        assert_eq!(outcome(false, false, false, false), Outcome::Failed);
+        // Checkpointed at the time limit: the task requeues; under a SIGTERM as well, Slurm
+        // is already requeueing or cancelling the job itself.
+        assert_eq!(outcome(false, true, false, true), Outcome::Requeue);
+        assert_eq!(outcome(false, true, true, true), Outcome::Stopped);
+        // Signalled from outside, whether it exited 0 or not: stopped, never failed.
+        assert_eq!(outcome(false, false, true, false), Outcome::Stopped);
+        assert_eq!(outcome(false, false, false, true), Outcome::Stopped);
+        assert_eq!(outcome(false, true, true, false), Outcome::Stopped);
+        // Exited 0 with no scorecard and no signal (a trial stopped from elsewhere).
+        assert_eq!(outcome(false, true, false, false), Outcome::Stopped);
+    }
 
     #[test]
     fn attempts_read_back_in_order_and_a_torn_last_line_is_skipped() {
