@@ -85,6 +85,9 @@ impl Cluster {
             &format!("--seed-file={}", d("munge/munge.seed")),
         ]));
         let (ctld, slurmd) = (free_port(), free_port());
+        // `cred_expire` is also how long Slurm holds a requeued job before it runs again
+        // (slurm.conf(5)): 120 s by default, which the two requeues below would only wait
+        // out. 15 s still outlasts a batch launch here by far.
         let conf = dir.join("slurm.conf");
         std::fs::write(
             &conf,
@@ -93,7 +96,7 @@ impl Cluster {
                  SlurmctldHost={host}(127.0.0.1)\n\
                  SlurmUser=root\nSlurmdUser=root\n\
                  SlurmctldPort={ctld}\nSlurmdPort={slurmd}\n\
-                 AuthType=auth/munge\nCredType=cred/munge\nAuthInfo=socket={socket}\n\
+                 AuthType=auth/munge\nCredType=cred/munge\nAuthInfo=socket={socket},cred_expire=15\n\
                  StateSaveLocation={state}\nSlurmdSpoolDir={spool}\n\
                  SlurmctldPidFile={ctld_pid}\nSlurmdPidFile={slurmd_pid}\n\
                  SlurmctldLogFile={ctld_log}\nSlurmdLogFile={slurmd_log}\n\
@@ -312,6 +315,11 @@ fn watcher(cluster: &Cluster, exe: &Path, dir: &Path, args: &[&str], log: &str) 
 fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once() {
     let tmp = tempfile::tempdir().unwrap();
     let cluster = Cluster::start(&tmp.path().join("cluster"));
+    // Each part's start, with the time since the test began (shown with --nocapture, or
+    // when the test fails): what the test's minutes go to.
+    let began = std::time::Instant::now();
+    let phase = |name: &str| eprintln!("{:>6.1} s: {name}", began.elapsed().as_secs_f64());
+    phase("requeue and a killed watcher");
     // The sweep runs from a bundle moved away from the checkout, as on a cluster's shared
     // filesystem.
     let bundle = tmp.path().join("bundle");
@@ -478,9 +486,10 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
             "{id}"
         );
     }
-    // A task whose trial is done may still be writing its last line as the watcher ends.
+    // The watcher ends once every task has left the queue; nothing is left for the next part.
     cluster.wait_until_empty();
 
+    phase("cancel");
     // `sweep --cancel` cancels on purpose: the running trial checkpoints, the queued one is
     // withdrawn (not a failure), and --resume submits both again.
     let dir = tmp.path().join("cancelled");
@@ -574,9 +583,10 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
             assert_eq!(*starts, 1);
         }
     }
-    // A task whose trial is done may still be writing its last line as the watcher ends.
+    // The watcher ends once every task has left the queue; nothing is left for the next part.
     cluster.wait_until_empty();
 
+    phase("time limit");
     // A time limit: signalled 60 s before its 3 minutes (Slurm may signal up to 60 s early,
     // so not in the first minute), the trial checkpoints and its task requeues the job,
     // which continues it from the checkpoint. Cancelled once it did.
@@ -646,6 +656,7 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         "one requeue in the ledger"
     );
 
+    phase("planet");
     // PlaNet: the model first, its decision-time evaluations after it (afterok), submitted
     // together.
     let config = support::write_tiny_planet(tmp.path());
@@ -713,6 +724,7 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
     }
     cluster.wait_until_empty();
 
+    phase("reproduction");
     // A reproduction: each part's sweep on Slurm in turn, the paper's planner adopting the
     // model-based part's models when its turn comes, and the report written at the end.
     let dir = tmp.path().join("reproduction");
@@ -770,6 +782,7 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
     assert!(report.contains("paper/paper-planner"), "{report}");
     cluster.wait_until_empty();
 
+    phase("split array");
     // An array larger than the cluster's MaxArraySize goes in pieces, the second after the
     // first (afterany), so that the throttle still holds across them.
     cluster.set_max_array_size(2);
@@ -830,4 +843,5 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         assert_eq!((state.as_str(), *starts), ("done", 1), "{id}");
     }
     cluster.wait_until_empty();
+    phase("end");
 }
