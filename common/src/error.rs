@@ -21,6 +21,15 @@ pub enum Error {
     /// A cost specification such as `energy=0.1,smoothness=0.5` that does not parse.
     #[error("invalid --costs: {0}")]
     Costs(String),
+    /// A `--grid` specification that does not parse.
+    #[error("invalid --grid {spec:?}: {why}")]
+    Grid { spec: String, why: String },
+    /// An evaluation that could not run (no policy, a worker that panicked).
+    #[error("evaluation: {0}")]
+    Evaluation(String),
+    /// A run folder whose files cannot be read (the message names the file and the cause).
+    #[error("{0}")]
+    Run(String),
     /// Policy weights with wrong shapes or non-finite values.
     #[error("invalid policy weights: {0}")]
     Weights(String),

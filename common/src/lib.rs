@@ -1,6 +1,6 @@
 //! The pure core of armprior: the reaching arm on rapier3d, the five human-prior costs, the
 //! task reward, the movement metrics, the reference policies, the policy forward pass, the
-//! scorecard tables and the typed config. Nothing here does I/O beyond reading a config file
+//! grid evaluation, the scorecard tables and the typed config. Nothing here does I/O beyond reading a config file
 //! on request, reads a clock, or draws randomness it was not seeded with; the bus is the
 //! `armprior-bus` crate.
 
@@ -13,6 +13,8 @@ pub mod config;
 pub mod costs;
 pub mod env;
 pub mod error;
+pub mod evaluation;
+pub mod grid;
 pub mod kinematics;
 pub mod loss;
 pub mod metrics;

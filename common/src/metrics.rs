@@ -1,4 +1,5 @@
-//! The ten movement metrics of SPEC.md, computed on a whole recorded trajectory.
+//! The ten movement metrics of SPEC.md, computed on a whole recorded trajectory, in the plane
+//! of motion or (for motion capture) in space: [`Point`].
 //!
 //! Conventions (k indexes samples 0..N):
 //! - T_move = t_N - t_0 and D = |x_target - x_0|;
@@ -72,40 +73,126 @@ impl Metrics {
     }
 }
 
+/// A hand position or velocity: in the plane of motion (`[f64; 2]`, the simulator's) or in
+/// space (`[f64; 3]`, a motion-capture recording). Every metric generalises to 3-D (lengths,
+/// speeds and the distance from a line are Euclidean in any dimension), so the one
+/// implementation below serves both. The plane's operations are the ones the costs use
+/// (`hypot`, the 2-D cross product), so planar metrics are the same to the bit as when only
+/// the plane was accepted.
+pub trait Point: Copy + std::fmt::Debug {
+    fn sub(self, other: Self) -> Self;
+    /// Each component divided by `k` (a division, not a multiplication by 1 / k, so finite
+    /// differences round as they always have).
+    fn div(self, k: f64) -> Self;
+    fn norm(self) -> f64;
+    /// Perpendicular distance from the straight line through `start` and `end`; the distance
+    /// to `start` when the line is degenerate.
+    fn distance_to_line(self, start: Self, end: Self) -> f64;
+    fn is_finite(self) -> bool;
+}
+
+impl Point for Vec2 {
+    fn sub(self, other: Self) -> Self {
+        sub2(self, other)
+    }
+    fn div(self, k: f64) -> Self {
+        [self[0] / k, self[1] / k]
+    }
+    fn norm(self) -> f64 {
+        norm2(self)
+    }
+    fn distance_to_line(self, start: Self, end: Self) -> f64 {
+        distance_to_direct_path(self, start, end)
+    }
+    fn is_finite(self) -> bool {
+        self.iter().all(|c| c.is_finite())
+    }
+}
+
+impl Point for [f64; 3] {
+    fn sub(self, other: Self) -> Self {
+        std::array::from_fn(|i| self[i] - other[i])
+    }
+    fn div(self, k: f64) -> Self {
+        self.map(|c| c / k)
+    }
+    fn norm(self) -> f64 {
+        self.iter().map(|c| c * c).sum::<f64>().sqrt()
+    }
+    fn distance_to_line(self, start: Self, end: Self) -> f64 {
+        // |r x d| / |d|, as in the plane.
+        let (d, r) = (end.sub(start), self.sub(start));
+        let length = d.norm();
+        if length < 1e-12 {
+            return r.norm();
+        }
+        let cross = [
+            r[1] * d[2] - r[2] * d[1],
+            r[2] * d[0] - r[0] * d[2],
+            r[0] * d[1] - r[1] * d[0],
+        ];
+        cross.norm() / length
+    }
+    fn is_finite(self) -> bool {
+        self.iter().all(|c| c.is_finite())
+    }
+}
+
+/// The columns the metrics read, borrowed from a [`Trajectory`] or from a caller's arrays
+/// (the Python package's `armprior.metrics`): times (s) and hand positions (m), optional hand
+/// velocities (m/s; differentiated from the positions when absent), joint velocities (rad/s)
+/// and actions, one row per sample, of any width.
+#[derive(Debug, Clone, Copy)]
+pub struct Samples<'a, P> {
+    pub time: &'a [f64],
+    pub position: &'a [P],
+    pub velocity: Option<&'a [P]>,
+    pub joint_velocity: Option<&'a [Vec<f64>]>,
+    pub action: Option<&'a [Vec<f64>]>,
+}
+
+impl<'a> Samples<'a, Vec2> {
+    /// The columns of a recorded trajectory.
+    pub fn of(traj: &'a Trajectory) -> Self {
+        Self {
+            time: &traj.time,
+            position: &traj.position,
+            velocity: traj.velocity.as_deref(),
+            joint_velocity: traj.joint_velocity.as_deref(),
+            action: traj.action.as_deref(),
+        }
+    }
+}
+
 /// Compute every metric of `traj` toward `target`.
 pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> Result<Metrics> {
-    let n = traj.len();
-    if n < 3 {
-        return Err(Error::Trajectory(format!(
-            "{n} samples: the metrics need at least 3"
-        )));
-    }
-    let x0 = traj.position[0];
-    let distance = norm2(sub2(target, x0));
-    if distance <= 1e-9 {
-        return Err(Error::Trajectory(format!(
-            "the target {target:?} coincides with the start {x0:?}: give the target explicitly"
-        )));
-    }
-    let duration = traj.time[n - 1] - traj.time[0];
-    let velocity = match &traj.velocity {
-        Some(v) => v.clone(),
-        None => differentiate(&traj.time, &traj.position),
+    compute_metrics_of(Samples::of(traj), target, cfg)
+}
+
+/// Every metric of `samples` toward `target`, in the plane or in space. Refuses fewer than 3
+/// samples, columns of unequal length, times that are not finite and strictly increasing,
+/// non-finite values, and a target at the start.
+pub fn compute_metrics_of<P: Point>(
+    samples: Samples<P>,
+    target: P,
+    cfg: &MetricsConfig,
+) -> Result<Metrics> {
+    check_samples(&samples, target)?;
+    let Samples { time, position, .. } = samples;
+    let n = time.len();
+    let x0 = position[0];
+    let distance = target.sub(x0).norm();
+    let duration = time[n - 1] - time[0];
+    let velocity = match samples.velocity {
+        Some(v) => v.to_vec(),
+        None => differentiate(time, position),
     };
-    let speed: Vec<f64> = velocity.iter().map(|&v| norm2(v)).collect();
+    let speed: Vec<f64> = velocity.iter().map(|&v| v.norm()).collect();
     let peak_speed = speed.iter().cloned().fold(0.0, f64::max);
 
-    let path_length: f64 = traj
-        .position
-        .windows(2)
-        .map(|w| norm2(sub2(w[1], w[0])))
-        .sum();
-    let mean_distance = mean(
-        traj.position
-            .iter()
-            .map(|&x| distance_to_direct_path(x, x0, target)),
-    );
-    let velocity_variation = mean(velocity.windows(2).map(|w| norm2(sub2(w[1], w[0]))));
+    let path_length: f64 = position.windows(2).map(|w| w[1].sub(w[0]).norm()).sum();
+    let mean_distance = mean(position.iter().map(|&x| x.distance_to_line(x0, target)));
+    let velocity_variation = mean(velocity.windows(2).map(|w| w[1].sub(w[0]).norm()));
     let sample_rate = (n - 1) as f64 / duration;
 
     Ok(Metrics {
@@ -115,7 +202,7 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
         velocity_variation: Some(velocity_variation),
         velocity_peaks: Some(velocity_peaks(&speed, cfg.movement_threshold) as f64),
         jerk_variation: (peak_speed > 0.0)
-            .then(|| duration * duration / peak_speed * integrated_jerk(&traj.time, &velocity)),
+            .then(|| duration * duration / peak_speed * integrated_jerk(time, &velocity)),
         spectral_arc_length: spectral_arc_length(
             &speed,
             sample_rate,
@@ -124,7 +211,7 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
             cfg.sparc_padding_level,
         )
         .map(|s| -s),
-        joint_variation: traj.joint_velocity.as_ref().map(|qd| {
+        joint_variation: samples.joint_velocity.map(|qd| {
             mean(qd.windows(2).map(|w| {
                 w[1].iter()
                     .zip(&w[0])
@@ -132,11 +219,10 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
                     .sum::<f64>()
             }))
         }),
-        control_mean: traj
+        control_mean: samples
             .action
-            .as_ref()
             .map(|a| mean(a[1..].iter().map(|a| euclid(a)))),
-        control_variation: traj.action.as_ref().map(|a| {
+        control_variation: samples.action.map(|a| {
             mean(a[1..].windows(2).map(|w| {
                 let d: Vec<f64> = w[1].iter().zip(&w[0]).map(|(x, y)| x - y).collect();
                 euclid(&d)
@@ -145,15 +231,62 @@ pub fn compute_metrics(traj: &Trajectory, target: Vec2, cfg: &MetricsConfig) -> 
     })
 }
 
+/// What [`compute_metrics_of`] refuses, each with what to fix.
+fn check_samples<P: Point>(samples: &Samples<P>, target: P) -> Result<()> {
+    let bad = |why: String| Err(Error::Trajectory(why));
+    let n = samples.time.len();
+    if n < 3 {
+        return bad(format!("{n} samples: the metrics need at least 3"));
+    }
+    let rows = |name: &str, len: usize| {
+        if len == n {
+            Ok(())
+        } else {
+            bad(format!("{len} rows of {name} for {n} sample times"))
+        }
+    };
+    rows("positions", samples.position.len())?;
+    if let Some(v) = samples.velocity {
+        rows("velocities", v.len())?;
+    }
+    for (name, column) in [
+        ("joint velocities", samples.joint_velocity),
+        ("actions", samples.action),
+    ] {
+        let Some(column) = column else { continue };
+        rows(name, column.len())?;
+        let width = column[0].len();
+        if column.iter().any(|row| row.len() != width) {
+            return bad(format!("the rows of {name} differ in length"));
+        }
+        if column.iter().flatten().any(|v| !v.is_finite()) {
+            return bad(format!("{name} hold a non-finite value"));
+        }
+    }
+    if samples.time.iter().any(|t| !t.is_finite()) || samples.time.windows(2).any(|w| w[1] <= w[0])
+    {
+        return bad("sample times must be finite and strictly increasing".into());
+    }
+    let finite = |points: &[P]| points.iter().all(|p| p.is_finite());
+    if !finite(samples.position) || !samples.velocity.is_none_or(finite) || !target.is_finite() {
+        return bad("positions, velocities and the target must be finite".into());
+    }
+    let start = samples.position[0];
+    if target.sub(start).norm() <= 1e-9 {
+        return bad(format!(
+            "the target {target:?} coincides with the start {start:?}: give the target explicitly"
+        ));
+    }
+    Ok(())
+}
+
 /// Velocity from positions by finite differences: central inside, one-sided at the ends.
-pub fn differentiate(time: &[f64], position: &[Vec2]) -> Vec<Vec2> {
+pub fn differentiate<P: Point>(time: &[f64], position: &[P]) -> Vec<P> {
     let n = time.len();
     (0..n)
         .map(|k| {
             let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
-            let dt = time[b] - time[a];
-            let d = sub2(position[b], position[a]);
-            [d[0] / dt, d[1] / dt]
+            position[b].sub(position[a]).div(time[b] - time[a])
         })
         .collect()
 }
@@ -180,17 +313,14 @@ pub fn velocity_peaks(speed: &[f64], threshold: f64) -> usize {
 }
 
 /// integral |d^2 v / dt^2| dt by finite differences on possibly uneven samples.
-fn integrated_jerk(time: &[f64], velocity: &[Vec2]) -> f64 {
-    let accel: Vec<Vec2> = time
+fn integrated_jerk<P: Point>(time: &[f64], velocity: &[P]) -> f64 {
+    let accel: Vec<P> = time
         .windows(2)
         .zip(velocity.windows(2))
-        .map(|(t, v)| {
-            let dt = t[1] - t[0];
-            [(v[1][0] - v[0][0]) / dt, (v[1][1] - v[0][1]) / dt]
-        })
+        .map(|(t, v)| v[1].sub(v[0]).div(t[1] - t[0]))
         .collect();
     // Each interval contributes |jerk| dt = |a_{k+1} - a_k| / dt * dt = |a_{k+1} - a_k|.
-    accel.windows(2).map(|w| norm2(sub2(w[1], w[0]))).sum()
+    accel.windows(2).map(|w| w[1].sub(w[0]).norm()).sum()
 }
 
 fn euclid(v: &[f64]) -> f64 {
@@ -285,6 +415,95 @@ mod tests {
         assert!((m.control_variation.unwrap() - 1.0).abs() < 1e-12);
         // Joint changes: |1| + |-1| = 2, then |0.5| + 0 = 0.5: mean 1.25.
         assert!((m.joint_variation.unwrap() - 1.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_detour_in_space_has_the_path_length_and_distance_worked_out_by_hand() {
+        // The planar detour above stood up in the x-z plane: (0,0,0) -> (0.5,0,0.5) -> (1,0,0),
+        // two legs of sqrt(0.5), distances to the x axis 0, 0.5, 0.
+        let (time, position) = (
+            [0.0, 1.0, 2.0],
+            [[0.0, 0.0, 0.0], [0.5, 0.0, 0.5], [1.0, 0.0, 0.0]],
+        );
+        let samples = Samples {
+            time: &time,
+            position: &position,
+            velocity: None,
+            joint_velocity: None,
+            action: None,
+        };
+        let m = compute_metrics_of(samples, [1.0, 0.0, 0.0], &MetricsConfig::default()).unwrap();
+        assert!((m.normalised_path_length.unwrap() - 2f64.sqrt()).abs() < 1e-12);
+        assert!((m.distance_to_direct_path.unwrap() - 1.0 / 6.0).abs() < 1e-12);
+        assert!((m.normalised_duration.unwrap() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_planar_reach_lifted_into_space_keeps_every_metric() {
+        // The minimum-jerk reach along a diagonal, then the same path at z = 0.7 in space: the
+        // 3-D metrics equal the planar ones (to rounding: hypot against a square root).
+        let path = |t: f64| {
+            let s = 10.0 * t.powi(3) - 15.0 * t.powi(4) + 6.0 * t.powi(5);
+            [0.3 * s, 0.4 * s + 0.05 * (std::f64::consts::PI * s).sin()]
+        };
+        let planar = sampled(101, 0.01, path);
+        let lifted: Vec<[f64; 3]> = planar.position.iter().map(|p| [p[0], p[1], 0.7]).collect();
+        let cfg = MetricsConfig::default();
+        let flat = compute_metrics(&planar, [0.3, 0.4], &cfg).unwrap();
+        let samples = Samples {
+            time: &planar.time,
+            position: &lifted,
+            velocity: None,
+            joint_velocity: None,
+            action: None,
+        };
+        let space = compute_metrics_of(samples, [0.3, 0.4, 0.7], &cfg).unwrap();
+        for (name, (a, b)) in METRIC_NAMES
+            .iter()
+            .zip(flat.as_array().into_iter().zip(space.as_array()))
+        {
+            // The joint and control metrics are absent in both: no such columns here.
+            let (Some(a), Some(b)) = (a, b) else {
+                assert_eq!(a, b, "{name}");
+                continue;
+            };
+            assert!(
+                (a - b).abs() <= 1e-9 * a.abs().max(1.0),
+                "{name}: {a} vs {b}"
+            );
+        }
+        assert!(flat.spectral_arc_length.is_some() && flat.joint_variation.is_none());
+    }
+
+    #[test]
+    fn samples_the_metrics_cannot_read_are_refused_with_what_to_fix() {
+        let cfg = MetricsConfig::default();
+        let refusal = |time: &[f64], position: &[Vec2], action: Option<&[Vec<f64>]>| {
+            let samples = Samples {
+                time,
+                position,
+                velocity: None,
+                joint_velocity: None,
+                action,
+            };
+            compute_metrics_of(samples, [1.0, 0.0], &cfg)
+                .unwrap_err()
+                .to_string()
+        };
+        let line = [[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]];
+        let err = refusal(&[0.0, 1.0, 2.0], &line[..2], None);
+        assert!(err.contains("2 rows of positions for 3"), "{err}");
+        let err = refusal(&[0.0, 1.0, 1.0], &line, None);
+        assert!(err.contains("strictly increasing"), "{err}");
+        let err = refusal(
+            &[0.0, 1.0, 2.0],
+            &[[0.0, 0.0], [f64::NAN, 0.0], [1.0, 0.0]],
+            None,
+        );
+        assert!(err.contains("must be finite"), "{err}");
+        let ragged = [vec![0.0], vec![0.0, 1.0], vec![0.0]];
+        let err = refusal(&[0.0, 1.0, 2.0], &line, Some(&ragged));
+        assert!(err.contains("differ in length"), "{err}");
     }
 
     #[test]

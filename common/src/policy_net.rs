@@ -68,7 +68,31 @@ pub struct PolicyWeights {
     pub log_std_bounds: [f32; 2],
 }
 
+/// The file a SAC run's folder keeps its final policy in.
+pub const POLICY_FILE: &str = "policy.json";
+
+/// The scorecard row label of a trained SAC policy under `costs`: `sac (energy=0.1)`.
+pub fn sac_agent_name(costs: &crate::CostWeights) -> String {
+    format!("sac ({})", costs.label())
+}
+
 impl PolicyWeights {
+    /// The policy of SAC run folder `run` (its `policy.json`), as written; [`MlpPolicy::new`]
+    /// validates it. The messages are the ones reports have quoted since before this reader
+    /// moved here from the CLI, so a report rebuilt from a committed reproduction repeats them.
+    pub fn read_run(run: &std::path::Path) -> Result<Self> {
+        let path = run.join(POLICY_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            Error::Run(format!(
+                "reading {} (is {} a training run?): {e}",
+                path.display(),
+                run.display()
+            ))
+        })?;
+        serde_json::from_str(&text)
+            .map_err(|e| Error::Run(format!("parsing {}: {e}", path.display())))
+    }
+
     /// Shapes chain from the observation to two heads of |A| outputs; every value is finite.
     pub fn validate(&self) -> Result<()> {
         self.fc1.check("fc1", OBS_DIM)?;

@@ -4,8 +4,6 @@
 pub enum Error {
     #[error(transparent)]
     Core(#[from] armprior_common::Error),
-    #[error("invalid --grid {spec:?}: {why}")]
-    Grid { spec: String, why: String },
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -16,8 +14,6 @@ pub enum Error {
     Bus(#[from] armprior_bus::Error),
     #[error("plotting: {0}")]
     Plot(String),
-    #[error("evaluation: {0}")]
-    Evaluation(String),
     #[error("scorecard JSON: {0}")]
     Json(#[from] serde_json::Error),
 }

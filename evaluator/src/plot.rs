@@ -11,7 +11,7 @@ use armprior_common::kinematics::joint_positions;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::evaluate::{Episode, Evaluation};
+use crate::{Episode, Evaluation};
 use crate::{Error, Result};
 
 /// One colour per evaluation (or series), in order.

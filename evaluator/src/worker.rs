@@ -29,7 +29,7 @@ use crate::{evaluate, grid_targets, Result, Scorecard};
 /// The scorecard row name of a trained SAC policy: the same whether the evaluator scores it
 /// during a run or `armprior eval --policy RUN_DIR` scores it later.
 pub fn sac_agent_name(config: &Config) -> String {
-    format!("sac ({})", config.costs.label())
+    armprior_common::policy_net::sac_agent_name(&config.costs)
 }
 
 /// Scores `agent` (its current weights, acting without exploration) on the config's grid.

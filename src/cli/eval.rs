@@ -10,7 +10,7 @@ use anyhow::{bail, Context as _};
 #[cfg(feature = "torch")]
 use armprior_bus::ArmPolicy;
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
-use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy, METRIC_NAMES};
+use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};
 use armprior_evaluator::{evaluate_split, grid_targets, Evaluation, GridSpec, Scorecard};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -96,17 +96,7 @@ pub fn planet_policy(run: &Path, config: &Config) -> anyhow::Result<Box<dyn Poli
 
 /// The trained SAC policy of run folder `run` (its `policy.json`), acting deterministically.
 pub fn sac_policy(run: &Path, name: impl Into<String>) -> anyhow::Result<MlpPolicy> {
-    let path = run.join("policy.json");
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!(
-            "reading {} (is {} a training run?)",
-            path.display(),
-            run.display()
-        )
-    })?;
-    let weights: PolicyWeights =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    Ok(MlpPolicy::new(weights, name, false)?)
+    Ok(MlpPolicy::new(PolicyWeights::read_run(run)?, name, false)?)
 }
 
 fn is_reference(name: &str) -> bool {
@@ -228,40 +218,6 @@ fn run_one(
     Ok(evaluation)
 }
 
-/// One row per agent and target, `episode` numbering them as the trajectory files do, with
-/// every metric of that episode: the scorecard's means are over these rows, and two policies
-/// scored on the same grid pair up by `episode` for per-target comparisons.
-fn write_episodes(path: &Path, evaluations: &[Evaluation]) -> anyhow::Result<()> {
-    let mut writer = csv::Writer::from_path(path)?;
-    let header = [
-        "agent", "episode", "target_x", "target_y", "success", "steps", "return",
-    ];
-    writer.write_record(header.into_iter().chain(METRIC_NAMES))?;
-    for evaluation in evaluations {
-        for (i, e) in evaluation.episodes.iter().enumerate() {
-            let mut row = vec![
-                evaluation.agent.clone(),
-                i.to_string(),
-                e.target[0].to_string(),
-                e.target[1].to_string(),
-                e.success.to_string(),
-                e.steps.to_string(),
-                e.episode_return.to_string(),
-            ];
-            // An absent metric (its column was not recorded) is an empty cell.
-            row.extend(
-                e.metrics
-                    .as_array()
-                    .iter()
-                    .map(|m| m.map_or(String::new(), |v| v.to_string())),
-            );
-            writer.write_record(&row)?;
-        }
-    }
-    writer.flush()?;
-    Ok(())
-}
-
 fn write_run(
     out: &Path,
     config: &Config,
@@ -289,9 +245,10 @@ fn write_run(
             )?;
         }
     }
-    let episodes = out.join("episodes.csv");
-    write_episodes(&episodes, evaluations)
-        .with_context(|| format!("writing {}", episodes.display()))?;
+    write(
+        out.join("episodes.csv"),
+        armprior_common::evaluation::episodes_csv(evaluations)?,
+    )?;
     let refs: Vec<&Evaluation> = evaluations.iter().collect();
     let title = format!(
         "{policy} ({} control): end-effector paths",

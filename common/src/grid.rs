@@ -1,8 +1,8 @@
 //! The grid of test targets: a polar grid over the target annulus (the default), or an
 //! explicit list.
 
-use armprior_common::config::{EnvConfig, EvalConfig};
-use armprior_common::kinematics::{hand_position, norm2, sub2, Vec2};
+use crate::config::{EnvConfig, EvalConfig};
+use crate::kinematics::{hand_position, norm2, sub2, Vec2};
 
 use crate::{Error, Result};
 

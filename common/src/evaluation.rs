@@ -1,10 +1,11 @@
 //! Run a policy once toward every grid target and collect trajectories, metrics and the row.
+//! Here in the core, not in the evaluator role's crate, so that whatever scores a policy
+//! without the bus (the CLI's `eval`, the Python package's `armprior.evaluate`) scores it
+//! the same way.
 
-use armprior_common::kinematics::Vec2;
-use armprior_common::{compute_metrics, Config, Metrics, Policy, ReachEnv, Trajectory};
-
+use crate::kinematics::Vec2;
 use crate::scorecard::{MetricTable, Row};
-use crate::Result;
+use crate::{compute_metrics, Config, Metrics, Policy, ReachEnv, Result, Trajectory};
 
 /// One evaluation episode.
 #[derive(Debug, Clone)]
@@ -159,10 +160,49 @@ pub fn evaluate_split(
     Ok(Evaluation { agent, episodes })
 }
 
+/// `episodes.csv` of an evaluation: one row per agent and target, `episode` numbering them as
+/// the trajectory files do, with every metric of that episode. The scorecard's means are over
+/// these rows, and two policies scored on the same grid pair up by `episode` for per-target
+/// comparisons. An absent metric (its column was not recorded) is an empty cell.
+pub fn episodes_csv(evaluations: &[Evaluation]) -> Result<String> {
+    let csv_error = |e: csv::Error| crate::Error::Csv(format!("writing episodes.csv: {e}"));
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    let header = [
+        "agent", "episode", "target_x", "target_y", "success", "steps", "return",
+    ];
+    writer
+        .write_record(header.into_iter().chain(crate::METRIC_NAMES))
+        .map_err(csv_error)?;
+    for evaluation in evaluations {
+        for (i, e) in evaluation.episodes.iter().enumerate() {
+            let mut row = vec![
+                evaluation.agent.clone(),
+                i.to_string(),
+                e.target[0].to_string(),
+                e.target[1].to_string(),
+                e.success.to_string(),
+                e.steps.to_string(),
+                e.episode_return.to_string(),
+            ];
+            row.extend(
+                e.metrics
+                    .as_array()
+                    .iter()
+                    .map(|m| m.map_or(String::new(), |v| v.to_string())),
+            );
+            writer.write_record(&row).map_err(csv_error)?;
+        }
+    }
+    let bytes = writer
+        .into_inner()
+        .map_err(|e| crate::Error::Csv(format!("writing episodes.csv: {e}")))?;
+    Ok(String::from_utf8(bytes).expect("the rows are UTF-8 strings"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use armprior_common::RandomPolicy;
+    use crate::RandomPolicy;
 
     #[test]
     fn a_split_evaluation_gives_the_episodes_of_the_sequential_one() {
@@ -170,7 +210,7 @@ mod tests {
         // only on its index: three workers over 10 targets (shares of 4, 4, 2) must give the
         // very episodes, in order, of one sequential run.
         let config = Config::default();
-        let (targets, _) = crate::grid_targets(&config.env, &config.eval);
+        let (targets, _) = crate::grid::grid_targets(&config.env, &config.eval);
         let targets = &targets[..10];
         let sequential = evaluate(&config, &mut RandomPolicy::new(0), targets, 5, |_| {}).unwrap();
         let mut policies: Vec<Box<dyn Policy + Send>> = (0..3)
