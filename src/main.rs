@@ -50,6 +50,8 @@ enum Command {
     Eval(cli::eval::EvalArgs),
     /// Print the movement metrics of one recorded trajectory (CSV) as JSON.
     Metrics(cli::metrics::MetricsArgs),
+    /// Write every step of a few episodes (action, observation, reward and its terms) as CSV.
+    Rollout(cli::rollout::RolloutArgs),
     /// Measure the simulator's control steps per second.
     Simbench(cli::simbench::SimbenchArgs),
     /// Measure SAC gradient updates per second.
@@ -119,6 +121,7 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Secure(args) => cli::secure::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Metrics(args) => cli::metrics::run(args),
+        Command::Rollout(args) => cli::rollout::run(args),
         Command::Simbench(args) => cli::simbench::run(args),
         Command::SlurmTask { dir, submission } => {
             let code = sweep::slurm::task::run(&dir, submission)?;

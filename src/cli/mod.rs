@@ -9,6 +9,7 @@ pub mod metrics;
 #[cfg(feature = "torch")]
 pub mod planbench;
 pub mod roles;
+pub mod rollout;
 pub mod run_folder;
 #[cfg(feature = "torch")]
 pub mod sacbench;
