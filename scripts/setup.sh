@@ -117,9 +117,10 @@ PY
     echo "CUDA libraries installed into $libtorch/lib (${#pins[@]} wheels)."
 fi
 
-# The Python tests' venv: eclipse-zenoh, the release that speaks zenoh 1.10's protocol, and
-# tensorboard, whose event reader checks the runs' tb/ files.
-PYTHON_TEST_PACKAGES="eclipse-zenoh==1.10.2 tensorboard==2.21.0"
+# The Python tests' venv: eclipse-zenoh, the release that speaks zenoh 1.10's protocol,
+# tensorboard, whose event reader checks the runs' tb/ files, and what the Python package
+# (python/) is built and tested with: maturin, gymnasium, pytest.
+PYTHON_TEST_PACKAGES="eclipse-zenoh==1.10.2 tensorboard==2.21.0 maturin==1.16.0 gymnasium==1.4.0 pytest==9.2.0"
 venv=.deps/venv
 if [[ "$(cat "$venv/armprior-installed" 2>/dev/null)" != "$PYTHON_TEST_PACKAGES" ]]; then
     python3 -m venv --clear "$venv"
@@ -164,4 +165,13 @@ fi
 
 # Download every crate the workspace pins in Cargo.lock, so the build itself is offline.
 cargo fetch --locked
+
+# The Python package (python/, `import armprior`), built by maturin into an abi3 wheel and
+# installed into the test venv on every run: cargo rebuilds only what changed, so the venv
+# always holds this tree's build, which tests/python.rs checks by its source fingerprint.
+wheels=.deps/python-wheel
+rm -rf "$wheels"
+"$venv/bin/maturin" build --release --quiet --locked --manifest-path python/Cargo.toml \
+    --interpreter "$venv/bin/python" --out "$wheels"
+"$venv/bin/python" -m pip install --quiet --force-reinstall --no-deps "$wheels"/armprior-*.whl
 echo "armprior set-up done."
