@@ -87,19 +87,7 @@ def _costs_dict(costs: Any) -> dict[str, float]:
     if costs is None:
         return {}
     if isinstance(costs, str):
-        spec = costs.strip()
-        if spec in ("", "none"):
-            return {}
-        out: dict[str, float] = {}
-        for item in spec.split(","):
-            name, sep, weight = item.partition("=")
-            if not sep:
-                raise ValueError(f"costs {item!r}: expected NAME=WEIGHT, e.g. energy=0.1")
-            try:
-                out[name.strip()] = float(weight)
-            except ValueError:
-                raise ValueError(f"costs {item!r}: {weight.strip()!r} is not a number") from None
-        return _costs_dict(out)
+        return json.loads(_core.parse_costs(costs))
     if not isinstance(costs, dict):
         raise TypeError(f"costs must be a dict such as {{'energy': 0.1}}; got {type(costs).__name__}")
     out = {}

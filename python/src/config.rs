@@ -46,6 +46,14 @@ pub fn config(env_json: &str, costs_json: &str, metrics_json: &str) -> PyResult<
     Ok(config.validated().map_err(value_error)?.into_inner())
 }
 
+/// The command line's `--costs` form (`energy=0.1,smoothness=0.5`, `none`) as the JSON of its
+/// weights, parsed by the CLI's own parser (`CostWeights::parse`), so both refuse the same.
+#[pyfunction]
+pub fn parse_costs(spec: &str) -> PyResult<String> {
+    let costs = CostWeights::parse(spec).map_err(value_error)?;
+    Ok(serde_json::to_string(&costs).expect("the cost weights serialise"))
+}
+
 /// The env section's defaults as JSON: the keywords `armprior/Reach-v0` takes.
 #[pyfunction]
 pub fn env_defaults() -> String {

@@ -30,6 +30,7 @@ fn core_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics::velocity_peaks, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(config::env_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(config::parse_costs, m)?)?;
     m.add_function(wrap_pyfunction!(config::metrics_defaults, m)?)?;
     m.add("SOURCE_FINGERPRINT", env!("ARMPRIOR_SOURCE_FINGERPRINT"))?;
     m.add("OBS_DIM", armprior_common::OBS_DIM)?;

@@ -115,6 +115,7 @@ def test_every_env_field_is_a_keyword_and_a_given_target_is_reached_for():
         (lambda: ReachEnv(costs={"enrgy": 0.1}), ValueError, "unknown cost 'enrgy'"),
         (lambda: ReachEnv(costs={"energy": -0.1}), ValueError, "energy = -0.1"),
         (lambda: ReachEnv(costs="energy=x"), ValueError, "not a number"),
+        (lambda: ReachEnv(costs="energy=0.1,energy=0.2"), ValueError, "given twice"),
         (lambda: ReachEnv(costs={"energy": float("nan")}), ValueError, "must be finite"),
         (lambda: ReachEnv(link_mass=[1, 1, 1]), TypeError, "unknown env keyword(s) 'link_mass'"),
         (lambda: ReachEnv(link_masses=[1.0, -0.7, 0.3]), ValueError, "link_masses"),
@@ -173,3 +174,9 @@ def test_rollout_refuses_to_write_over_a_file_unasked(armprior_bin, tmp_path):
     assert out.read_text() == "kept\n"
     assert subprocess.run([*args, "--overwrite"], capture_output=True).returncode == 0
     assert out.read_text().startswith("episode,seed,step,a1,a2,a3,reward,")
+
+
+def test_costs_in_the_command_lines_form_mean_what_they_mean_there():
+    env = ReachEnv(costs="energy=0.1, smoothness=0.5")
+    assert env.costs == {"duration": 0.0, "energy": 0.1, "directness": 0.0, "smoothness": 0.5, "continuity": 0.0}
+    assert ReachEnv(costs="none").costs == ReachEnv().costs
