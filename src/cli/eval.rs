@@ -99,11 +99,29 @@ pub fn sac_policy(run: &Path, name: impl Into<String>) -> anyhow::Result<MlpPoli
     Ok(MlpPolicy::new(PolicyWeights::read_run(run)?, name, false)?)
 }
 
+/// `config`, or, when it names no file and `policy` is a training run's folder, that run's
+/// own saved config.toml, so the policy meets the arm it learned on.
+pub fn config_for_policy(policy: &str, config: &ConfigArgs) -> ConfigArgs {
+    let mut config = config.clone();
+    let run_config = Path::new(policy).join("config.toml");
+    if config.config.is_none() && !is_reference(policy) && run_config.is_file() {
+        config.config = Some(run_config);
+        config.saved = true;
+    }
+    config
+}
+
 fn is_reference(name: &str) -> bool {
     matches!(name, "random" | "scripted")
 }
 
-fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn Policy + Send>> {
+/// The policy `--policy NAME` names: `random`, `scripted`, or a training run's folder (SAC's
+/// policy, or planning over PlaNet's model).
+pub fn make_policy(
+    name: &str,
+    config: &Config,
+    seed: u64,
+) -> anyhow::Result<Box<dyn Policy + Send>> {
     Ok(match name {
         "random" => Box::new(RandomPolicy::new(seed)),
         "scripted" => Box::new(ScriptedPolicy::new(
@@ -132,12 +150,7 @@ fn make_policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     // A training run's folder brings its own config, so the policy meets the arm it learned on.
-    let run_config = Path::new(&args.policy).join("config.toml");
-    let mut config_args = args.config.clone();
-    if config_args.config.is_none() && !is_reference(&args.policy) && run_config.is_file() {
-        config_args.config = Some(run_config);
-        config_args.saved = true;
-    }
+    let config_args = config_for_policy(&args.policy, &args.config);
     let grid = args.grid.as_deref().map(GridSpec::parse).transpose()?;
     let config = config_args.resolve_with(|config| {
         if let Some(grid) = grid {

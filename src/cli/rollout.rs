@@ -4,17 +4,17 @@
 //! with `reset(seed + i)`, so the Python package's `reset(seed=seed + i)` replayed with the
 //! same actions must give the same rows (python/tests/test_env.py checks it on this file).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context as _};
-use armprior_common::{Config, Observation, Policy, ReachEnv, COST_NAMES, OBS_DIM};
+use armprior_common::{Observation, ReachEnv, COST_NAMES, OBS_DIM};
 
 use super::ConfigArgs;
 
 #[derive(clap::Args, Debug)]
 pub struct RolloutArgs {
-    /// The policy that acts: `random`, `scripted` or an `armprior train` run's folder (a SAC
-    /// run; its config.toml is used unless --config is given).
+    /// The policy that acts: `random`, `scripted` or an `armprior train` run's folder (its
+    /// config.toml is used unless --config is given), as `armprior eval --policy` takes it.
     #[arg(long, default_value = "random")]
     pub policy: String,
     #[command(flatten)]
@@ -43,14 +43,10 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         bail!("--episodes 0: give at least one episode");
     }
-    let mut config_args = args.config.clone();
-    let run_config = Path::new(&args.policy).join("config.toml");
-    if config_args.config.is_none() && run_config.is_file() {
-        config_args.config = Some(run_config);
-        config_args.saved = true;
-    }
-    let config = config_args.resolve()?.into_inner();
-    let mut policy = policy(&args.policy, &config, args.seed)?;
+    let config = super::eval::config_for_policy(&args.policy, &args.config)
+        .resolve()?
+        .into_inner();
+    let mut policy = super::eval::make_policy(&args.policy, &config, args.seed)?;
     let mut writer = csv::Writer::from_path(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     writer.write_record(header())?;
@@ -76,23 +72,6 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", args.out.display()))?;
     eprintln!("wrote {}", args.out.display());
     Ok(())
-}
-
-fn policy(name: &str, config: &Config, seed: u64) -> anyhow::Result<Box<dyn Policy>> {
-    Ok(match name {
-        "random" => Box::new(armprior_common::RandomPolicy::new(seed)),
-        "scripted" => Box::new(armprior_common::ScriptedPolicy::new(
-            config.env.clone(),
-            config.scripted.clone(),
-        )),
-        run if Path::new(run).is_dir() => Box::new(super::eval::sac_policy(
-            Path::new(run),
-            armprior_evaluator::sac_agent_name(config),
-        )?),
-        other => {
-            bail!("unknown --policy {other:?}: expected random, scripted or a SAC run's folder")
-        }
-    })
 }
 
 fn header() -> Vec<String> {
