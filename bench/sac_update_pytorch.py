@@ -1,4 +1,4 @@
-"""The SAC update of learner/src/sac.rs written in PyTorch: same networks (2x128 ReLU
+"""The SAC update of sac/src/update.rs written in PyTorch: same networks (2x128 ReLU
 MLPs, tanh-squashed Gaussian actor with log_std squashed into [-5, 2], twin critics with
 Polyak targets), same losses, Adam, automatic entropy tuning, same batch size and thread
 count. Times updates on a fixed random batch and prints one JSON line.

@@ -11,7 +11,7 @@ use std::path::Path;
 
 use tch::{Kind, Tensor};
 
-use crate::flat::{copy_named, read_named};
+use crate::checkpoint::{copy_named, read_named};
 use crate::{Error, Result};
 
 const BETA1: f64 = 0.9;

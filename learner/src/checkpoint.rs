@@ -2,10 +2,12 @@
 //! checkpoint and swapped in by renames, so a kill at any moment leaves one whole checkpoint
 //! (`checkpoint/`, or `checkpoint.old/` mid-swap, which a resume takes).
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use armprior_bus::RejectCounts;
 use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
 
 use crate::algorithm::Algorithm;
 use crate::{Error, Result};
@@ -120,4 +122,41 @@ pub fn load<A: Algorithm>(config: &armprior_common::Config, out: &Path) -> Resul
 /// Attaches `path` to an I/O error.
 pub fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |e| Error::Checkpoint(format!("{}: {e}", path.display()))
+}
+
+/// Reads a safetensors file into a map by name.
+pub fn read_named(path: &Path) -> Result<HashMap<String, Tensor>> {
+    if !path.is_file() {
+        return Err(Error::Checkpoint(format!("missing {}", path.display())));
+    }
+    Ok(Tensor::read_safetensors(path)?.into_iter().collect())
+}
+
+/// Copies each `saved` tensor into the like-named slot of `slots`, refusing a missing name or
+/// a shape or kind that differs (before writing anything). SAC's flat networks and
+/// their Adam restore with it, as PlaNet's `adam.rs` does.
+pub fn copy_named(
+    slots: Vec<(String, Tensor)>,
+    saved: &HashMap<String, Tensor>,
+    path: &Path,
+) -> Result<()> {
+    let bad = |why: String| Error::Checkpoint(format!("{}: {why}", path.display()));
+    // Check everything before writing anything, so a bad file leaves the network whole.
+    for (name, slot) in &slots {
+        let t = saved.get(name).ok_or_else(|| bad(format!("no {name}")))?;
+        if t.size() != slot.size() || t.kind() != Kind::Float {
+            return Err(bad(format!(
+                "{name} is {:?} {:?}, expected Float {:?}",
+                t.kind(),
+                t.size(),
+                slot.size()
+            )));
+        }
+    }
+    tch::no_grad(|| {
+        for (name, mut slot) in slots {
+            slot.copy_(&saved[&name]);
+        }
+    });
+    Ok(())
 }

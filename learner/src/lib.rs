@@ -1,25 +1,23 @@
-//! The learner role and what it trains: the generic role loop ([`role`]) with its intake,
-//! scheduling, learning curve and checkpoints, the [`Algorithm`] trait it drives, the libtorch
-//! helpers ([`adam`] for PlaNet's `VarStore`, [`flat`] for SAC's flat networks), and Soft
-//! Actor-Critic ([`sac`]: the paper's and CrossQ). PlaNet's model trainer (the `planner`
-//! crate) is the other algorithm; it uses the role and the helpers, not SAC.
+//! The learner role: the generic role loop ([`role`]) with its intake, scheduling, learning
+//! curve and checkpoints, the [`Algorithm`] trait it drives, its one [`Error`], and the
+//! libtorch helpers the algorithms share ([`adam`] for PlaNet's `VarStore`, [`schedule`]'s
+//! learning-rate decay, [`device`], the tensor files in [`checkpoint`]). The algorithms are
+//! crates of their own that depend on this one and not on each other: Soft Actor-Critic
+//! (`armprior-sac`) and PlaNet's model trainer (`armprior-planner`).
 
 pub mod adam;
 pub mod algorithm;
 pub mod checkpoint;
 pub mod curve;
 pub mod device;
-pub mod flat;
 pub mod intake;
 pub mod role;
-pub mod sac;
 pub mod schedule;
 pub mod tensorboard;
 
 pub use algorithm::{Algorithm, Schedule};
 pub use checkpoint::{read_counters, Counters};
 pub use role::LearnerOptions;
-pub use sac::{Batch, CostScale, ReplayBuffer, Returns, Sac, SacLearner, UpdateStats};
 
 /// Keeps freed memory in the process rather than handing it back to the kernel, for a process
 /// that trains on libtorch. glibc serves every block of 128 KiB or more with its own `mmap`
@@ -49,19 +47,9 @@ pub enum Error {
     Bus(#[from] armprior_bus::Error),
     #[error(transparent)]
     Core(#[from] armprior_common::Error),
-    /// An error of an algorithm outside this crate (PlaNet's), kept whole with its source.
-    #[error(transparent)]
-    Algorithm(Box<dyn std::error::Error + Send + Sync>),
+    /// A trained model's weights that do not fit the model (PlaNet's safetensors).
+    #[error("model weights: {0}")]
+    Weights(String),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
-
-/// libtorch's random generator is global to the process and a crate's unit tests run on
-/// parallel threads: a test that seeds it, or draws from it (a fresh network's
-/// initialisation, SAC's action noise), holds this lock for its whole length, so a seeded
-/// test gets its own draws and no other test's draws land between its seed and its use.
-#[cfg(test)]
-pub(crate) fn torch_rng_lock() -> std::sync::MutexGuard<'static, ()> {
-    static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
-}

@@ -38,15 +38,6 @@ pub struct PlanetLearner {
     replay: SequenceReplay,
 }
 
-/// The learner role's error for a planner error: a learner error it wrapped comes back out,
-/// any other travels whole (message and source) as the algorithm's.
-fn planner_error(e: crate::Error) -> Error {
-    match e {
-        crate::Error::Learner(e) => e,
-        other => Error::Algorithm(Box::new(other)),
-    }
-}
-
 impl Algorithm for PlanetLearner {
     fn create(config: &Config) -> Result<Self> {
         let device = armprior_learner::device::resolve(config.train.device)?;
@@ -69,7 +60,7 @@ impl Algorithm for PlanetLearner {
             device,
         )
         .with_budget(Self::schedule(config).updates_by(config.train.steps));
-        trainer.load(dir, counters.updates).map_err(planner_error)?;
+        trainer.load(dir, counters.updates)?;
         let path = dir.join("sequences.bin");
         let replay = SequenceReplay::load(&path, config.planet.replay_capacity)
             .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
@@ -124,7 +115,7 @@ impl Algorithm for PlanetLearner {
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
-        self.trainer.save(dir).map_err(planner_error)?;
+        self.trainer.save(dir)?;
         let path = dir.join("sequences.bin");
         self.replay
             .save(&path)
@@ -134,7 +125,7 @@ impl Algorithm for PlanetLearner {
     fn export(&self, out: &Path) -> Result<()> {
         // Through a temporary file and a rename, so a reader never sees half a model.
         let tmp = out.join("model.tmp.safetensors");
-        self.trainer.save_model(&tmp).map_err(planner_error)?;
+        self.trainer.save_model(&tmp)?;
         std::fs::rename(&tmp, out.join(MODEL_FILE))
             .map_err(|e| Error::Checkpoint(format!("{}: {e}", out.display())))
     }

@@ -16,18 +16,6 @@ pub use model::{Rssm, Sizes};
 pub use replay::SequenceReplay;
 pub use trainer::{ModelTrainer, TrainStats};
 
-#[derive(Debug, thiserror::Error)]
-pub enum Error {
-    #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
-    #[error("checkpoint: {0}")]
-    Checkpoint(String),
-    #[error("model weights: {0}")]
-    Weights(String),
-    #[error(transparent)]
-    Learner(#[from] armprior_learner::Error),
-    #[error(transparent)]
-    Core(#[from] armprior_common::Error),
-}
-
-pub type Result<T, E = Error> = std::result::Result<T, E>;
+/// The learner role's error: PlaNet's model, trainer and planner fail with the same type
+/// the role and SAC do, so nothing crossing the role's boundary is wrapped twice.
+pub use armprior_learner::{Error, Result};

@@ -7,9 +7,10 @@ use armprior_common::{Algo, Config};
 use {
     armprior_bus::{Keys, LearnerMetrics, Session},
     armprior_common::Validated,
-    armprior_learner::{Counters, LearnerOptions, SacLearner},
+    armprior_learner::{Counters, LearnerOptions},
     armprior_planner::algorithm::PlanetLearner,
     armprior_planner::PlanningAgent,
+    armprior_sac::SacLearner,
     std::sync::atomic::AtomicBool,
 };
 

@@ -18,7 +18,7 @@ use armprior_common::transition::Transition;
 use armprior_common::{Policy, RandomPolicy, ReachEnv};
 use armprior_learner::intake::{ingest, Streams};
 use armprior_learner::Counters;
-use armprior_learner::ReplayBuffer;
+use armprior_sac::ReplayBuffer;
 
 use super::ConfigArgs;
 

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
-use armprior_learner::{Batch, Sac};
+use armprior_sac::{Batch, Sac};
 use rand::{Rng, SeedableRng};
 
 use super::ConfigArgs;

@@ -29,10 +29,10 @@ use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::policy_net::{DenseLayer, PolicyWeights};
 use tch::{Kind, Tensor};
 
-use crate::flat::{
-    read_named, AdamConfig, FlatAdam, FlatGrad, FlatParams, Init, ParamSpec, ScalarAdam,
-};
-use crate::sac::replay::Batch;
+use armprior_learner::checkpoint::read_named;
+
+use crate::flat::{AdamConfig, FlatAdam, FlatGrad, FlatParams, Init, ParamSpec, ScalarAdam};
+use crate::replay::Batch;
 use crate::{Error, Result};
 
 const LOG_2PI: f64 = 1.837_877_066_409_345_5;

@@ -1,6 +1,10 @@
-//! Soft Actor-Critic: the networks and one flat update ([`update`]), its uniform replay
-//! ([`replay`]), and [`SacLearner`], SAC's place in the learner role.
+//! Soft Actor-Critic on libtorch, the paper's and CrossQ: the networks and one flat update
+//! ([`update`]) over flat parameter buffers ([`flat`]), its uniform replay ([`replay`]), and
+//! [`SacLearner`], SAC's place in the learner role (`armprior_learner::role`). A crate of its
+//! own so that PlaNet (the `planner` crate), which shares the role and its helpers with SAC,
+//! does not link SAC; both speak the role's one error type.
 
+pub mod flat;
 pub mod replay;
 pub mod update;
 
@@ -15,9 +19,9 @@ use rand_chacha::ChaCha8Rng;
 pub use replay::{Batch, CostScale, ReplayBuffer, Returns};
 pub use update::{Sac, UpdateStats};
 
-use crate::algorithm::{Algorithm, Schedule};
-use crate::checkpoint::{write_atomically, Counters};
-use crate::{Error, Result};
+use armprior_learner::checkpoint::{write_atomically, Counters};
+use armprior_learner::{Algorithm, Schedule};
+pub use armprior_learner::{Error, Result};
 
 /// SAC's update statistics, in order. `cost_scale` is the share of the run's cost weights
 /// inside the critic's targets: it climbs from 0 to 1 while `sac.cost_warmup` ramps the costs
@@ -80,7 +84,7 @@ impl Algorithm for SacLearner {
             sac: Sac::new(
                 &config.sac,
                 config.train.seed,
-                crate::device::resolve(config.train.device)?,
+                armprior_learner::device::resolve(config.train.device)?,
             )?,
             replay: ReplayBuffer::new(config.sac.replay_capacity),
             batch: Batch::default(),
@@ -92,7 +96,7 @@ impl Algorithm for SacLearner {
     }
 
     fn load(config: &Config, dir: &Path, counters: &Counters) -> Result<Self> {
-        let device = crate::device::resolve(config.train.device)?;
+        let device = armprior_learner::device::resolve(config.train.device)?;
         let mut sac = Sac::new(&config.sac, config.train.seed ^ counters.updates, device)?;
         sac.load(dir, counters.updates)?;
         let path = dir.join("replay.bin");
@@ -204,6 +208,16 @@ impl Algorithm for SacLearner {
         let policy = serde_json::to_string(&weights).expect("weights serialise");
         write_atomically(&out.join("policy.json"), policy.as_bytes())
     }
+}
+
+/// libtorch's random generator is global to the process and a crate's unit tests run on
+/// parallel threads: a test that seeds it, or draws from it (a fresh network's
+/// initialisation, SAC's action noise), holds this lock for its whole length, so a seeded
+/// test gets its own draws and no other test's draws land between its seed and its use.
+#[cfg(test)]
+pub(crate) fn torch_rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 #[cfg(test)]

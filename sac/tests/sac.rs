@@ -5,7 +5,7 @@ use armprior_common::config::SacConfig;
 use armprior_common::env::{ACTION_DIM, OBS_DIM};
 use armprior_common::policy_net::MlpPolicy;
 use armprior_common::transition::Transition;
-use armprior_learner::{Batch, ReplayBuffer, Returns, Sac};
+use armprior_sac::{Batch, ReplayBuffer, Returns, Sac};
 use rand::{Rng, SeedableRng};
 
 fn random_obs(rng: &mut impl Rng, n: usize) -> Vec<f32> {

@@ -20,6 +20,8 @@ use std::path::Path;
 
 use tch::{Kind, Tensor};
 
+use armprior_learner::checkpoint::{copy_named, read_named};
+
 use crate::{Error, Result};
 
 /// How a parameter starts.
@@ -233,42 +235,6 @@ impl FlatGrad {
     pub fn flat(&self) -> &Tensor {
         &self.flat
     }
-}
-
-/// Reads a safetensors file into a map by name.
-pub fn read_named(path: &Path) -> Result<HashMap<String, Tensor>> {
-    if !path.is_file() {
-        return Err(Error::Checkpoint(format!("missing {}", path.display())));
-    }
-    Ok(Tensor::read_safetensors(path)?.into_iter().collect())
-}
-
-/// Copies each `saved` tensor into the like-named slot of `slots`, refusing a missing name or
-/// a shape or kind that differs (before writing anything). `adam.rs` restores with it too.
-pub(crate) fn copy_named(
-    slots: Vec<(String, Tensor)>,
-    saved: &HashMap<String, Tensor>,
-    path: &Path,
-) -> Result<()> {
-    let bad = |why: String| Error::Checkpoint(format!("{}: {why}", path.display()));
-    // Check everything before writing anything, so a bad file leaves the network whole.
-    for (name, slot) in &slots {
-        let t = saved.get(name).ok_or_else(|| bad(format!("no {name}")))?;
-        if t.size() != slot.size() || t.kind() != Kind::Float {
-            return Err(bad(format!(
-                "{name} is {:?} {:?}, expected Float {:?}",
-                t.kind(),
-                t.size(),
-                slot.size()
-            )));
-        }
-    }
-    tch::no_grad(|| {
-        for (name, mut slot) in slots {
-            slot.copy_(&saved[&name]);
-        }
-    });
-    Ok(())
 }
 
 /// Adam's hyperparameters.
