@@ -1,6 +1,7 @@
-//! What the learner role trains: any [`Algorithm`] (SAC's networks and uniform replay, in
-//! [`crate::sac`]; PlaNet's world model and sequence replay, in the `planner` crate), and the
-//! [`Schedule`] that tells the role when it updates and publishes.
+//! What the learner role trains: any [`Algorithm`] (SAC's networks and uniform replay, in the
+//! `sac` crate; PlaNet's world model and sequence replay, in the `planner` crate), the
+//! [`Schedule`] that tells the role when it updates and publishes, and the [`Stat`]s its
+//! updates report.
 
 use std::path::Path;
 
@@ -32,6 +33,44 @@ impl Schedule {
     }
 }
 
+/// How a learning-curve row shows a statistic over the updates since the row before.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Summary {
+    /// Their mean.
+    Mean,
+    /// The largest, so a spike between rows shows (PlaNet's `grad_norm_max`).
+    Max,
+}
+
+/// One update statistic: its learning-curve column (and live-metrics name) and its summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stat {
+    pub name: &'static str,
+    pub summary: Summary,
+}
+
+impl Stat {
+    pub const fn mean(name: &'static str) -> Self {
+        Self {
+            name,
+            summary: Summary::Mean,
+        }
+    }
+
+    pub const fn max(name: &'static str) -> Self {
+        Self {
+            name,
+            summary: Summary::Max,
+        }
+    }
+}
+
+/// The statistics of an update, without their values: an algorithm's curve columns, from the
+/// same list its updates report, so the two cannot differ.
+pub fn columns(statistics: Vec<(Stat, f64)>) -> Vec<Stat> {
+    statistics.into_iter().map(|(stat, _)| stat).collect()
+}
+
 /// A learning algorithm as the learner role drives it: a replay, an update, weights to
 /// publish and a checkpoint.
 pub trait Algorithm: Sized {
@@ -47,13 +86,12 @@ pub trait Algorithm: Sized {
     fn push_batch(&mut self, batch: &TransitionBatch, n: usize);
     /// Transitions stored.
     fn buffer_len(&self) -> usize;
-    /// One update; its statistics in [`Self::stat_names`] order.
-    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64>;
+    /// One update; each of its statistics with its value.
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<(Stat, f64)>;
     /// Updates taken so far.
     fn updates(&self) -> u64;
-    /// Names of the update statistics (learning-curve columns). A curve row shows each one's
-    /// mean over the updates since the row before, and one named `*_max` their largest.
-    fn stat_names(&self) -> &'static [&'static str];
+    /// The statistics its updates report, in the learning curve's column order.
+    fn stats(&self) -> Vec<Stat>;
     /// The weights message actors and evaluators take, encoded (the role seals it), naming
     /// the `learner` session that sends it; with the version it carries (the role publishes
     /// the versions it sent, which scorecards are checked against).

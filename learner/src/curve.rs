@@ -45,7 +45,7 @@ pub struct CurveWriter {
     writer: csv::Writer<File>,
     /// The same rows as TensorBoard scalars, in `tb/`.
     events: EventWriter,
-    stat_names: &'static [&'static str],
+    stat_names: Vec<&'static str>,
     path: PathBuf,
     /// The environment steps of the last row written or kept.
     last_step: Option<u64>,
@@ -55,7 +55,7 @@ impl CurveWriter {
     /// `out/metrics.csv`, fresh, or on `resume` keeping the rows at or before `env_steps`.
     pub fn open(
         out: &Path,
-        stat_names: &'static [&'static str],
+        stat_names: &[&'static str],
         resume: bool,
         env_steps: u64,
     ) -> Result<Self> {
@@ -97,7 +97,7 @@ impl CurveWriter {
         Ok(Self {
             writer,
             events: EventWriter::create(&out.join("tb"))?,
-            stat_names,
+            stat_names: stat_names.to_vec(),
             path,
             last_step,
         })
@@ -137,7 +137,7 @@ impl CurveWriter {
         self.writer.flush().map_err(|e| csv_error(path, e))?;
         self.last_step = Some(m.env_steps);
         // Every column but the step itself, by its metrics.csv name; empty cells are absent.
-        let header = header(self.stat_names);
+        let header = header(&self.stat_names);
         let scalars: Vec<(&str, f64)> = header
             .iter()
             .zip(&row)

@@ -15,7 +15,7 @@ pub mod role;
 pub mod schedule;
 pub mod tensorboard;
 
-pub use algorithm::{Algorithm, Schedule};
+pub use algorithm::{Algorithm, Schedule, Stat, Summary};
 pub use checkpoint::{read_counters, Counters};
 pub use role::LearnerOptions;
 

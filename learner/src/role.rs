@@ -24,7 +24,7 @@ use armprior_common::{Config, Validated};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::algorithm::Algorithm;
+use crate::algorithm::{Algorithm, Stat, Summary};
 use crate::checkpoint::{self, io, Counters};
 use crate::curve::CurveWriter;
 use crate::intake::{self, Ingested, Streams};
@@ -60,42 +60,40 @@ struct Window {
     started: Instant,
 }
 
-/// The update statistics since the last curve row: each one's mean over the window's
-/// updates, except a statistic named `*_max` (PlaNet's `grad_norm_max`), which is its
-/// largest, so a spike between rows shows. Empty while no update was taken.
+/// The update statistics since the last curve row, each summarised as its [`Stat`] says
+/// (the mean of the window's updates, or their largest). Empty while no update was taken.
 #[derive(Debug, Default, Clone)]
 struct StatWindow {
-    sums: Vec<f64>,
-    maxes: Vec<f64>,
+    /// Each statistic with the sum and the largest of its values in the window.
+    slots: Vec<(Stat, f64, f64)>,
     updates: u64,
 }
 
 impl StatWindow {
-    fn add(&mut self, stats: &[f64]) {
-        if self.updates == 0 {
-            self.sums = stats.to_vec();
-            self.maxes = stats.to_vec();
-        } else {
-            for ((sum, max), &v) in self.sums.iter_mut().zip(&mut self.maxes).zip(stats) {
-                *sum += v;
-                *max = max.max(v);
+    fn add(&mut self, stats: &[(Stat, f64)]) {
+        for &(stat, v) in stats {
+            match self.slots.iter_mut().find(|(s, ..)| *s == stat) {
+                Some((_, sum, max)) => {
+                    *sum += v;
+                    *max = max.max(v);
+                }
+                None => self.slots.push((stat, v, v)),
             }
         }
         self.updates += 1;
     }
 
-    /// The statistics as `names` says each is reported (none before the first update).
-    fn values(&self, names: &[&str]) -> Vec<f64> {
+    /// Each statistic by name as its summary says (none before the first update).
+    fn values(&self) -> Vec<(&'static str, f64)> {
         let n = self.updates.max(1) as f64;
-        names
+        self.slots
             .iter()
-            .zip(self.sums.iter().zip(&self.maxes))
-            .map(|(name, (sum, max))| {
-                if name.ends_with("_max") {
-                    *max
-                } else {
-                    sum / n
-                }
+            .map(|&(stat, sum, max)| {
+                let value = match stat.summary {
+                    Summary::Mean => sum / n,
+                    Summary::Max => max,
+                };
+                (stat.name, value)
             })
             .collect()
     }
@@ -186,13 +184,9 @@ impl<A: Algorithm> Learner<A> {
     }
 
     /// One update of the algorithm; its statistics, unless they are not finite.
-    fn update(&mut self, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Result<Vec<(Stat, f64)>> {
         let stats = self.algorithm.update(rng);
-        finite_stats(
-            self.algorithm.stat_names(),
-            &stats,
-            self.algorithm.updates(),
-        )?;
+        finite_stats(&stats, self.algorithm.updates())?;
         Ok(stats)
     }
 
@@ -228,15 +222,12 @@ impl<A: Algorithm> Learner<A> {
             inbox_dropped,
             buffer_size: self.algorithm.buffer_len() as u64,
             algo: self.algorithm.algo().name().to_owned(),
-            losses: {
-                let names = self.algorithm.stat_names();
-                let values = window.stats.values(names);
-                names
-                    .iter()
-                    .zip(values)
-                    .map(|(name, v)| ((*name).to_owned(), v))
-                    .collect()
-            },
+            losses: window
+                .stats
+                .values()
+                .into_iter()
+                .map(|(name, v)| (name.to_owned(), v))
+                .collect(),
             episodes: window.episodes,
             episode_return: window.returns / episodes,
             success_rate: window.successes as f64 / episodes,
@@ -411,9 +402,10 @@ impl<'a, A: Algorithm> Role<'a, A> {
     ) -> Result<Self> {
         let (t, b) = (&config.train, &config.bus);
         let counters = learner.counters;
+        let stat_names: Vec<&str> = learner.algorithm.stats().iter().map(|s| s.name).collect();
         let curve = CurveWriter::open(
             &options.out,
-            learner.algorithm.stat_names(),
+            &stat_names,
             options.resume,
             counters.env_steps,
         )?;
@@ -726,11 +718,12 @@ fn scorecard_of_published(
 /// An update whose statistics are not finite has broken the networks: the learner stops
 /// with this error before it publishes or checkpoints them, so the last checkpoint (and the
 /// weights the actors hold) stay the last good ones.
-fn finite_stats(names: &[&str], stats: &[f64], updates: u64) -> Result<()> {
-    match names.iter().zip(stats).find(|(_, v)| !v.is_finite()) {
+fn finite_stats(stats: &[(Stat, f64)], updates: u64) -> Result<()> {
+    match stats.iter().find(|(_, v)| !v.is_finite()) {
         None => Ok(()),
-        Some((name, v)) => Err(crate::Error::Diverged(format!(
-            "{name} = {v} at update {updates}; the last checkpoint is the last good state"
+        Some((stat, v)) => Err(crate::Error::Diverged(format!(
+            "{} = {v} at update {updates}; the last checkpoint is the last good state",
+            stat.name
         ))),
     }
 }
@@ -754,17 +747,35 @@ mod tests {
     #[test]
     fn a_curve_row_shows_the_mean_of_the_updates_since_the_last_and_the_largest_of_a_max_statistic()
     {
-        let names = ["losses/observation", "grad_norm", "grad_norm_max"];
+        let stats = [
+            Stat::mean("losses/observation"),
+            Stat::mean("grad_norm"),
+            Stat::max("grad_norm_max"),
+        ];
         let mut window = StatWindow::default();
-        assert!(window.values(&names).is_empty(), "no update, no values");
-        for stats in [[0.2, 3.0, 3.0], [0.4, 11.0, 11.0], [0.3, 1.0, 1.0]] {
-            window.add(&stats);
+        assert!(window.values().is_empty(), "no update, no values");
+        for values in [[0.2, 3.0, 3.0], [0.4, 11.0, 11.0], [0.3, 1.0, 1.0]] {
+            let update: Vec<(Stat, f64)> = stats.into_iter().zip(values).collect();
+            window.add(&update);
         }
         // Means (0.2 + 0.4 + 0.3) / 3 and (3 + 11 + 1) / 3; the largest norm, 11.
-        let values = window.values(&names);
-        assert!((values[0] - 0.3).abs() < 1e-12, "{values:?}");
-        assert!((values[1] - 5.0).abs() < 1e-12, "{values:?}");
-        assert_eq!(values[2], 11.0);
+        let values = window.values();
+        let names: Vec<&str> = values.iter().map(|(name, _)| *name).collect();
+        assert_eq!(names, ["losses/observation", "grad_norm", "grad_norm_max"]);
+        assert!((values[0].1 - 0.3).abs() < 1e-12, "{values:?}");
+        assert!((values[1].1 - 5.0).abs() < 1e-12, "{values:?}");
+        assert_eq!(values[2].1, 11.0);
+    }
+
+    /// What a statistic is summarised by is its kind, not its name: a mean named `*_max`
+    /// is still a mean, and a largest under any name still the largest.
+    #[test]
+    fn a_statistic_is_summarised_by_its_kind_whatever_its_name() {
+        let (mean, max) = (Stat::mean("peak_max"), Stat::max("norm"));
+        let mut window = StatWindow::default();
+        window.add(&[(mean, 1.0), (max, 4.0)]);
+        window.add(&[(mean, 3.0), (max, 2.0)]);
+        assert_eq!(window.values(), [("peak_max", 2.0), ("norm", 4.0)]);
     }
 
     /// A budget of 100 steps, an update per step from the first.
@@ -822,13 +833,13 @@ mod tests {
 
     #[test]
     fn a_non_finite_statistic_stops_the_learner_naming_it() {
-        let names = ["losses/critic", "alpha"];
-        assert!(finite_stats(&names, &[0.5, 0.1], 7).is_ok());
-        let err = finite_stats(&names, &[f64::NAN, 0.1], 7)
+        let (critic, alpha) = (Stat::mean("losses/critic"), Stat::mean("alpha"));
+        assert!(finite_stats(&[(critic, 0.5), (alpha, 0.1)], 7).is_ok());
+        let err = finite_stats(&[(critic, f64::NAN), (alpha, 0.1)], 7)
             .unwrap_err()
             .to_string();
         assert!(err.contains("losses/critic = NaN at update 7"), "{err}");
-        let err = finite_stats(&names, &[0.5, f64::INFINITY], 8)
+        let err = finite_stats(&[(critic, 0.5), (alpha, f64::INFINITY)], 8)
             .unwrap_err()
             .to_string();
         assert!(err.contains("alpha = inf"), "{err}");

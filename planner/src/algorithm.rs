@@ -7,27 +7,12 @@ use std::path::Path;
 use armprior_bus::{self as bus, TransitionBatch};
 use armprior_common::config::Algo;
 use armprior_common::Config;
-use armprior_learner::{Algorithm, Counters, Error, Result, Schedule};
+use armprior_learner::algorithm::columns;
+use armprior_learner::{Algorithm, Counters, Error, Result, Schedule, Stat};
 use rand_chacha::ChaCha8Rng;
 
 use crate::replay::SequenceReplay;
-use crate::trainer::ModelTrainer;
-
-/// The model trainer's statistics with the value head's loss (`planet.terminal_value`), in
-/// order (see [`crate::TrainStats::named`]). A curve row shows each one's mean since the row
-/// before, and `grad_norm_max` the largest gradient norm of those updates.
-pub const PLANET_STATS_WITH_VALUE: [&str; 7] = [
-    "losses/observation",
-    "losses/reward",
-    "losses/kl",
-    "kl",
-    "grad_norm",
-    "grad_norm_max",
-    "losses/value",
-];
-
-/// The model trainer's statistics without a value head: all but the last of the above.
-pub const PLANET_STATS: &[&str] = PLANET_STATS_WITH_VALUE.split_last().unwrap().1;
+use crate::trainer::{ModelTrainer, TrainStats};
 
 /// The run folder's copy of the trained model, which `armprior eval --policy RUN_DIR` plans
 /// with (safetensors: readable from Python too).
@@ -92,21 +77,25 @@ impl Algorithm for PlanetLearner {
         self.replay.len()
     }
 
-    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        let stats = self.trainer.train_step(&self.replay, rng);
-        stats.named().into_iter().map(|(_, v)| v).collect()
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<(Stat, f64)> {
+        self.trainer.train_step(&self.replay, rng).statistics()
     }
 
     fn updates(&self) -> u64 {
         self.trainer.steps()
     }
 
-    fn stat_names(&self) -> &'static [&'static str] {
-        if self.trainer.model().sizes.value {
-            &PLANET_STATS_WITH_VALUE
-        } else {
-            PLANET_STATS
-        }
+    /// The model's losses, and the value head's where the model has one
+    /// (`planet.terminal_value`).
+    fn stats(&self) -> Vec<Stat> {
+        let value = self.trainer.model().sizes.value;
+        columns(
+            TrainStats {
+                value_loss: value.then_some(0.0),
+                ..TrainStats::default()
+            }
+            .statistics(),
+        )
     }
 
     fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<(u64, Vec<u8>)> {

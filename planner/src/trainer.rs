@@ -26,6 +26,7 @@ use armprior_common::env::layout;
 use armprior_common::{PlanetConfig, ACTION_DIM, OBS_DIM};
 use armprior_learner::adam::Adam;
 use armprior_learner::schedule::linear_decay_factor;
+use armprior_learner::Stat;
 use rand::Rng;
 use tch::{nn, Device, Kind, Tensor};
 
@@ -49,22 +50,22 @@ pub struct TrainStats {
 }
 
 impl TrainStats {
-    /// By name, for the learner's metrics and learning curve.
-    pub fn named(&self) -> Vec<(&'static str, f64)> {
-        let mut named = vec![
-            ("losses/observation", self.observation_loss),
-            ("losses/reward", self.reward_loss),
-            ("losses/kl", self.kl_loss),
-            ("kl", self.kl),
-            ("grad_norm", self.grad_norm),
-            // One step's largest is its own; the learner's curve row keeps the largest of
-            // the steps since the row before (the role's `*_max` statistics).
-            ("grad_norm_max", self.grad_norm),
+    /// By name, for the learner's metrics and learning curve: each the mean of the steps
+    /// since the curve row before, but `grad_norm_max`, their largest gradient norm (one
+    /// step's largest is its own).
+    pub fn statistics(&self) -> Vec<(Stat, f64)> {
+        let mut statistics = vec![
+            (Stat::mean("losses/observation"), self.observation_loss),
+            (Stat::mean("losses/reward"), self.reward_loss),
+            (Stat::mean("losses/kl"), self.kl_loss),
+            (Stat::mean("kl"), self.kl),
+            (Stat::mean("grad_norm"), self.grad_norm),
+            (Stat::max("grad_norm_max"), self.grad_norm),
         ];
         if let Some(value) = self.value_loss {
-            named.push(("losses/value", value));
+            statistics.push((Stat::mean("losses/value"), value));
         }
-        named
+        statistics
     }
 
     /// The stats of two shares of one batch (each divided by the batch's counts): their sum.
@@ -984,7 +985,7 @@ mod tests {
         );
         // Its loss is reported beside the model's.
         let stats = trainer.train_step(&replay, &mut rng);
-        assert_eq!(stats.named().last().unwrap().0, "losses/value");
+        assert_eq!(stats.statistics().last().unwrap().0.name, "losses/value");
     }
 
     /// The parameters as one vector, in the export's order.

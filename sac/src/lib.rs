@@ -19,21 +19,25 @@ use rand_chacha::ChaCha8Rng;
 pub use replay::{Batch, CostScale, ReplayBuffer, Returns};
 pub use update::{Sac, UpdateStats};
 
+use armprior_learner::algorithm::{columns, Stat};
 use armprior_learner::checkpoint::{write_atomically, Counters};
 use armprior_learner::{Algorithm, Schedule};
 pub use armprior_learner::{Error, Result};
 
-/// SAC's update statistics, in order. `cost_scale` is the share of the run's cost weights
-/// inside the critic's targets: it climbs from 0 to 1 while `sac.cost_warmup` ramps the costs
-/// in, and is 1 after the ramp and in a run without costs (nothing is repriced then).
-pub const SAC_STATS: [&str; 6] = [
-    "losses/critic",
-    "losses/actor",
-    "losses/alpha",
-    "alpha",
-    "entropy",
-    "cost_scale",
-];
+/// SAC's update statistics, by name, each the mean of the updates since the curve row before.
+/// `cost_scale` is the share of the run's cost weights inside the critic's targets: it climbs
+/// from 0 to 1 while `sac.cost_warmup` ramps the costs in, and is 1 after the ramp and in a
+/// run without costs (nothing is repriced then).
+fn statistics(s: &UpdateStats, cost_scale: f64) -> Vec<(Stat, f64)> {
+    vec![
+        (Stat::mean("losses/critic"), s.critic_loss),
+        (Stat::mean("losses/actor"), s.actor_loss),
+        (Stat::mean("losses/alpha"), s.alpha_loss),
+        (Stat::mean("alpha"), s.alpha),
+        (Stat::mean("entropy"), s.entropy),
+        (Stat::mean("cost_scale"), cost_scale),
+    ]
+}
 
 /// SAC as the learner role trains it: the networks and the uniform replay.
 pub struct SacLearner {
@@ -152,7 +156,7 @@ impl Algorithm for SacLearner {
         self.replay.len()
     }
 
-    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    fn update(&mut self, rng: &mut ChaCha8Rng) -> Vec<(Stat, f64)> {
         let returns = Returns {
             n: self.cfg.n_step,
             gamma: self.cfg.gamma,
@@ -165,23 +169,15 @@ impl Algorithm for SacLearner {
         });
         self.replay
             .sample_into(self.cfg.batch_size, returns, costs, rng, &mut self.batch);
-        let s = self.sac.update(&self.batch);
-        vec![
-            s.critic_loss,
-            s.actor_loss,
-            s.alpha_loss,
-            s.alpha,
-            s.entropy,
-            scale,
-        ]
+        statistics(&self.sac.update(&self.batch), scale)
     }
 
     fn updates(&self) -> u64 {
         self.sac.updates()
     }
 
-    fn stat_names(&self) -> &'static [&'static str] {
-        &SAC_STATS
+    fn stats(&self) -> Vec<Stat> {
+        columns(statistics(&UpdateStats::default(), 1.0))
     }
 
     fn weights_message(&self, learner: &str, env_steps: u64, last: bool) -> Result<(u64, Vec<u8>)> {
