@@ -74,11 +74,8 @@ pub struct ActorReport {
 /// The seed of episode `n` of actor `id` in a run seeded with `run_seed`: distinct streams per
 /// actor without any actor knowing how many others there are.
 pub fn episode_seed(run_seed: u64, id: &str, n: u64) -> u64 {
-    // FNV-1a over the id, then a splitmix64 finaliser over everything.
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in id.bytes() {
-        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-    }
+    // 64-bit FNV-1a over the id, then a splitmix64 finaliser over everything.
+    let h = armprior_common::hash::fnv1a_64(id.as_bytes());
     let mut z =
         h ^ run_seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ n.wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -538,6 +535,10 @@ mod tests {
             next: 5,
         };
         assert_eq!(episodes.next_seed(), episode_seed(7, "a0", 5));
+        // The value every run's episode 5 of actor "a0" at seed 7 has drawn: 64-bit FNV-1a
+        // of "a0", xored with 7 x 0x9e3779b97f4a7c15 and 5 x 0xbf58476d1ce4e5b9, through
+        // splitmix64's finaliser (worked out in Python from those definitions).
+        assert_eq!(episode_seed(7, "a0", 5), 0x0778_b3d6_6121_46b0);
         assert_eq!(episodes.next_seed(), episode_seed(7, "a0", 6));
         assert_eq!(episodes.next, 7);
     }

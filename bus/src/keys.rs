@@ -188,11 +188,9 @@ pub fn sweep_table(name: &str) -> Result<String> {
 }
 
 /// A short hash that names what is too long for one key chunk (a long cost mix in a run or
-/// trial name): FNV-1a, stable across builds and platforms (std's hasher is not).
+/// trial name): 32-bit FNV-1a (`armprior_common::hash`), stable across builds and platforms.
 pub fn name_hash(s: &str) -> u32 {
-    s.bytes().fold(0x811c_9dc5u32, |h, b| {
-        (h ^ u32::from(b)).wrapping_mul(0x0100_0193)
-    })
+    armprior_common::hash::fnv1a_32(s.as_bytes())
 }
 
 /// Checks that `s` can stand as one key chunk (run names, actor ids) and as one folder name:
@@ -220,6 +218,13 @@ pub fn chunk(what: &str, s: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A long trial's id ends in this hash of its full name, so it must keep its bits: 32-bit
+    /// FNV-1a of the string, worked out in Python from the reference's definition.
+    #[test]
+    fn name_hash_keeps_the_bits_of_the_ids_already_written() {
+        assert_eq!(name_hash("energy=0.1,duration=0.1"), 0x3067_126b);
+    }
 
     /// The keys each role's code writes, one of each kind, as the roles build them
     /// (`learner/src/role.rs`, `actor/src/lib.rs`, `evaluator/src/worker.rs`, `bus::session`

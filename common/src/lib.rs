@@ -15,6 +15,7 @@ pub mod env;
 pub mod error;
 pub mod evaluation;
 pub mod grid;
+pub mod hash;
 pub mod kinematics;
 pub mod loss;
 pub mod metrics;
