@@ -133,6 +133,131 @@ fn messages(config: &armprior_common::Config, id: &str, count: usize) -> Vec<Vec
         .collect()
 }
 
+/// The sides after the in-process one: two peers over TCP, and with `--secure` a router over
+/// plain TCP and one over mutual TLS with the credentials of `armprior secure init` (written
+/// into `credentials`, a throwaway folder).
+fn links(args: &BusbenchArgs, credentials: Option<&std::path::Path>) -> anyhow::Result<Vec<Link>> {
+    let mut links = vec![Link::peers(&format!("tcp/127.0.0.1:{}", args.port))?];
+    if let Some(credentials) = credentials {
+        bus::secure::init(credentials, &bus::secure::InitOptions::default())?;
+        links.push(Link::routed(
+            "tcp_router",
+            &format!("tcp/127.0.0.1:{}", args.port + 1),
+            None,
+        )?);
+        links.push(Link::routed(
+            "tls_acl_router",
+            &format!("tls/localhost:{}", args.port + 2),
+            Some(credentials),
+        )?);
+    }
+    Ok(links)
+}
+
+/// One link as the bench uses it: the learner's inbox on the receiving session, and a
+/// publisher per actor's stream on the sending one.
+struct Side<S> {
+    name: &'static str,
+    inbox: bus::Subscription<S>,
+    publishers: Vec<bus::Publisher>,
+}
+
+/// The learner's intake of one side, with what it fills: the replay and the counters.
+struct Intake<'a> {
+    checks: &'a armprior_learner::intake::Checks,
+    replay: ReplayBuffer,
+    counters: Counters,
+    streams: Streams,
+}
+
+impl<'a> Intake<'a> {
+    fn new(checks: &'a armprior_learner::intake::Checks, capacity: usize) -> Self {
+        Self {
+            checks,
+            replay: ReplayBuffer::new(capacity),
+            counters: Counters::default(),
+            streams: Streams::new(),
+        }
+    }
+
+    /// One encoded batch through the learner's own intake, into the replay.
+    fn take(&mut self, bytes: &[u8], key: &str) -> anyhow::Result<()> {
+        let replay = &mut self.replay;
+        ingest(
+            bytes,
+            key,
+            self.checks,
+            &mut |batch, n| replay.push_batch(batch, n, false),
+            &mut self.counters,
+            &mut self.streams,
+            u64::MAX,
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(())
+    }
+}
+
+/// Transitions per second of the intake on the pre-encoded streams, inside one process.
+fn in_process(
+    streams: &[(String, Vec<Vec<u8>>)],
+    keys: &Keys,
+    mut intake: Intake,
+    total: usize,
+) -> anyhow::Result<f64> {
+    let start = Instant::now();
+    for (id, stream) in streams {
+        let key = keys.transitions(id);
+        for m in stream {
+            intake.take(m, &key)?;
+        }
+    }
+    Ok(total as f64 / start.elapsed().as_secs_f64())
+}
+
+/// What one side measured in a round.
+struct OverBus {
+    per_second: f64,
+    batches_lost: u64,
+    inbox_dropped: u64,
+}
+
+/// The streams over one side: publishers in threads, the learner's intake draining the inbox
+/// until every transition is in (or 10 s pass without one).
+fn over_bus<S>(
+    side: &Side<S>,
+    streams: &[(String, Vec<Vec<u8>>)],
+    mut intake: Intake,
+    total: usize,
+) -> anyhow::Result<OverBus> {
+    let start = Instant::now();
+    let dropped_before = side.inbox.dropped();
+    std::thread::scope(|s| -> anyhow::Result<()> {
+        for ((_, stream), publisher) in streams.iter().zip(&side.publishers) {
+            s.spawn(move || {
+                for m in stream {
+                    publisher.put_bytes(m.clone()).expect("a reliable put");
+                }
+            });
+        }
+        while (intake.counters.env_steps as usize) < total {
+            let Some((key, bytes)) = side.inbox.recv_timeout(Duration::from_secs(10)) else {
+                bail!(
+                    "{}: only {} of {total} transitions arrived within 10 s of silence",
+                    side.name,
+                    intake.counters.env_steps
+                );
+            };
+            intake.take(&bytes, &key)?;
+        }
+        Ok(())
+    })?;
+    Ok(OverBus {
+        per_second: total as f64 / start.elapsed().as_secs_f64(),
+        batches_lost: intake.counters.batches_lost,
+        inbox_dropped: side.inbox.dropped() - dropped_before,
+    })
+}
+
 pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
     let config = args.config.resolve()?;
     let per_actor = args.transitions / config.bus.batch_transitions / args.actors.max(1);
@@ -150,96 +275,40 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
     let capacity = config.sac.replay_capacity;
     let checks = armprior_learner::intake::Checks::new(&config);
 
-    let mut links = vec![Link::peers(&format!("tcp/127.0.0.1:{}", args.port))?];
     // Throwaway credentials, removed when the bench ends.
     let credentials = args.secure.then(tempfile::tempdir).transpose()?;
-    if let Some(credentials) = &credentials {
-        bus::secure::init(credentials.path(), &bus::secure::InitOptions::default())?;
-        links.push(Link::routed(
-            "tcp_router",
-            &format!("tcp/127.0.0.1:{}", args.port + 1),
-            None,
-        )?);
-        links.push(Link::routed(
-            "tls_acl_router",
-            &format!("tls/localhost:{}", args.port + 2),
-            Some(credentials.path()),
-        )?);
-    }
+    let links = links(&args, credentials.as_ref().map(|d| d.path()))?;
     let keys = Keys::new("busbench")?;
     let mut sides = Vec::new();
     for link in &links {
-        let inbox = bus::subscribe(
-            &link.receiver,
-            &keys.all_transitions(),
-            per_actor * args.actors + 16,
-        )?;
-        let publishers = streams
-            .iter()
-            .map(|(id, _)| bus::publisher(&link.sender, &keys.transitions(id), true))
-            .collect::<Result<Vec<_>, _>>()?;
-        sides.push((link.name, inbox, publishers));
+        sides.push(Side {
+            name: link.name,
+            inbox: bus::subscribe(
+                &link.receiver,
+                &keys.all_transitions(),
+                per_actor * args.actors + 16,
+            )?,
+            publishers: streams
+                .iter()
+                .map(|(id, _)| bus::publisher(&link.sender, &keys.transitions(id), true))
+                .collect::<Result<Vec<_>, _>>()?,
+        });
     }
     // Let the sessions exchange their subscriptions before timing.
     std::thread::sleep(Duration::from_millis(500));
-    let intake =
-        |bytes: &[u8], key: &str, replay: &mut ReplayBuffer, state: &mut (Counters, Streams)| {
-            ingest(
-                bytes,
-                key,
-                &checks,
-                &mut |batch, n| replay.push_batch(batch, n, false),
-                &mut state.0,
-                &mut state.1,
-                u64::MAX,
-            )
-            .map_err(|e| anyhow::anyhow!("{e}"))
-        };
 
     let mut best = vec![0.0f64; 1 + sides.len()];
     for round in 0..args.rounds {
-        // In one process: the learner's intake on the same bytes.
-        let mut replay = ReplayBuffer::new(capacity);
-        let mut state = (Counters::default(), Streams::new());
-        let start = Instant::now();
-        for (id, stream) in &streams {
-            let key = keys.transitions(id);
-            for m in stream {
-                intake(m, &key, &mut replay, &mut state)?;
-            }
-        }
-        let mut rates = vec![("in_process", total as f64 / start.elapsed().as_secs_f64())];
-        let mut lost = 0;
-        let mut dropped = 0;
-
-        // Over Zenoh: publishers in threads, the learner's intake draining the inbox.
-        for (name, inbox, publishers) in &sides {
-            let mut replay = ReplayBuffer::new(capacity);
-            let mut state = (Counters::default(), Streams::new());
-            let start = Instant::now();
-            let dropped_before = inbox.dropped();
-            std::thread::scope(|s| -> anyhow::Result<()> {
-                for ((_, stream), publisher) in streams.iter().zip(publishers) {
-                    s.spawn(move || {
-                        for m in stream {
-                            publisher.put_bytes(m.clone()).expect("a reliable put");
-                        }
-                    });
-                }
-                while (state.0.env_steps as usize) < total {
-                    let Some((key, bytes)) = inbox.recv_timeout(Duration::from_secs(10)) else {
-                        bail!(
-                            "{name}: only {} of {total} transitions arrived within 10 s of silence",
-                            state.0.env_steps
-                        );
-                    };
-                    intake(&bytes, &key, &mut replay, &mut state)?;
-                }
-                Ok(())
-            })?;
-            rates.push((name, total as f64 / start.elapsed().as_secs_f64()));
-            lost += state.0.batches_lost;
-            dropped += inbox.dropped() - dropped_before;
+        let mut rates = vec![(
+            "in_process",
+            in_process(&streams, &keys, Intake::new(&checks, capacity), total)?,
+        )];
+        let (mut lost, mut dropped) = (0, 0);
+        for side in &sides {
+            let measured = over_bus(side, &streams, Intake::new(&checks, capacity), total)?;
+            rates.push((side.name, measured.per_second));
+            lost += measured.batches_lost;
+            dropped += measured.inbox_dropped;
         }
         let fields: Vec<String> = rates
             .iter()
@@ -256,29 +325,31 @@ pub fn run(args: BusbenchArgs) -> anyhow::Result<()> {
             *b = b.max(*rate);
         }
     }
-    let names: Vec<&str> = std::iter::once("in_process")
-        .chain(sides.iter().map(|(name, _, _)| *name))
-        .collect();
-    let mut fields: Vec<String> = names
-        .iter()
-        .zip(&best)
-        .map(|(name, rate)| format!("\"best_{name}_per_second\": {rate:.0}"))
-        .collect();
-    fields.push(format!(
-        "\"tcp_peers_over_in_process\": {:.3}",
-        best[1] / best[0]
-    ));
-    if args.secure {
-        fields.push(format!(
-            "\"tls_acl_router_over_tcp_router\": {:.3}",
-            best[3] / best[2]
-        ));
-    }
-    println!("{{{}}}", fields.join(", "));
+    print_best(&sides, &best, args.secure);
     drop(sides);
     for link in &links {
         bus::close(&link.sender);
         bus::close(&link.receiver);
     }
     Ok(())
+}
+
+/// The last line: each side's best round, and the ratios the benchmark reports.
+fn print_best<S>(sides: &[Side<S>], best: &[f64], secure: bool) {
+    let names = std::iter::once("in_process").chain(sides.iter().map(|side| side.name));
+    let mut fields: Vec<String> = names
+        .zip(best)
+        .map(|(name, rate)| format!("\"best_{name}_per_second\": {rate:.0}"))
+        .collect();
+    fields.push(format!(
+        "\"tcp_peers_over_in_process\": {:.3}",
+        best[1] / best[0]
+    ));
+    if secure {
+        fields.push(format!(
+            "\"tls_acl_router_over_tcp_router\": {:.3}",
+            best[3] / best[2]
+        ));
+    }
+    println!("{{{}}}", fields.join(", "));
 }
