@@ -661,89 +661,17 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
         Some(k) if k != n => Some(first_seeds("--weight-seeds", "each weight", k, n)?),
         _ => None,
     };
-    // The weights other than Table 1's on their fewer seeds.
-    let fewer: Vec<WeightSeeds> = weight_seeds
-        .iter()
-        .flat_map(|seeds| {
-            PAPER_WEIGHTS
-                .into_iter()
-                .filter(|&w| w != TABLE_WEIGHT)
-                .map(|weight| WeightSeeds {
-                    weight,
-                    seeds: seeds.clone(),
-                })
-        })
-        .collect();
-    let subset_seeds = first_seeds(
-        "--paper-planner-seeds",
-        "the paper's planner",
-        args.paper_planner_seeds.unwrap_or(1),
-        n,
-    )?;
-    let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
-    let backend = args.backend.unwrap_or_default();
-    let (slurm, threads) = crate::sweep::slurm_options(&args.slurm, None, backend, args.threads)?;
-    let threads = crate::sweep::resolve_threads(threads, parallel, backend)?;
-    let costs: Vec<String> = std::iter::once("none")
-        .chain(COST_NAMES)
-        .map(String::from)
-        .collect();
-    let sweep = |mut base: Config, weights: Vec<f64>, seeds: Vec<u64>| {
-        crate::sweep::give_threads(&mut base, threads);
-        SweepSpec {
-            costs: costs.clone(),
-            weight_seeds: fewer
-                .iter()
-                .filter(|ws| weights.contains(&ws.weight))
-                .cloned()
-                .collect(),
-            weights,
-            seeds,
-            parallel,
-            backend,
-            retries: args.retries.unwrap_or(1),
-            image: args
-                .image
-                .clone()
-                .unwrap_or_else(crate::sweep::spec::default_image),
-            slurm: slurm.clone(),
-            base,
-        }
-    };
+    let plan = SweepPlan::new(args, weight_seeds.as_deref(), n)?;
     let mut sweeps = Vec::new();
     let mut given = Vec::new();
     for &setting in &settings {
         let mut free = setting_base(setting, Algo::Sac, args.quick)?;
         let mut based = setting_base(setting, Algo::Planet, args.quick)?;
         given = overrides(args, &mut free, &mut based);
-        let part = |half| Part { setting, half };
-        sweeps.push((
-            part(Half::ModelFree),
-            sweep(free, PAPER_WEIGHTS.to_vec(), seeds.clone()),
-        ));
-        // The paper's planner on its subset, where the setting trains with a cheaper one.
-        let mut paper = based.clone();
-        paper.planet.use_paper_planner();
-        let subset = setting == Setting::Paper && paper.planet != based.planet;
-        sweeps.push((
-            part(Half::ModelBased),
-            sweep(based, PAPER_WEIGHTS.to_vec(), seeds.clone()),
-        ));
-        if subset {
-            (paper.eval.rings, paper.eval.sectors) = PAPER_PLANNER_GRID;
-            if args.quick {
-                paper = paper
-                    .overlay(QUICK_PAPER_PLANNER)
-                    .context("quick-paper-planner.toml")?;
-            }
-            sweeps.push((
-                part(Half::PaperPlanner),
-                sweep(paper, vec![TABLE_WEIGHT], subset_seeds.clone()),
-            ));
-        }
+        sweeps.extend(plan.parts(setting, free, based, &seeds, args.quick)?);
     }
     for (part, sweep) in &mut sweeps {
-        if backend == Backend::Slurm && args.parallel.is_none() {
+        if plan.backend == Backend::Slurm && args.parallel.is_none() {
             // On Slurm the scheduler decides how many run at once: no throttle.
             sweep.parallel = sweep.trials()?.len().max(1);
         }
@@ -762,6 +690,127 @@ fn resolve(args: &ReproduceArgs) -> anyhow::Result<(ReproduceSpec, Vec<(Part, Sw
         bootstrap,
     };
     Ok((spec, sweeps))
+}
+
+/// What every sweep of a reproduction shares (the costs, the seeds of the weights off Table
+/// 1, how trials run), and the paper's planner's seeds.
+struct SweepPlan {
+    costs: Vec<String>,
+    /// The weights other than Table 1's on their fewer seeds (none: every weight on every
+    /// seed).
+    fewer: Vec<WeightSeeds>,
+    subset_seeds: Vec<u64>,
+    parallel: usize,
+    backend: Backend,
+    slurm: crate::sweep::slurm::SlurmOptions,
+    threads: i32,
+    retries: u32,
+    image: String,
+}
+
+impl SweepPlan {
+    fn new(args: &ReproduceArgs, weight_seeds: Option<&[u64]>, n: u64) -> anyhow::Result<Self> {
+        let fewer = weight_seeds
+            .iter()
+            .flat_map(|seeds| {
+                PAPER_WEIGHTS
+                    .into_iter()
+                    .filter(|&w| w != TABLE_WEIGHT)
+                    .map(|weight| WeightSeeds {
+                        weight,
+                        seeds: seeds.to_vec(),
+                    })
+            })
+            .collect();
+        let subset_seeds = first_seeds(
+            "--paper-planner-seeds",
+            "the paper's planner",
+            args.paper_planner_seeds.unwrap_or(1),
+            n,
+        )?;
+        let parallel = args.parallel.unwrap_or_else(crate::sweep::cores);
+        let backend = args.backend.unwrap_or_default();
+        let (slurm, threads) =
+            crate::sweep::slurm_options(&args.slurm, None, backend, args.threads)?;
+        Ok(Self {
+            costs: std::iter::once("none")
+                .chain(COST_NAMES)
+                .map(String::from)
+                .collect(),
+            fewer,
+            subset_seeds,
+            parallel,
+            backend,
+            slurm,
+            threads: crate::sweep::resolve_threads(threads, parallel, backend)?,
+            retries: args.retries.unwrap_or(1),
+            image: args
+                .image
+                .clone()
+                .unwrap_or_else(crate::sweep::spec::default_image),
+        })
+    }
+
+    /// The sweep of every cost at `weights` on `seeds` over `base`.
+    fn sweep(&self, mut base: Config, weights: Vec<f64>, seeds: Vec<u64>) -> SweepSpec {
+        crate::sweep::give_threads(&mut base, self.threads);
+        SweepSpec {
+            costs: self.costs.clone(),
+            weight_seeds: self
+                .fewer
+                .iter()
+                .filter(|ws| weights.contains(&ws.weight))
+                .cloned()
+                .collect(),
+            weights,
+            seeds,
+            parallel: self.parallel,
+            backend: self.backend,
+            retries: self.retries,
+            image: self.image.clone(),
+            slurm: self.slurm.clone(),
+            base,
+        }
+    }
+
+    /// A setting's parts: its model-free and model-based halves, and the paper's planner on
+    /// its subset where the setting trains with a cheaper one.
+    fn parts(
+        &self,
+        setting: Setting,
+        free: Config,
+        based: Config,
+        seeds: &[u64],
+        quick: bool,
+    ) -> anyhow::Result<Vec<(Part, SweepSpec)>> {
+        let part = |half| Part { setting, half };
+        let mut paper = based.clone();
+        paper.planet.use_paper_planner();
+        let subset = setting == Setting::Paper && paper.planet != based.planet;
+        let mut parts = vec![
+            (
+                part(Half::ModelFree),
+                self.sweep(free, PAPER_WEIGHTS.to_vec(), seeds.to_vec()),
+            ),
+            (
+                part(Half::ModelBased),
+                self.sweep(based, PAPER_WEIGHTS.to_vec(), seeds.to_vec()),
+            ),
+        ];
+        if subset {
+            (paper.eval.rings, paper.eval.sectors) = PAPER_PLANNER_GRID;
+            if quick {
+                paper = paper
+                    .overlay(QUICK_PAPER_PLANNER)
+                    .context("quick-paper-planner.toml")?;
+            }
+            parts.push((
+                part(Half::PaperPlanner),
+                self.sweep(paper, vec![TABLE_WEIGHT], self.subset_seeds.clone()),
+            ));
+        }
+        Ok(parts)
+    }
 }
 
 /// The first `k` of the `n` seeds, for a `flag` that gives `who` fewer seeds than `--seeds`.
