@@ -147,6 +147,26 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         .spawn()
         .unwrap();
 
+    // The Python client, with the watch credentials, over TLS, subscribed before the run
+    // starts: on an idle machine the whole run (1500 steps, its final scorecard) can end in
+    // a second or two, before a client started after it had subscribed.
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".deps/venv/bin/python");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/subscribe.py");
+    let subscribed = dir.path().join("python-subscribed");
+    let python_client = Command::new(&python)
+        .arg(&script)
+        .args([&endpoint, "sec", &path("watch")])
+        .env("ARMPRIOR_READY_FILE", &subscribed)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    support::eventually(
+        Duration::from_secs(60),
+        "the Python client to subscribe",
+        || subscribed.exists().then_some(()),
+    );
+
     let run_dir = dir.path().join("run");
     let run = run_dir.to_str().unwrap();
     let learner_args = with(
@@ -205,14 +225,7 @@ fn a_secure_run_trains_over_mutual_tls_and_the_router_drops_what_the_acl_forbids
         std::thread::sleep(Duration::from_millis(200));
     }
 
-    // The Python client, with the watch credentials, over TLS.
-    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".deps/venv/bin/python");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/subscribe.py");
-    let out = Command::new(&python)
-        .arg(&script)
-        .args([&endpoint, "sec", &path("watch")])
-        .output()
-        .unwrap();
+    let out = python_client.wait_with_output().unwrap();
     assert!(
         out.status.success(),
         "subscribe.py over TLS: {}\nlearner log:\n{}\nactor log:\n{}\nevaluator log:\n{}",

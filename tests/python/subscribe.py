@@ -3,10 +3,12 @@ metrics and a scorecard parse as JSON without any of armprior's types.
 
 usage: subscribe.py ENDPOINT RUN [ZENOH_CONFIG]
 ZENOH_CONFIG: a client config file (the watch.json5 of `armprior secure init`: mutual TLS and
-a password); the endpoint is then tls/HOST:PORT.
+a password); the endpoint is then tls/HOST:PORT. With ARMPRIOR_READY_FILE set, that file is
+created once the subscriber is declared, so a test can start the run after it.
 Prints one JSON line: the learner metrics and the scorecard summary it read.
 """
 import json
+import os
 import queue
 import sys
 import time
@@ -27,6 +29,9 @@ with zenoh.open(conf) as session:
         f"armprior/{run}/**",
         lambda s: samples.put((str(s.key_expr), s.payload.to_bytes())),
     )
+    ready = os.environ.get("ARMPRIOR_READY_FILE")
+    if ready:
+        open(ready, "w").close()
     deadline = time.time() + 180
     while time.time() < deadline and (metrics is None or card is None):
         try:
