@@ -135,11 +135,7 @@ fn learner_rejects_and_counts_bad_transitions_and_stays_finite() {
     eprintln!("learner peak RSS {before} MB before the 1 GB flood, {after} MB after");
     assert!(after < before + 400, "{before} MB -> {after} MB");
     assert_eq!(flooded.batches_rejected, 4, "{flooded:?}");
-    let kill = std::process::Command::new("kill")
-        .args(["-TERM", &train.child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
+    train.signal(libc::SIGTERM);
     train.wait_success(Duration::from_secs(60));
 
     // Weights and every stored transition are finite.

@@ -1,8 +1,8 @@
 //! The distributed roles as separate processes through `armprior router` on loopback: a
 //! learner, two actors and an evaluator. Transitions flow from both actors, weights come back
 //! (the actors act with a trained policy version), and a final scorecard is published on the
-//! bus and written into the run folder. A third actor is killed (SIGKILL) mid-run: the learner
-//! notices it leave and counts what it lost, and the run completes without it. An evaluator
+//! bus and written into the run folder. A third actor, there first and alone, is killed (SIGKILL)
+//! mid-run: the learner notices it leave, and the run completes without it. An evaluator
 //! that comes up only after the learner finished still scores the final weights.
 
 mod support;
@@ -59,6 +59,43 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
         "learner", "--config", &config, "--steps", "1500", "--out", run,
     ]);
     let mut learner = Proc::spawn("learner", dir.path(), &learner_args);
+    // a3 joins alone, and the run cannot end before a1 and a2 come: on a fast machine
+    // three actors' 1500 steps took well under a second, and a kill timed by the learner's
+    // metrics (every 0.2 s) came after the run had finished. Frozen at its first batch, a3
+    // sends nothing more; killed once the learner counts it, it leaves mid-run for certain.
+    let a3_args = with(&["actor", "--id", "a3"]);
+    let mut doomed = Proc::spawn("actor-a3", dir.path(), &a3_args);
+    // Every sample as it comes (no pause between them), so that a3 stops within its first
+    // batches.
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    loop {
+        assert!(std::time::Instant::now() < deadline, "no batch from a3");
+        if let Some((key, _)) = inbox.recv_timeout(Duration::from_millis(100)) {
+            if key.starts_with("armprior/it/transitions/a3.") {
+                break;
+            }
+        }
+    }
+    doomed.signal(libc::SIGSTOP);
+    support::eventually(Duration::from_secs(60), "a3 taken in", || {
+        let (_, bytes) = learner_metrics.recv_timeout(Duration::from_millis(100))?;
+        let m: bus::LearnerMetrics = serde_json::from_slice(&bytes).ok()?;
+        (m.actors >= 1).then_some(m)
+    });
+    doomed.kill();
+    let left = support::eventually(
+        Duration::from_secs(60),
+        "the learner notice a3 leave",
+        || {
+            let log = learner.log();
+            let line = log
+                .lines()
+                .find(|l| l.contains("an actor left the run") && l.contains("a3."))?;
+            Some(line.to_owned())
+        },
+    );
+    eprintln!("{left}");
+
     let a1_args = with(&["actor", "--id", "a1"]);
     let a2_args = with(&["actor", "--id", "a2"]);
     let eval_args = with(&["evaluator", "--id", "e1", "--out", run]);
@@ -67,27 +104,7 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
         Proc::spawn("actor-a2", dir.path(), &a2_args),
     ];
     let mut evaluator = Proc::spawn("evaluator", dir.path(), &eval_args);
-    let a3_args = with(&["actor", "--id", "a3"]);
-    let mut doomed = Proc::spawn("actor-a3", dir.path(), &a3_args);
-    // Once the learner takes in from all three, kill -9.
-    support::eventually(
-        Duration::from_secs(120),
-        "transitions from three actors",
-        || {
-            let (_, bytes) = learner_metrics.recv_timeout(Duration::from_millis(100))?;
-            let m: bus::LearnerMetrics = serde_json::from_slice(&bytes).ok()?;
-            (m.actors >= 3).then_some(())
-        },
-    );
-    doomed.kill();
-
     learner.wait_success(Duration::from_secs(240));
-    let log = learner.log();
-    let left = log
-        .lines()
-        .find(|l| l.contains("an actor left the run") && l.contains("a3."))
-        .unwrap_or_else(|| panic!("the learner did not notice a3 leave:\n{log}"));
-    eprintln!("{left}");
     evaluator.wait_success(Duration::from_secs(60));
     for actor in &mut actors {
         actor.wait_success(Duration::from_secs(30));
@@ -190,15 +207,33 @@ fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() 
         bus::close(&session);
         Some((m.env_steps, start.elapsed()))
     };
+    // Watched on one session from the start: a fresh client per look took long enough that
+    // on a fast machine the 3000 steps could be in before the router went down.
+    let watcher = router_client(&endpoint);
+    let (on_metrics, metrics) = Inbox::bounded(1000.into());
+    let _sub = watcher
+        .declare_subscriber(keys.metrics("learner", "l0"))
+        .callback(on_metrics)
+        .wait()
+        .unwrap();
     support::eventually(Duration::from_secs(120), "600 steps taken in", || {
-        learner_steps(Duration::from_secs(5)).filter(|(steps, _)| *steps >= 600)
+        let (_, bytes) = metrics.recv_timeout(Duration::from_millis(100))?;
+        let m: bus::LearnerMetrics = serde_json::from_slice(&bytes).ok()?;
+        (m.env_steps >= 600).then_some(())
     });
-    // Down for 2 s mid-run, then up again on the same endpoint.
+    // The actor frozen while the router is down, so that the run is mid-way for certain
+    // when it comes back: down for 2 s, then up again on the same endpoint.
+    actor.signal(libc::SIGSTOP);
     router.kill();
     std::thread::sleep(Duration::from_secs(2));
     let _router = Proc::spawn("router-again", dir.path(), &router_args);
     let (steps, after) = learner_steps(Duration::from_secs(60)).expect("the learner back");
     eprintln!("learner metrics {after:?} after the router restart, at {steps} steps");
+    assert!(
+        steps < 3000,
+        "the run ended before the router came back ({steps} steps)"
+    );
+    actor.signal(libc::SIGCONT);
     learner.wait_success(Duration::from_secs(240));
     evaluator.wait_success(Duration::from_secs(60));
     actor.wait_success(Duration::from_secs(30));

@@ -37,8 +37,11 @@ fn python_eclipse_zenoh_reads_metrics_and_scorecards_as_json() {
             "train",
             "--config",
             &config,
+            // Never reached: the run goes on until the client has read it, then stops on
+            // SIGINT. A 2400-step run could end on a fast machine before the client had
+            // subscribed.
             "--steps",
-            "2400",
+            "1000000",
             "--run",
             "py",
             "--listen",
@@ -72,5 +75,6 @@ fn python_eclipse_zenoh_reads_metrics_and_scorecards_as_json() {
         .collect();
     assert_eq!(agents[0], "human");
     assert!(agents[1].starts_with("sac ("), "{agents:?}");
+    train.signal(libc::SIGINT);
     train.wait_success(Duration::from_secs(240));
 }

@@ -4,7 +4,6 @@
 
 mod support;
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -45,11 +44,7 @@ fn sigterm_checkpoints_ends_the_curve_there_and_resume_trains_no_step_twice() {
     assert!(!counters.exists(), "a checkpoint before the signal");
 
     let signalled = Instant::now();
-    let kill = Command::new("kill")
-        .args(["-TERM", &first.child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
+    first.signal(libc::SIGTERM);
     first.wait_success(Duration::from_secs(30));
     let stopped_in = signalled.elapsed();
     assert!(first.log().contains("stopped at"), "{}", first.log());
@@ -93,10 +88,8 @@ fn a_second_signal_exits_at_once() {
         let text = std::fs::read_to_string(run.join("metrics.csv")).ok()?;
         (text.lines().count() >= 2).then_some(())
     });
-    let pid = train.child.id().to_string();
     for _ in 0..2 {
-        let kill = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-        assert!(kill.success());
+        train.signal(libc::SIGTERM);
         // Apart, or the kernel merges two pending SIGTERMs into one.
         std::thread::sleep(Duration::from_millis(50));
     }

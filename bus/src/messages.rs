@@ -316,6 +316,8 @@ pub struct LearnerMetrics {
     pub episodes: u64,
     pub episode_return: f64,
     pub success_rate: f64,
+    /// Actors taking part now: the learner has taken in from them and has not seen them
+    /// leave (live between curve rows).
     pub actors: u64,
 }
 

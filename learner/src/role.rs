@@ -606,6 +606,7 @@ impl<'a, A: Algorithm> Role<'a, A> {
             &mut self.latest,
             &self.learner,
             self.ears.transitions.dropped(),
+            self.streams.len(),
         );
         bus::put_json(self.session, &self.metrics_key, &self.latest);
     }
@@ -729,8 +730,14 @@ fn finite_stats(stats: &[(Stat, f64)], updates: u64) -> Result<()> {
 }
 
 /// The live counters in the last curve row's metrics, between rows.
-fn refresh<A: Algorithm>(latest: &mut LearnerMetrics, learner: &Learner<A>, dropped: u64) {
+fn refresh<A: Algorithm>(
+    latest: &mut LearnerMetrics,
+    learner: &Learner<A>,
+    dropped: u64,
+    actors: usize,
+) {
     latest.inbox_dropped = dropped;
+    latest.actors = actors as u64;
     latest.seconds = learner.seconds();
     latest.batches_rejected = learner.counters.rejected.total();
     latest.rejected = learner.counters.rejected;

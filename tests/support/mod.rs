@@ -134,6 +134,15 @@ impl Proc {
         }
     }
 
+    /// Sends `signal` to the process: SIGSTOP freezes it (it sends nothing more, yet its
+    /// sessions stay open until it is killed), SIGINT asks it to stop as Ctrl-C does.
+    pub fn signal(&self, signal: libc::c_int) {
+        let pid = libc::pid_t::try_from(self.child.id()).expect("a pid fits pid_t");
+        // SAFETY: kill(2) on our own child's pid; it has no memory effects here.
+        let sent = unsafe { libc::kill(pid, signal) };
+        assert_eq!(sent, 0, "signal {signal} to {}", self.name);
+    }
+
     pub fn kill(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
