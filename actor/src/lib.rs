@@ -16,8 +16,9 @@ use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use armprior_agent::Agent;
 use armprior_bus::{
-    self as bus, ActorMetrics, Agent, EpisodeSummary, Keys, RejectCounts, Session, TransitionBatch,
+    self as bus, ActorMetrics, EpisodeSummary, Keys, RejectCounts, Session, TransitionBatch,
     JSON_SCHEMA,
 };
 use armprior_common::transition::Transition;
@@ -204,7 +205,7 @@ pub fn run(
 
     while !done && !stop.load(Ordering::Relaxed) {
         done |= ledger.take_weights(&weights, agent, &mut gate);
-        bus::take_cost_weights(
+        armprior_agent::take_cost_weights(
             &costs,
             agent,
             &mut ledger.rejected,

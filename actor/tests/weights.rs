@@ -86,7 +86,7 @@ fn actor_keeps_its_last_good_policy_when_given_malformed_weights() {
     };
     std::thread::scope(|s| {
         let actor = s.spawn(|| {
-            let mut agent = bus::SacAgent::new("sac", true, 1);
+            let mut agent = armprior_agent::SacAgent::new("sac", true, 1);
             armprior_actor::run(&session, &keys, &config, &options, &mut agent, &stop)
         });
         // Random exploration first: policy version 0.

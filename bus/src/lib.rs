@@ -1,7 +1,7 @@
 //! The bus every role talks over, defined once: the Zenoh key expressions ([`keys`]), the
 //! versioned wire codec and what it refuses ([`wire`]), every message ([`messages`]), sessions
-//! ([`session`]), bounded inboxes ([`inbox`]), typed publishers and liveliness ([`publish`]),
-//! and the agents actors and evaluators run on the weights that arrive ([`agent`]).
+//! ([`session`]), bounded inboxes ([`inbox`]), typed publishers and liveliness ([`publish`]).
+//! What actors and evaluators run on the weights that arrive is the `armprior-agent` crate.
 //!
 //! | key expression | payload | sender |
 //! |---|---|---|
@@ -30,7 +30,6 @@
 //! Every role calls Zenoh's synchronous API (`.wait()`) from plain threads: Zenoh panics when
 //! driven from a current-thread tokio runtime.
 
-pub mod agent;
 pub mod error;
 pub mod gate;
 pub mod inbox;
@@ -44,7 +43,6 @@ pub mod session;
 pub mod trust;
 pub mod wire;
 
-pub use agent::{take_cost_weights, Agent, ArmPolicy, Refused, SacAgent, WeightsUpdate};
 pub use error::{Error, Result};
 pub use gate::{session_id, Learners, WeightsGate};
 pub use inbox::{

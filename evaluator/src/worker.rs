@@ -17,9 +17,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use armprior_agent::{Agent, ArmPolicy, WeightsUpdate};
 use armprior_bus::{
-    self as bus, Agent, ArmPolicy, EvaluatorMetrics, Keys, RejectCounts, ScorecardMessage, Session,
-    Verify, WeightsUpdate, JSON_SCHEMA,
+    self as bus, EvaluatorMetrics, Keys, RejectCounts, ScorecardMessage, Session, Verify,
+    JSON_SCHEMA,
 };
 use armprior_common::{Config, RandomPolicy, Validated};
 
@@ -80,7 +81,8 @@ pub struct WorkerOptions<'a> {
 }
 
 /// Runs an evaluator with `agent` until the run's last policy is scored (returned) or `stop`
-/// is set.
+/// is set: take the next version due (or a rescoring with new cost weights), score it,
+/// publish the card and the evaluator's metrics, write the card into the run folder.
 pub fn run(
     session: &Session,
     keys: &Keys,
@@ -96,85 +98,36 @@ pub fn run(
         refused_before,
     } = options;
     // Before the weights subscription, whose late-joiner cache answers at once.
-    let mut gate = bus::WeightsGate::watch(session, keys, verify)?;
+    let gate = bus::WeightsGate::watch(session, keys, verify)?;
     let weights = bus::subscribe_weights(session, keys, config.train.algo, 64)?;
     let costs = bus::subscribe(session, &keys.planner_costs(), 16)?;
     let _alive = bus::alive(session, keys, "evaluator", id)?;
     let metrics_key = keys.metrics("evaluator", id);
-    let period = config.train.eval_period;
-    let mut next_due = 0u64;
-    let mut rejected = refused_before;
-    let mut scored = 0u64;
-    let mut current: Option<WeightsUpdate> = None;
-    let mut refusals = bus::RefusalLog::new("a weights message");
-    let mut cost_refusals = bus::RefusalLog::new("cost weights");
     if let Some(out) = out {
         let dir = out.join("scorecards");
         std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
     }
+    let mut due = Due::new(gate, config.train.eval_period, id, refused_before);
 
     while !stop.load(Ordering::Relaxed) {
-        // New decision-time costs: score the current model again with them at once.
-        let rescore = bus::take_cost_weights(&costs, agent, &mut rejected, &mut cost_refusals, id)
-            && current.is_some();
-        let update = if rescore {
-            current.expect("rescoring needs a model")
-        } else {
-            // Only the newest message matters: what queued up meanwhile is skipped.
-            let Some((_, newest)) = weights.newest(Duration::from_millis(100)) else {
-                continue;
-            };
-            let update = match agent.apply_weights(&newest, &mut gate) {
-                Ok(update) => update,
-                Err(refused) => {
-                    refused.count(&mut rejected);
-                    refusals.refused(id, &refused);
-                    continue;
-                }
-            };
-            current = Some(update);
-            if !update.last && update.env_steps < next_due {
-                continue;
-            }
-            next_due = (update.env_steps / period + 1) * period;
-            update
+        let Some(update) = due.next(agent, &weights, &costs) else {
+            continue;
         };
         let _span = tracing::info_span!("evaluation", version = update.version).entered();
         let card = match score(config, agent, update, keys.run(), update.last) {
             Ok(card) => card,
             Err(e) => {
-                rejected.bad_value += 1;
+                due.rejected.bad_value += 1;
                 tracing::warn!("evaluator could not score version {}: {e}", update.version);
                 continue;
             }
         };
-        scored += 1;
+        due.scored += 1;
         bus::put_json_reliable(session, &keys.scorecard(card.policy_version), &card)?;
-        let metrics = EvaluatorMetrics {
-            schema: JSON_SCHEMA,
-            run: keys.run().to_owned(),
-            role: "evaluator".into(),
-            id: id.to_owned(),
-            scored,
-            policy_version: card.policy_version,
-            env_steps: card.env_steps,
-            success_rate: card.success_rate,
-            planner_costs: card.planner_costs.clone(),
-            rejected,
-            inbox_dropped: weights.dropped() + costs.dropped(),
-        };
-        bus::put_json(session, &metrics_key, &metrics);
-        let json = serde_json::to_vec_pretty(&card)?;
+        let dropped = weights.dropped() + costs.dropped();
+        bus::put_json(session, &metrics_key, &due.metrics(keys, &card, dropped));
         if let Some(out) = out {
-            let name = match card.planner_costs.as_str() {
-                "none" => format!("{}.json", card.policy_version),
-                costs => format!("{}-{costs}.json", card.policy_version),
-            };
-            let path: PathBuf = out.join("scorecards").join(name);
-            std::fs::write(&path, &json).map_err(io_error(&path))?;
-            if card.last {
-                write_final(out, &card.scorecard)?;
-            }
+            write_card(out, &card)?;
         }
         tracing::info!(
             version = card.policy_version,
@@ -188,6 +141,112 @@ pub fn run(
         }
     }
     Ok(None)
+}
+
+/// Which weights an evaluator scores next, and what it has scored and refused so far.
+struct Due<'a> {
+    gate: bus::WeightsGate,
+    /// `train.eval_period`: the first version at or past each multiple is scored.
+    period: u64,
+    next_due: u64,
+    /// The weights in use, rescored when new decision-time cost weights arrive.
+    current: Option<WeightsUpdate>,
+    id: &'a str,
+    scored: u64,
+    rejected: RejectCounts,
+    refusals: bus::RefusalLog,
+    cost_refusals: bus::RefusalLog,
+}
+
+impl<'a> Due<'a> {
+    fn new(gate: bus::WeightsGate, period: u64, id: &'a str, refused_before: RejectCounts) -> Self {
+        Self {
+            gate,
+            period,
+            next_due: 0,
+            current: None,
+            id,
+            scored: 0,
+            rejected: refused_before,
+            refusals: bus::RefusalLog::new("a weights message"),
+            cost_refusals: bus::RefusalLog::new("cost weights"),
+        }
+    }
+
+    /// The weights to score now, if any (waiting up to 100 ms for a message): the current
+    /// ones again when new decision-time costs came in, else the newest weights message
+    /// once applied, if it is due (or the run's last). A refused message is counted and
+    /// changes nothing.
+    fn next(
+        &mut self,
+        agent: &mut dyn Agent,
+        weights: &bus::Inbox,
+        costs: &bus::Inbox,
+    ) -> Option<WeightsUpdate> {
+        let new_costs = armprior_agent::take_cost_weights(
+            costs,
+            agent,
+            &mut self.rejected,
+            &mut self.cost_refusals,
+            self.id,
+        );
+        if new_costs && self.current.is_some() {
+            return self.current;
+        }
+        // Only the newest message matters: what queued up meanwhile is skipped.
+        let (_, newest) = weights.newest(Duration::from_millis(100))?;
+        let update = match agent.apply_weights(&newest, &mut self.gate) {
+            Ok(update) => update,
+            Err(refused) => {
+                refused.count(&mut self.rejected);
+                self.refusals.refused(self.id, &refused);
+                return None;
+            }
+        };
+        self.current = Some(update);
+        if !update.last && update.env_steps < self.next_due {
+            return None;
+        }
+        self.next_due = (update.env_steps / self.period + 1) * self.period;
+        Some(update)
+    }
+
+    /// The evaluator's live metrics after scoring `card`.
+    fn metrics(
+        &self,
+        keys: &Keys,
+        card: &ScorecardMessage,
+        inbox_dropped: u64,
+    ) -> EvaluatorMetrics {
+        EvaluatorMetrics {
+            schema: JSON_SCHEMA,
+            run: keys.run().to_owned(),
+            role: "evaluator".into(),
+            id: self.id.to_owned(),
+            scored: self.scored,
+            policy_version: card.policy_version,
+            env_steps: card.env_steps,
+            success_rate: card.success_rate,
+            planner_costs: card.planner_costs.clone(),
+            rejected: self.rejected,
+            inbox_dropped,
+        }
+    }
+}
+
+/// `scorecards/<version>.json` (`<version>-<costs>.json` when scored with decision-time
+/// costs) in the run folder, and on the run's last version the final scorecard.
+fn write_card(out: &Path, card: &ScorecardMessage) -> Result<()> {
+    let name = match card.planner_costs.as_str() {
+        "none" => format!("{}.json", card.policy_version),
+        costs => format!("{}-{costs}.json", card.policy_version),
+    };
+    let path: PathBuf = out.join("scorecards").join(name);
+    std::fs::write(&path, serde_json::to_vec_pretty(card)?).map_err(io_error(&path))?;
+    if card.last {
+        write_final(out, &card.scorecard)?;
+    }
+    Ok(())
 }
 
 /// `scorecard.json` and `scorecard.md` in the run folder.

@@ -29,7 +29,8 @@
 //! would not save latency; it would only move the work, and in-process planning scales with
 //! the actors.
 
-use armprior_bus::{self as bus, Agent, ModelMessage, Refused, WeightsUpdate};
+use armprior_agent::{Agent, Refused, WeightsUpdate};
+use armprior_bus::{self as bus, ModelMessage};
 use armprior_common::config::EnvConfig;
 use armprior_common::costs::{CostTerms, CostWeights};
 use armprior_common::env::{cost_inputs_from_vectors, layout, standard_normal};

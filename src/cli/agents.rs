@@ -1,7 +1,7 @@
 //! Which agent and which learner a run's roles use, from its `train.algo`: the one place the
 //! CLI chooses between SAC and PlaNet.
 
-use armprior_bus::{Agent, SacAgent};
+use armprior_agent::{Agent, SacAgent};
 use armprior_common::{Algo, Config};
 #[cfg(feature = "torch")]
 use {

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
 #[cfg(feature = "torch")]
-use armprior_bus::ArmPolicy;
+use armprior_agent::ArmPolicy;
 use armprior_common::policy_net::{MlpPolicy, PolicyWeights};
 use armprior_common::{Algo, Config, Policy, RandomPolicy, ScriptedPolicy};
 use armprior_evaluator::plot::{speed_profiles_svg, trajectories_svg};

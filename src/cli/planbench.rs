@@ -19,8 +19,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::bail;
-use armprior_bus::Agent;
-use armprior_common::{Config, CostWeights, PlanetConfig, PlannerKind, ReachEnv};
+use armprior_agent::Agent;
+use armprior_common::{
+    Config, CostWeights, Observation, PlanetConfig, PlannerKind, ReachEnv, Validated,
+};
 use armprior_evaluator::{evaluate_split, grid_targets};
 use armprior_planner::{ModelTrainer, PlanningAgent, SequenceReplay};
 use rand::{Rng, SeedableRng};
@@ -131,15 +133,7 @@ fn matmul_gflops(n: i64) -> f64 {
 }
 
 pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
-    // A trained run brings its own config (its model's sizes), as `armprior eval` does.
-    let mut config_args = args.config.clone();
-    if let (None, Some(run)) = (&config_args.config, &args.policy) {
-        let run_config = run.join("config.toml");
-        if run_config.is_file() {
-            config_args.config = Some(run_config);
-        }
-    }
-    let config = config_args.resolve()?;
+    let config = bench_config(&args)?;
     // As training and evaluation set it, allocator included, so the timings are theirs.
     super::set_torch_threads(config.train.torch_threads);
     if args.train_only {
@@ -153,27 +147,74 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
     let mut agent = agent(&args, &config)?;
     let mut env = ReachEnv::new(config.env.clone(), CostWeights::default());
     let (obs, _) = env.reset(1);
-    // Timed over a few consecutive searches of one episode, so iCEM's warm start is in play.
-    // A planner that follows each plan for `replan_every` steps searches once per that many
-    // actions: its search is timed alone (every call a search) and shared out over them.
-    let time_action = |agent: &mut PlanningAgent, planet: &PlanetConfig, costs: CostWeights| {
+    let timer = ActionTimer {
+        obs,
+        actions: args.actions,
+    };
+    planner_table(&config, &planners, &mut agent, &timer)?;
+    if let Some(run) = &args.policy {
+        grid_table(run, &config, &planners)?;
+    }
+    horizon_table(&config, &args.horizons, &mut agent, &timer)?;
+    println!();
+    train_steps(&config, args.train_steps)
+}
+
+/// The config: the flags' over a trained run's own (its model's sizes), as `armprior eval`
+/// takes it.
+fn bench_config(args: &PlanbenchArgs) -> anyhow::Result<Validated<Config>> {
+    let mut config_args = args.config.clone();
+    if let (None, Some(run)) = (&config_args.config, &args.policy) {
+        let run_config = run.join("config.toml");
+        if run_config.is_file() {
+            config_args.config = Some(run_config);
+        }
+    }
+    config_args.resolve()
+}
+
+/// Every decision-time cost at 0.1: what the "five costs" columns plan with.
+fn all_costs() -> CostWeights {
+    CostWeights::parse("duration=0.1,energy=0.1,directness=0.1,smoothness=0.1,continuity=0.1")
+        .expect("five named costs parse")
+}
+
+/// Times a planner's action in one observation.
+struct ActionTimer {
+    obs: Observation,
+    /// Consecutive searches of one episode timed, so iCEM's warm start is in play.
+    actions: usize,
+}
+
+impl ActionTimer {
+    /// Seconds per action (best of the searches). A planner that follows each plan for
+    /// `replan_every` steps searches once per that many actions: its search is timed alone
+    /// (every call a search) and shared out over them.
+    fn seconds(&self, agent: &mut PlanningAgent, planet: &PlanetConfig, costs: CostWeights) -> f64 {
         agent.set_settings(PlanetConfig {
             replan_every: 1,
             ..planet.clone()
         });
         agent.set_cost_weights(costs);
         agent.reset(0, 1);
-        let search = best_of(args.actions, || {
-            agent.plan(0, &obs);
+        let search = best_of(self.actions, || {
+            agent.plan(0, &self.obs);
         });
         search / planet.replan_every as f64
-    };
+    }
+}
+
+/// Each planner's work and time per action, and its share of libtorch's matmul peak.
+fn planner_table(
+    config: &Config,
+    planners: &[(&str, PlanetConfig)],
+    agent: &mut PlanningAgent,
+    timer: &ActionTimer,
+) -> anyhow::Result<()> {
     let peak = [256, 512, 1024]
         .into_iter()
         .map(matmul_gflops)
         .fold(0.0, f64::max);
-    let all_costs =
-        CostWeights::parse("duration=0.1,energy=0.1,directness=0.1,smoothness=0.1,continuity=0.1")?;
     println!(
         "libtorch float32 matrix-multiply peak (best of n = 256, 512, 1024), {} thread(s): \
          {peak:.1} GFLOP/s\n",
@@ -189,10 +230,10 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
         p.use_paper_planner();
         p.iterations * p.candidates * p.horizon
     };
-    for (name, planet) in &planners {
-        let plain = time_action(&mut agent, planet, CostWeights::default());
+    for (name, planet) in planners {
+        let plain = timer.seconds(agent, planet, CostWeights::default());
         let stats = agent.last_stats();
-        let costly = time_action(&mut agent, planet, all_costs);
+        let costly = timer.seconds(agent, planet, all_costs());
         let macs = agent.model().planning_macs_per_step(stats.decoded) as f64;
         let steps = stats.imagined_steps / planet.replan_every as u64;
         // The value head, where it plans with one, runs once per sequence, not per step.
@@ -214,27 +255,33 @@ pub fn run(args: PlanbenchArgs) -> anyhow::Result<()> {
             100.0 * gflops / peak
         );
     }
-    if let Some(run) = &args.policy {
-        grid_table(run, &config, &planners)?;
-    }
+    Ok(())
+}
+
+/// Time per action of the config's planner at each of `horizons`.
+fn horizon_table(
+    config: &Config,
+    horizons: &[usize],
+    agent: &mut PlanningAgent,
+    timer: &ActionTimer,
+) -> anyhow::Result<()> {
     println!(
         "\nPlanning time against horizon ({}):\n",
         config.planet.planner_label()
     );
     println!("| horizon | ms / action, no costs | ms / action, five costs |");
     println!("|---:|---:|---:|");
-    for &horizon in &args.horizons {
+    for &horizon in horizons {
         let planet = PlanetConfig {
             horizon,
             ..config.planet.clone()
         };
         planet.validate()?;
-        let plain = time_action(&mut agent, &planet, CostWeights::default());
-        let costly = time_action(&mut agent, &planet, all_costs);
+        let plain = timer.seconds(agent, &planet, CostWeights::default());
+        let costly = timer.seconds(agent, &planet, all_costs());
         println!("| {horizon} | {:.1} | {:.1} |", 1e3 * plain, 1e3 * costly);
     }
-    println!();
-    train_steps(&config, args.train_steps)
+    Ok(())
 }
 
 /// The trained model of `--policy`, or a fresh one.

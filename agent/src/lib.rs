@@ -1,7 +1,8 @@
 //! What actors and evaluators run: an [`Agent`] turns the learner's weights messages into
 //! actions for one or more arms. SAC's agent is the pure-Rust policy network
 //! ([`SacAgent`]); PlaNet's plans over its world model (in the `planner` crate). Roles take
-//! any agent, so the actor and evaluator loops exist once.
+//! any agent, so the actor and evaluator loops exist once. The bus carries and checks the
+//! messages (`armprior_bus`); what an agent makes of them is here.
 
 use armprior_common::costs::CostWeights;
 use armprior_common::kinematics::Joints;
@@ -9,11 +10,9 @@ use armprior_common::policy::Policy;
 use armprior_common::policy_net::MlpPolicy;
 use armprior_common::{Error, Observation};
 
-use crate::gate::WeightsGate;
-use crate::inbox::Inbox;
-use crate::log::RefusalLog;
-use crate::messages::WeightsMessage;
-use crate::wire::{self, Reject, RejectCounts};
+use armprior_bus::{
+    decode_cost_weights, Inbox, RefusalLog, Reject, RejectCounts, WeightsGate, WeightsMessage,
+};
 
 /// What a weights message said, once applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -92,7 +91,7 @@ pub fn take_cost_weights(
 ) -> bool {
     let mut changed = false;
     while let Some((_, bytes)) = inbox.try_recv() {
-        match wire::decode_cost_weights(&bytes) {
+        match decode_cost_weights(&bytes) {
             Ok(weights) => {
                 if agent.set_cost_weights(weights) {
                     tracing::info!(%who, costs = %weights.label(), "planning with new cost weights");
