@@ -390,6 +390,12 @@ impl ScorecardMessage {
         let card: Self = serde_json::from_slice(bytes).ok()?;
         (card.success_rate.is_finite() && (0.0..=1.0).contains(&card.success_rate)).then_some(card)
     }
+
+    /// Scored with decision-time costs (a planner rescored on an operator's request), so not
+    /// a point of the run's own learning curve. An older card without the field had none.
+    pub fn scored_with_planner_costs(&self) -> bool {
+        !matches!(self.planner_costs.as_str(), "none" | "")
+    }
 }
 
 /// One trial's latest scorecard in a sweep's live table.
@@ -526,5 +532,27 @@ mod tests {
             None
         );
         assert_eq!(ScorecardMessage::from_json(b"{}"), None);
+    }
+
+    #[test]
+    fn only_a_card_scored_with_named_planner_costs_is_off_the_learning_curve() {
+        let mut value = serde_json::to_value(ScorecardMessage {
+            schema: 1,
+            run: "r".into(),
+            policy_version: 3,
+            env_steps: 100,
+            last: false,
+            planner_costs: "energy=0.1".into(),
+            success_rate: 0.75,
+            scorecard: Scorecard::with_human([]),
+        })
+        .unwrap();
+        let card = |v: &serde_json::Value| ScorecardMessage::from_json(v.to_string().as_bytes());
+        assert!(card(&value).unwrap().scored_with_planner_costs());
+        value["planner_costs"] = "none".into();
+        assert!(!card(&value).unwrap().scored_with_planner_costs());
+        // Written before the field existed.
+        value.as_object_mut().unwrap().remove("planner_costs");
+        assert!(!card(&value).unwrap().scored_with_planner_costs());
     }
 }

@@ -6,7 +6,8 @@ pub enum Error {
     /// A configuration value is out of range or the TOML does not parse.
     #[error("invalid config: {0}")]
     Config(String),
-    /// A trajectory CSV is malformed; the message names the row or column.
+    /// A CSV (a trajectory, a learning curve) is malformed; the message names the line or
+    /// column.
     #[error("{0}")]
     Csv(String),
     /// A trajectory too short or degenerate for the metrics.

@@ -1,8 +1,9 @@
 //! The pure core of armprior: the reaching arm on rapier3d, the five human-prior costs, the
 //! task reward, the movement metrics, the reference policies, the policy forward pass, the
-//! grid evaluation, the scorecard tables and the typed config. Nothing here does I/O beyond reading a config file
-//! on request, reads a clock, or draws randomness it was not seeded with; the bus is the
-//! `armprior-bus` crate.
+//! grid evaluation, the scorecard tables, the learning curve's file and the typed config.
+//! Nothing here does I/O beyond reading or writing, on request, the files it defines (a
+//! config, a learning curve, a trajectory, a run's policy), reads a clock, or draws randomness
+//! it was not seeded with; the bus is the `armprior-bus` crate.
 
 // Index loops read like the matrix maths they implement (as in rapier itself).
 #![allow(clippy::needless_range_loop)]
@@ -11,6 +12,7 @@ pub mod arm;
 pub mod bounds;
 pub mod config;
 pub mod costs;
+pub mod curve;
 pub mod env;
 pub mod error;
 pub mod evaluation;

@@ -5,8 +5,6 @@
 //! action that drove the arm there, so row 0 holds the zero "previous action" of a reset and
 //! the control metrics read rows 1 onward.
 
-use std::fmt::Write as _;
-
 use crate::env::Observation;
 use crate::kinematics::Vec2;
 use crate::{Error, Result};
@@ -79,8 +77,9 @@ impl Trajectory {
         }
         header.extend((1..=n_joints).map(|j| format!("qd{j}")));
         header.extend((1..=n_actions).map(|j| format!("a{j}")));
-        let mut out = header.join(",");
-        out.push('\n');
+        // Into memory: neither the writer nor the Vec can fail.
+        let mut out = csv::Writer::from_writer(Vec::new());
+        out.write_record(&header).expect("writing to memory");
         for k in 0..self.len() {
             let mut row = vec![self.time[k], self.position[k][0], self.position[k][1]];
             if let Some(v) = &self.velocity {
@@ -92,109 +91,35 @@ impl Trajectory {
             if let Some(a) = &self.action {
                 row.extend(&a[k]);
             }
-            for (i, value) in row.iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                // `+ 0.0` turns -0 into 0, which reads better in a CSV.
-                write!(out, "{}", value + 0.0).expect("writing to a String cannot fail");
-            }
-            out.push('\n');
+            // `+ 0.0` turns -0 into 0, which reads better in a CSV.
+            out.write_record(row.iter().map(|value| (value + 0.0).to_string()))
+                .expect("writing to memory");
         }
-        out
+        let bytes = out.into_inner().expect("flushing to memory");
+        String::from_utf8(bytes).expect("numbers and ASCII column names are UTF-8")
     }
 
     /// Parse the CSV form. Errors name the line (1 is the header) or the column.
     pub fn from_csv(text: &str) -> Result<Self> {
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .map(|(i, l)| (i + 1, l.trim()))
-            .filter(|(_, l)| !l.is_empty());
-        let (_, header) = lines
-            .next()
-            .ok_or_else(|| Error::Csv("empty file: expected a header such as t,x,y".into()))?;
-        let columns: Vec<&str> = header.split(',').map(str::trim).collect();
-        let find = |name: &str| columns.iter().position(|c| *c == name);
-        let required = |name: &str| {
-            find(name).ok_or_else(|| {
-                Error::Csv(format!(
-                    "missing required column '{name}' (header: {header})"
-                ))
-            })
-        };
-        let (ct, cx, cy) = (required("t")?, required("x")?, required("y")?);
-        let cv = match (find("vx"), find("vy")) {
-            (Some(a), Some(b)) => Some((a, b)),
-            (None, None) => None,
-            _ => return Err(Error::Csv("columns 'vx' and 'vy' come together".into())),
-        };
-        let numbered = |prefix: &str| -> Vec<usize> {
-            (1..).map_while(|j| find(&format!("{prefix}{j}"))).collect()
-        };
-        let (cqd, ca) = (numbered("qd"), numbered("a"));
-        for (i, c) in columns.iter().enumerate() {
-            let known = [ct, cx, cy].contains(&i)
-                || cv.is_some_and(|(a, b)| i == a || i == b)
-                || cqd.contains(&i)
-                || ca.contains(&i);
-            if !known {
-                return Err(Error::Csv(format!(
-                    "unknown column '{c}': expected t,x,y and optionally vx,vy, qd1..qdN, a1..aN"
-                )));
-            }
-        }
-
+        // Flexible: a row of the wrong length gets this module's message, with its line.
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .flexible(true)
+            .from_reader(text.as_bytes());
+        let header = reader
+            .headers()
+            .map_err(|e| Error::Csv(e.to_string()))?
+            .clone();
+        let columns = Columns::of(&header)?;
         let mut traj = Self {
-            velocity: cv.map(|_| Vec::new()),
-            joint_velocity: (!cqd.is_empty()).then(Vec::new),
-            action: (!ca.is_empty()).then(Vec::new),
+            velocity: columns.velocity.map(|_| Vec::new()),
+            joint_velocity: (!columns.joint_velocity.is_empty()).then(Vec::new),
+            action: (!columns.action.is_empty()).then(Vec::new),
             ..Self::default()
         };
-        for (line, row) in lines {
-            let cells: Vec<&str> = row.split(',').map(str::trim).collect();
-            if cells.len() != columns.len() {
-                return Err(Error::Csv(format!(
-                    "line {line}: {} cells, but the header has {} columns",
-                    cells.len(),
-                    columns.len()
-                )));
-            }
-            let cell = |c: usize| -> Result<f64> {
-                let value: f64 = cells[c].parse().map_err(|_| {
-                    Error::Csv(format!(
-                        "line {line}, column '{}': {:?} is not a number",
-                        columns[c], cells[c]
-                    ))
-                })?;
-                if value.is_finite() {
-                    Ok(value)
-                } else {
-                    Err(Error::Csv(format!(
-                        "line {line}, column '{}': {value} is not finite",
-                        columns[c]
-                    )))
-                }
-            };
-            let t = cell(ct)?;
-            if let Some(&prev) = traj.time.last() {
-                if t <= prev {
-                    return Err(Error::Csv(format!(
-                        "line {line}, column 't': time {t} does not increase (previous {prev})"
-                    )));
-                }
-            }
-            traj.time.push(t);
-            traj.position.push([cell(cx)?, cell(cy)?]);
-            if let (Some(v), Some((a, b))) = (&mut traj.velocity, cv) {
-                v.push([cell(a)?, cell(b)?]);
-            }
-            if let Some(qd) = &mut traj.joint_velocity {
-                qd.push(cqd.iter().map(|&c| cell(c)).collect::<Result<_>>()?);
-            }
-            if let Some(act) = &mut traj.action {
-                act.push(ca.iter().map(|&c| cell(c)).collect::<Result<_>>()?);
-            }
+        for record in reader.records() {
+            let record = record.map_err(|e| Error::Csv(e.to_string()))?;
+            columns.push_row(&record, &mut traj)?;
         }
         if traj.len() < 3 {
             return Err(Error::Csv(format!(
@@ -203,6 +128,127 @@ impl Trajectory {
             )));
         }
         Ok(traj)
+    }
+}
+
+/// Where each of a trajectory CSV's columns is, from its header.
+struct Columns {
+    names: Vec<String>,
+    time: usize,
+    position: [usize; 2],
+    velocity: Option<[usize; 2]>,
+    joint_velocity: Vec<usize>,
+    action: Vec<usize>,
+}
+
+impl Columns {
+    /// The columns of `header`: `t,x,y` required, `vx,vy` together, `qd1..` and `a1..`
+    /// numbered from 1, nothing else.
+    fn of(header: &csv::StringRecord) -> Result<Self> {
+        if header.iter().all(str::is_empty) {
+            return Err(Error::Csv(
+                "empty file: expected a header such as t,x,y".into(),
+            ));
+        }
+        let names: Vec<String> = header.iter().map(str::to_owned).collect();
+        let joined = names.join(",");
+        let find = |name: &str| names.iter().position(|c| c == name);
+        let required = |name: &str| {
+            find(name).ok_or_else(|| {
+                Error::Csv(format!(
+                    "missing required column '{name}' (header: {joined})"
+                ))
+            })
+        };
+        let (time, x, y) = (required("t")?, required("x")?, required("y")?);
+        let velocity = match (find("vx"), find("vy")) {
+            (Some(a), Some(b)) => Some([a, b]),
+            (None, None) => None,
+            _ => return Err(Error::Csv("columns 'vx' and 'vy' come together".into())),
+        };
+        let numbered = |prefix: &str| -> Vec<usize> {
+            (1..).map_while(|j| find(&format!("{prefix}{j}"))).collect()
+        };
+        let columns = Self {
+            time,
+            position: [x, y],
+            velocity,
+            joint_velocity: numbered("qd"),
+            action: numbered("a"),
+            names,
+        };
+        for (i, c) in columns.names.iter().enumerate() {
+            let known = [time, x, y].contains(&i)
+                || velocity.is_some_and(|v| v.contains(&i))
+                || columns.joint_velocity.contains(&i)
+                || columns.action.contains(&i);
+            if !known {
+                return Err(Error::Csv(format!(
+                    "unknown column '{c}': expected t,x,y and optionally vx,vy, qd1..qdN, a1..aN"
+                )));
+            }
+        }
+        Ok(columns)
+    }
+
+    /// Appends the sample of `record` to `traj`: every cell a finite number, time increasing.
+    fn push_row(&self, record: &csv::StringRecord, traj: &mut Trajectory) -> Result<()> {
+        let line = record.position().map_or(0, |p| p.line());
+        if record.len() != self.names.len() {
+            return Err(Error::Csv(format!(
+                "line {line}: {} cells, but the header has {} columns",
+                record.len(),
+                self.names.len()
+            )));
+        }
+        let cell = |c: usize| -> Result<f64> {
+            let text = &record[c];
+            let value: f64 = text.parse().map_err(|_| {
+                Error::Csv(format!(
+                    "line {line}, column '{}': {text:?} is not a number",
+                    self.names[c]
+                ))
+            })?;
+            if value.is_finite() {
+                Ok(value)
+            } else {
+                Err(Error::Csv(format!(
+                    "line {line}, column '{}': {value} is not finite",
+                    self.names[c]
+                )))
+            }
+        };
+        let t = cell(self.time)?;
+        if let Some(&prev) = traj.time.last() {
+            if t <= prev {
+                return Err(Error::Csv(format!(
+                    "line {line}, column 't': time {t} does not increase (previous {prev})"
+                )));
+            }
+        }
+        traj.time.push(t);
+        traj.position
+            .push([cell(self.position[0])?, cell(self.position[1])?]);
+        if let (Some(v), Some([a, b])) = (&mut traj.velocity, self.velocity) {
+            v.push([cell(a)?, cell(b)?]);
+        }
+        if let Some(qd) = &mut traj.joint_velocity {
+            qd.push(
+                self.joint_velocity
+                    .iter()
+                    .map(|&c| cell(c))
+                    .collect::<Result<_>>()?,
+            );
+        }
+        if let Some(act) = &mut traj.action {
+            act.push(
+                self.action
+                    .iter()
+                    .map(|&c| cell(c))
+                    .collect::<Result<_>>()?,
+            );
+        }
+        Ok(())
     }
 }
 
@@ -236,6 +282,16 @@ mod tests {
         let traj = Trajectory::from_csv("t,x,y\n0,0,0\n0.1,0.1,0\n0.2,0.2,0\n").unwrap();
         assert_eq!(traj.len(), 3);
         assert!(traj.velocity.is_none() && traj.joint_velocity.is_none() && traj.action.is_none());
+    }
+
+    /// As the hand-split reader before the `csv` crate took: cells trimmed, CRLF line ends
+    /// and blank lines allowed.
+    #[test]
+    fn padded_cells_crlf_and_blank_lines_read_as_before() {
+        let traj = Trajectory::from_csv(" t , x , y \r\n0,0,0\r\n\r\n0.1, 0.1 ,0\r\n0.2,0.2,0\r\n")
+            .unwrap();
+        assert_eq!(traj.time, [0.0, 0.1, 0.2]);
+        assert_eq!(traj.position[1], [0.1, 0.0]);
     }
 
     fn error(csv: &str) -> String {

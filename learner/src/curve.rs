@@ -1,58 +1,31 @@
-//! The learning curve, `metrics.csv`: one row per `train.log_period` steps, with the
-//! algorithm's statistics in the middle of the fixed columns. Written and read with the `csv`
-//! crate; a resumed run cuts the file back to its checkpoint's step count, so the curve
-//! continues without repeated rows.
+//! The learning curve of a run as it trains: `metrics.csv` (the format and its one reader and
+//! writer are `armprior_common::curve`) and the same rows as TensorBoard scalars in `tb/`. A
+//! resumed run cuts the file back to its checkpoint's step count, so the curve continues
+//! without repeated rows.
 
-use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use armprior_bus::LearnerMetrics;
+use armprior_common::curve::{Curve, CurveFile, CurveRow};
 
 use crate::tensorboard::EventWriter;
 
 use crate::{Error, Result};
 
-/// The columns before the algorithm's statistics.
-const LEADING: [&str; 6] = [
-    "env_steps",
-    "updates",
-    "seconds",
-    "episodes",
-    "train/episode_return",
-    "train/success_rate",
-];
-/// The columns after them.
-const TRAILING: [&str; 5] = [
-    "buffer_size",
-    "updates_per_second",
-    "transitions_per_second",
-    "batches_rejected",
-    "eval/success_rate",
-];
-
-/// The columns of `metrics.csv` for an algorithm with these statistics.
-pub fn header(stat_names: &[&str]) -> Vec<String> {
-    LEADING
-        .iter()
-        .chain(stat_names)
-        .chain(&TRAILING)
-        .map(|s| (*s).to_owned())
-        .collect()
-}
-
-/// An open `metrics.csv`.
+/// An open `metrics.csv` and its TensorBoard twin.
 pub struct CurveWriter {
-    writer: csv::Writer<File>,
+    file: CurveFile,
     /// The same rows as TensorBoard scalars, in `tb/`.
     events: EventWriter,
-    stat_names: Vec<&'static str>,
-    path: PathBuf,
     /// The environment steps of the last row written or kept.
     last_step: Option<u64>,
 }
 
 impl CurveWriter {
     /// `out/metrics.csv`, fresh, or on `resume` keeping the rows at or before `env_steps`.
+    /// A curve written by an older version may lack a statistic this one logs (SAC's
+    /// `cost_scale` came later): its rows keep their values under their own names and leave
+    /// the new columns empty.
     pub fn open(
         out: &Path,
         stat_names: &[&'static str],
@@ -60,46 +33,16 @@ impl CurveWriter {
         env_steps: u64,
     ) -> Result<Self> {
         let path = out.join("metrics.csv");
-        let columns = header(stat_names);
-        let kept: Vec<Vec<String>> = if resume && path.exists() {
-            let (old, rows) = read_rows(&path)?;
-            // A curve written by an older version may lack a column this one logs (SAC's
-            // `cost_scale` came later): its rows keep their values under their own names and
-            // leave the new columns empty, so the file stays rectangular.
-            let source: Vec<Option<usize>> = columns
-                .iter()
-                .map(|c| old.iter().position(|o| o == c))
-                .collect();
-            rows.into_iter()
-                .filter(|row| row.first().and_then(|s| s.parse::<u64>().ok()) <= Some(env_steps))
-                .map(|row| {
-                    source
-                        .iter()
-                        .map(|i| i.and_then(|i| row.get(i).cloned()).unwrap_or_default())
-                        .collect()
-                })
-                .collect()
+        let mut kept = if resume && path.exists() {
+            Curve::read(&path).map_err(curve_error)?.rows
         } else {
             Vec::new()
         };
-        let last_step = kept
-            .last()
-            .and_then(|row| row.first())
-            .and_then(|s| s.parse().ok());
-        let file = File::create(&path).map_err(|e| csv_error(&path, e))?;
-        let mut writer = csv::Writer::from_writer(file);
-        let bad = |e| csv_error(&path, e);
-        writer.write_record(&columns).map_err(bad)?;
-        for row in kept {
-            writer.write_record(&row).map_err(bad)?;
-        }
-        writer.flush().map_err(|e| csv_error(&path, e))?;
+        kept.retain(|row| row.env_steps <= env_steps);
         Ok(Self {
-            writer,
+            file: CurveFile::create(&path, stat_names, &kept).map_err(curve_error)?,
             events: EventWriter::create(&out.join("tb"))?,
-            stat_names: stat_names.to_vec(),
-            path,
-            last_step,
+            last_step: kept.last().map(|row| row.env_steps),
         })
     }
 
@@ -110,37 +53,28 @@ impl CurveWriter {
 
     /// Appends the row of `m` (and the latest evaluation's success rate) and flushes it.
     pub fn write(&mut self, m: &LearnerMetrics, eval: Option<f64>) -> Result<()> {
-        let mut row = vec![
-            m.env_steps.to_string(),
-            m.updates.to_string(),
-            format!("{:.2}", m.seconds),
-            m.episodes.to_string(),
-            format!("{:.4}", m.episode_return),
-            format!("{:.4}", m.success_rate),
-        ];
-        row.extend(self.stat_names.iter().map(|name| {
-            m.losses
-                .get(*name)
-                .map_or(String::new(), |v| format!("{v:.6}"))
-        }));
-        row.extend([
-            m.buffer_size.to_string(),
-            format!("{:.1}", m.updates_per_second),
-            format!("{:.1}", m.transitions_per_second),
-            m.batches_rejected.to_string(),
-            eval.map_or(String::new(), |e| format!("{e:.4}")),
-        ]);
-        let path = &self.path;
-        self.writer
-            .write_record(&row)
-            .map_err(|e| csv_error(path, e))?;
-        self.writer.flush().map_err(|e| csv_error(path, e))?;
+        let row = CurveRow {
+            env_steps: m.env_steps,
+            updates: m.updates,
+            seconds: m.seconds,
+            episodes: m.episodes,
+            episode_return: m.episode_return,
+            success_rate: m.success_rate,
+            stats: m.losses.clone(),
+            buffer_size: m.buffer_size,
+            updates_per_second: m.updates_per_second,
+            transitions_per_second: m.transitions_per_second,
+            batches_rejected: m.batches_rejected,
+            eval_success_rate: eval,
+        };
+        let cells = self.file.append(&row).map_err(curve_error)?;
         self.last_step = Some(m.env_steps);
-        // Every column but the step itself, by its metrics.csv name; empty cells are absent.
-        let header = header(&self.stat_names);
+        // Every column but the step itself, by its metrics.csv name, as the file holds it
+        // (rounded as written); empty cells are absent.
+        let header = self.file.header();
         let scalars: Vec<(&str, f64)> = header
             .iter()
-            .zip(&row)
+            .zip(&cells)
             .skip(1)
             .filter_map(|(name, cell)| Some((name.as_str(), cell.parse().ok()?)))
             .collect();
@@ -148,46 +82,8 @@ impl CurveWriter {
     }
 }
 
-/// The header and data rows of a `metrics.csv`, as text fields.
-fn read_rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
-    let mut reader = csv::Reader::from_path(path).map_err(|e| csv_error(path, e))?;
-    let header = reader.headers().map_err(|e| csv_error(path, e))?;
-    let header = header.iter().map(str::to_owned).collect();
-    let rows = reader
-        .records()
-        .map(|r| {
-            r.map(|record| record.iter().map(str::to_owned).collect())
-                .map_err(|e| csv_error(path, e))
-        })
-        .collect::<Result<_>>()?;
-    Ok((header, rows))
-}
-
-/// One column of a learning curve by name: (env_steps, value) for every row where it has a
-/// value. For plots and for reading a finished run.
-pub fn read_column(path: &Path, column: &str) -> Result<Vec<(f64, f64)>> {
-    let mut reader = csv::Reader::from_path(path).map_err(|e| csv_error(path, e))?;
-    let headers = reader.headers().map_err(|e| csv_error(path, e))?.clone();
-    let Some(index) = headers.iter().position(|h| h == column) else {
-        return Err(Error::Checkpoint(format!(
-            "{}: no column {column:?}",
-            path.display()
-        )));
-    };
-    let mut points = Vec::new();
-    for record in reader.records() {
-        let record = record.map_err(|e| csv_error(path, e))?;
-        let x = record.get(0).and_then(|s| s.parse::<f64>().ok());
-        let y = record.get(index).and_then(|s| s.parse::<f64>().ok());
-        if let (Some(x), Some(y)) = (x, y) {
-            points.push((x, y));
-        }
-    }
-    Ok(points)
-}
-
-fn csv_error(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Checkpoint(format!("{}: {e}", path.display()))
+fn curve_error(e: armprior_common::Error) -> Error {
+    Error::Checkpoint(e.to_string())
 }
 
 #[cfg(test)]
@@ -195,6 +91,10 @@ mod tests {
     use super::*;
 
     const STATS: [&str; 2] = ["losses/a", "b"];
+
+    fn column(path: &Path, name: &str) -> Vec<(u64, f64)> {
+        Curve::read(path).unwrap().column(name).unwrap()
+    }
 
     fn row(steps: u64, eval: Option<f64>) -> (LearnerMetrics, Option<f64>) {
         let mut m = LearnerMetrics {
@@ -217,31 +117,27 @@ mod tests {
         drop(curve);
         let path = dir.path().join("metrics.csv");
         assert_eq!(
-            read_column(&path, "env_steps").unwrap(),
-            vec![(100.0, 100.0), (200.0, 200.0), (300.0, 300.0)]
+            column(&path, "env_steps"),
+            vec![(100, 100.0), (200, 200.0), (300, 300.0)]
         );
         // `b` was never reported: an empty cell, so no points.
-        assert!(read_column(&path, "b").unwrap().is_empty());
-        assert_eq!(
-            read_column(&path, "eval/success_rate").unwrap(),
-            vec![(200.0, 0.5)]
-        );
+        assert!(column(&path, "b").is_empty());
+        assert_eq!(column(&path, "eval/success_rate"), vec![(200, 0.5)]);
         // A checkpoint at 250 steps: the row at 300 goes, the curve continues after 200.
         let mut curve = CurveWriter::open(dir.path(), &STATS, true, 250).unwrap();
         curve.write(&row(400, None).0, None).unwrap();
         drop(curve);
-        let steps: Vec<f64> = read_column(&path, "updates")
-            .unwrap()
+        let steps: Vec<u64> = column(&path, "updates")
             .into_iter()
             .map(|(x, _)| x)
             .collect();
-        assert_eq!(steps, vec![100.0, 200.0, 400.0]);
+        assert_eq!(steps, vec![100, 200, 400]);
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.starts_with(
             "env_steps,updates,seconds,episodes,train/episode_return,train/success_rate,\
 losses/a,b,buffer_size,"
         ));
-        assert!(read_column(&path, "nope").is_err());
+        assert_eq!(Curve::read(&path).unwrap().column("nope"), None);
     }
 
     /// A run from before a statistic was added resumes: its old rows keep every value under
@@ -262,13 +158,13 @@ losses/a,b,buffer_size,"
         drop(curve);
         let path = dir.path().join("metrics.csv");
         assert_eq!(
-            read_column(&path, "losses/a").unwrap(),
-            vec![(100.0, 0.25), (200.0, 0.25), (300.0, 0.25)]
+            column(&path, "losses/a"),
+            vec![(100, 0.25), (200, 0.25), (300, 0.25)]
         );
-        assert_eq!(read_column(&path, "b").unwrap(), vec![(300.0, 0.75)]);
+        assert_eq!(column(&path, "b"), vec![(300, 0.75)]);
         assert_eq!(
-            read_column(&path, "updates").unwrap(),
-            vec![(100.0, 50.0), (200.0, 100.0), (300.0, 150.0)]
+            column(&path, "updates"),
+            vec![(100, 50.0), (200, 100.0), (300, 150.0)]
         );
     }
 }

@@ -413,10 +413,14 @@ fn evaluator_up(
 
 /// `learning_curve.svg` from the run's `metrics.csv`.
 fn learning_curve(csv: &Path, config: &Config) -> anyhow::Result<String> {
-    use armprior_learner::curve::read_column;
-    let train_success = read_column(csv, "train/success_rate")?;
-    let eval_success = read_column(csv, "eval/success_rate")?;
-    let episode_return = read_column(csv, "train/episode_return")?;
+    let curve = armprior_common::curve::Curve::read(csv)?;
+    let points = |name: &str| -> Vec<(f64, f64)> {
+        let column = curve.column(name).unwrap_or_default();
+        column.into_iter().map(|(x, y)| (x as f64, y)).collect()
+    };
+    let train_success = points("train/success_rate");
+    let eval_success = points("eval/success_rate");
+    let episode_return = points("train/episode_return");
     let title = format!(
         "{}, costs {}",
         config.train.algo.name().to_uppercase(),

@@ -289,7 +289,7 @@ impl Table {
             return false;
         };
         // Decision-time scorecards of an evaluator are not the trial's own.
-        if card.planner_costs != "none" && !card.planner_costs.is_empty() {
+        if card.scored_with_planner_costs() {
             return false;
         }
         if trial.seen && card.env_steps < trial.env_steps {

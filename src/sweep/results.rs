@@ -7,6 +7,8 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Context as _;
+use armprior_bus::ScorecardMessage;
+use armprior_common::curve::Curve;
 use armprior_common::scorecard::{Row, Scorecard, Stat, METRIC_HEADINGS};
 use armprior_common::METRIC_NAMES;
 
@@ -93,15 +95,9 @@ pub fn evaluations(run_dir: &Path) -> Vec<(u64, f64)> {
     let mut curve: Vec<(u64, f64)> = entries
         .flatten()
         .filter_map(|e| {
-            let v: serde_json::Value =
-                serde_json::from_slice(&std::fs::read(e.path()).ok()?).ok()?;
+            let card = ScorecardMessage::from_json(&std::fs::read(e.path()).ok()?)?;
             // Scorecards of a planner with decision-time costs are not the training curve.
-            let costs = v
-                .get("planner_costs")
-                .and_then(|c| c.as_str())
-                .unwrap_or("none");
-            (costs == "none").then_some(())?;
-            Some((v["env_steps"].as_u64()?, v["success_rate"].as_f64()?))
+            (!card.scored_with_planner_costs()).then_some((card.env_steps, card.success_rate))
         })
         .collect();
     curve.sort_by_key(|(s, _)| *s);
@@ -110,16 +106,9 @@ pub fn evaluations(run_dir: &Path) -> Vec<(u64, f64)> {
 
 /// Wall seconds into the run at `step`: the first learning-curve row at or past it.
 fn seconds_at(run_dir: &Path, step: u64) -> Option<f64> {
-    let mut reader = csv::Reader::from_path(run_dir.join("metrics.csv")).ok()?;
-    let headers = reader.headers().ok()?.clone();
-    let steps = headers.iter().position(|h| h == "env_steps")?;
-    let seconds = headers.iter().position(|h| h == "seconds")?;
-    reader.records().flatten().find_map(|row| {
-        let s: u64 = row.get(steps)?.parse().ok()?;
-        (s >= step)
-            .then(|| row.get(seconds)?.parse().ok())
-            .flatten()
-    })
+    let curve = Curve::read(&run_dir.join("metrics.csv")).ok()?;
+    let row = curve.rows.into_iter().find(|row| row.env_steps >= step)?;
+    Some(row.seconds)
 }
 
 /// Writes `results.csv`, `table.md` and `plots/`; returns how many trials they hold.

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use armprior_common::curve::Curve;
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::ledger::{now, Ledger, State};
@@ -271,22 +272,8 @@ pub fn has_checkpoint(run_dir: &Path) -> bool {
 /// The last row of a run's learning curve: environment steps and the latest evaluation's
 /// success rate (read from `metrics.csv`, which every backend's trial writes).
 pub fn latest(run_dir: &Path) -> Option<(u64, Option<f64>)> {
-    let mut reader = csv::Reader::from_path(run_dir.join("metrics.csv")).ok()?;
-    let headers = reader.headers().ok()?.clone();
-    let steps = headers.iter().position(|h| h == "env_steps")?;
-    let eval = headers.iter().position(|h| h == "eval/success_rate");
-    let mut last = None;
-    for row in reader.records().flatten() {
-        let s = row.get(steps).and_then(|v| v.parse().ok());
-        let e = eval
-            .and_then(|i| row.get(i))
-            .and_then(|v| v.parse::<f64>().ok());
-        if let Some(s) = s {
-            let e = e.or(last.and_then(|(_, e)| e));
-            last = Some((s, e));
-        }
-    }
-    last
+    let curve = Curve::read(&run_dir.join("metrics.csv")).ok()?;
+    Some((curve.rows.last()?.env_steps, curve.latest_eval()))
 }
 
 /// One bar for the sweep (trials done / running / failed / pending and the ETA) and one line
