@@ -1,35 +1,21 @@
-//! SVG plots, drawn with plotters' SVG backend (text stays `<text>`, so no font files are
-//! needed): the end-effector paths over the arm's workspace, like the paper's Fig. 1b (the
-//! target region, the arm at its home pose, each grid target, filled when reached, and the
-//! path the hand took toward it); the hand's speed profiles, one panel per agent, where a bell
-//! shape or a jagged trace shows what the smoothness metrics count; each joint's velocity, like
-//! the paper's Fig. 1c; and a training run's
-//! learning curve, success rates and return on axes of their own.
+//! The movements of evaluated episodes: hand paths over the workspace, speed profiles and
+//! joint velocities, one colour per evaluation.
 
 use armprior_common::config::EnvConfig;
 use armprior_common::kinematics::joint_positions;
 use plotters::prelude::*;
-use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use super::{draw_legend, plot_error, series, LEGEND_ROW, REFERENCE, WIDTH};
 use crate::{Episode, Evaluation};
 use crate::{Error, Result};
 
-/// One colour per evaluation (or series), in order.
-const COLOURS: [RGBColor; 4] = [
-    RGBColor(0x1f, 0x77, 0xb4),
-    RGBColor(0x9a, 0x9a, 0x9a),
-    RGBColor(0xd6, 0x27, 0x28),
-    RGBColor(0x2c, 0xa0, 0x2c),
-];
-const TARGET: RGBColor = RGBColor(0x2c, 0xa0, 0x2c);
-const WIDTH: u32 = 640;
+/// A grid target's circle.
+const TARGET: RGBColor = super::SERIES[2];
 
-fn plot_error(e: impl std::fmt::Display) -> Error {
-    Error::Plot(e.to_string())
-}
-
+/// Evaluation `k`'s colour: the first (the agent shown) blue, the second (what it is
+/// compared with) grey, then the palette's next.
 fn colour(k: usize) -> RGBColor {
-    COLOURS[k % COLOURS.len()]
+    [series(0), REFERENCE, series(1), series(2)][k % 4]
 }
 
 /// Paths of every evaluation over the workspace (x, y in metres, equal scales), one colour
@@ -150,26 +136,6 @@ pub fn trajectories_svg(
         root.present().map_err(plot_error)?;
     }
     Ok(svg)
-}
-
-/// Height of one legend row (px).
-const LEGEND_ROW: u32 = 18;
-
-/// A legend in its own strip below a plot, one row per entry, so it never covers data.
-fn draw_legend<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    entries: &[(String, RGBColor)],
-) -> Result<()> {
-    for (row, (label, c)) in entries.iter().enumerate() {
-        let y = (row as u32 * LEGEND_ROW + LEGEND_ROW / 2) as i32;
-        area.draw(&PathElement::new([(60, y), (84, y)], c.stroke_width(3)))
-            .map_err(plot_error)?;
-        let font =
-            TextStyle::from(("sans-serif", 13).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
-        area.draw(&Text::new(label.clone(), (92, y), font))
-            .map_err(plot_error)?;
-    }
-    Ok(())
 }
 
 /// The hand's speed |v(t)| (m/s, from the velocity column) against time (s).
@@ -307,96 +273,6 @@ pub fn joint_velocities_svg(evaluations: &[&Evaluation], title: &str) -> Result<
     Ok(svg)
 }
 
-/// (x, y) points of one line.
-type Series = [(f64, f64)];
-
-/// A training run's learning curve: (env steps, value) series, each possibly empty. Success
-/// rates (training episodes and grid evaluations, 0 to 1) on the upper axes, the mean episode
-/// return on the lower.
-pub struct Curve<'a> {
-    pub train_success: &'a Series,
-    pub eval_success: &'a Series,
-    pub episode_return: &'a Series,
-}
-
-pub fn learning_curve_svg(curve: &Curve<'_>, title: &str) -> Result<String> {
-    let all = [
-        curve.train_success,
-        curve.eval_success,
-        curve.episode_return,
-    ];
-    let x_max = all
-        .iter()
-        .flat_map(|s| s.iter())
-        .map(|p| p.0)
-        .fold(1.0, f64::max);
-    let (r_min, r_max) = curve
-        .episode_return
-        .iter()
-        .fold((0.0f64, 1.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
-    let mut svg = String::new();
-    {
-        let height = 520 + 2 * LEGEND_ROW + 10;
-        let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_error)?;
-        let root = root.titled(title, ("sans-serif", 16)).map_err(plot_error)?;
-        let (upper, legend) = root.split_vertically(root.dim_in_pixel().1 - 2 * LEGEND_ROW - 10);
-        let panels = upper.split_evenly((2, 1));
-        let rates: [(&str, &Series, RGBColor); 2] = [
-            ("training episodes", curve.train_success, colour(0)),
-            ("grid evaluation", curve.eval_success, colour(2)),
-        ];
-        let mut chart = ChartBuilder::on(&panels[0])
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..x_max, 0.0..1.0)
-            .map_err(plot_error)?;
-        chart
-            .configure_mesh()
-            .x_desc("environment steps")
-            .y_desc("success rate")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .draw()
-            .map_err(plot_error)?;
-        let mut entries = Vec::new();
-        for (label, points, c) in rates {
-            if points.is_empty() {
-                continue;
-            }
-            chart
-                .draw_series(LineSeries::new(points.iter().copied(), c.stroke_width(2)))
-                .map_err(plot_error)?;
-            entries.push((format!("success rate, {label}"), c));
-        }
-        draw_legend(&legend, &entries)?;
-
-        let mut chart = ChartBuilder::on(&panels[1])
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..x_max, r_min..r_max)
-            .map_err(plot_error)?;
-        chart
-            .configure_mesh()
-            .x_desc("environment steps")
-            .y_desc("mean episode return")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .draw()
-            .map_err(plot_error)?;
-        if !curve.episode_return.is_empty() {
-            chart
-                .draw_series(LineSeries::new(
-                    curve.episode_return.iter().copied(),
-                    colour(3).stroke_width(2),
-                ))
-                .map_err(plot_error)?;
-        }
-        root.present().map_err(plot_error)?;
-    }
-    Ok(svg)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -470,17 +346,5 @@ mod tests {
         let bare = super::tests::evaluation();
         let err = joint_velocities_svg(&[&bare], "joints").unwrap_err();
         assert!(err.to_string().contains("joint velocities"), "{err}");
-    }
-
-    #[test]
-    fn learning_curve_puts_rates_and_return_on_separate_axes() {
-        let curve = Curve {
-            train_success: &[(1000.0, 0.1), (2000.0, 0.5)],
-            eval_success: &[(2000.0, 0.4)],
-            episode_return: &[],
-        };
-        let svg = learning_curve_svg(&curve, "t").unwrap();
-        assert!(svg.contains("success rate") && svg.contains("mean episode return"));
-        assert!(svg.contains("training episodes") && svg.contains("grid evaluation"));
     }
 }
