@@ -7,6 +7,13 @@
 #
 #   deploy/slurm-one-node.sh start DIR    then: export SLURM_CONF=DIR/slurm.conf
 #   deploy/slurm-one-node.sh stop DIR     cancels every job, stops the three daemons
+#
+# The node's size and one timing can be set (tests/slurm.rs does, to pin its cluster):
+#   SLURM_ONE_NODE_CPUS       CPUs of the node (default: nproc)
+#   SLURM_ONE_NODE_MEMORY_MB  its RealMemory (default: 3/4 of MemTotal)
+#   SLURM_ONE_NODE_CRED_EXPIRE  munge credentials' cred_expire in s, which is also how long
+#                             Slurm holds a requeued job before it runs again (slurm.conf(5);
+#                             default 120)
 set -euo pipefail
 usage() { echo "usage: $0 start|stop DIR" >&2; exit 2; }
 [[ $# -eq 2 ]] || usage
@@ -63,6 +70,10 @@ start() {
     munged -f --key-file="$dir/munge/munge.key" --socket="$dir/munge/munge.socket" \
         --pid-file="$dir/munge/munged.pid" --log-file="$dir/munge/munged.log" \
         --seed-file="$dir/munge/munge.seed"
+    local cpus memory auth
+    cpus=${SLURM_ONE_NODE_CPUS:-$(nproc)}
+    memory=${SLURM_ONE_NODE_MEMORY_MB:-$(($(awk '/MemTotal/ {print $2}' /proc/meminfo) / 1024 * 3 / 4))}
+    auth=socket=$dir/munge/munge.socket${SLURM_ONE_NODE_CRED_EXPIRE:+,cred_expire=$SLURM_ONE_NODE_CRED_EXPIRE}
     cat >"$dir/slurm.conf" <<EOF
 ClusterName=armprior-one-node
 SlurmctldHost=$host(127.0.0.1)
@@ -72,7 +83,7 @@ SlurmctldPort=$ctld
 SlurmdPort=$slurmd
 AuthType=auth/munge
 CredType=cred/munge
-AuthInfo=socket=$dir/munge/munge.socket
+AuthInfo=$auth
 StateSaveLocation=$dir/state
 SlurmdSpoolDir=$dir/spool
 SlurmctldPidFile=$dir/slurmctld.pid
@@ -91,7 +102,7 @@ AccountingStorageType=accounting_storage/none
 JobAcctGatherType=jobacct_gather/none
 JobCompType=jobcomp/none
 SlurmdParameters=config_overrides
-NodeName=$host NodeAddr=127.0.0.1 CPUs=$(nproc) RealMemory=$(($(awk '/MemTotal/ {print $2}' /proc/meminfo) / 1024 * 3 / 4)) State=UNKNOWN
+NodeName=$host NodeAddr=127.0.0.1 CPUs=$cpus RealMemory=$memory State=UNKNOWN
 PartitionName=local Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
     export SLURM_CONF=$dir/slurm.conf

@@ -25,117 +25,30 @@ struct Cluster {
     conf: PathBuf,
 }
 
-fn free_port() -> u16 {
-    support::free_port()
-}
-
 impl Cluster {
+    /// The cluster `deploy/slurm-one-node.sh` starts (it checks what the cluster needs: the
+    /// packages, root, Slurm's default ports free), pinned to 2 CPUs and 16 GB whatever the
+    /// machine, with `cred_expire` at 15 s: it is also how long Slurm holds a requeued job
+    /// before it runs again (slurm.conf(5)), 120 s by default, which the two requeues below
+    /// would only wait out. 15 s still outlasts a batch launch here by far.
     fn start(dir: &Path) -> Self {
-        for program in ["munged", "slurmctld", "slurmd", "sbatch"] {
-            assert!(
-                Command::new("sh")
-                    .args(["-c", &format!("command -v {program}")])
-                    .stdout(Stdio::null())
-                    .status()
-                    .unwrap()
-                    .success(),
-                "{program} is not installed: run scripts/setup.sh as root (it installs \
-                 slurm-wlm and munge)"
-            );
-        }
-        // SAFETY: geteuid has no preconditions.
-        assert_eq!(
-            unsafe { libc::geteuid() },
-            0,
-            "tests/slurm.rs runs its cluster as root (SlurmUser=root)"
-        );
-        // Debian's own daemons must not be running on the default ports.
-        for port in [6817, 6818] {
-            assert!(
-                std::net::TcpStream::connect(("127.0.0.1", port)).is_err(),
-                "something listens on Slurm's default port {port}: the packages' own \
-                 services are running (scripts/setup.sh disables them)"
-            );
-        }
-        let host = String::from_utf8(Command::new("hostname").arg("-s").output().unwrap().stdout)
-            .unwrap()
-            .trim()
-            .to_owned();
-        for sub in ["state", "spool", "munge"] {
-            std::fs::create_dir_all(dir.join(sub)).unwrap();
-        }
-        let key = dir.join("munge/munge.key");
-        let mut random = vec![0u8; 1024];
-        use std::io::Read as _;
-        std::fs::File::open("/dev/urandom")
-            .unwrap()
-            .read_exact(&mut random)
+        let out = Command::new(one_node_script())
+            .arg("start")
+            .arg(dir)
+            .env("SLURM_ONE_NODE_CPUS", "2")
+            .env("SLURM_ONE_NODE_MEMORY_MB", "16000")
+            .env("SLURM_ONE_NODE_CRED_EXPIRE", "15")
+            .output()
             .unwrap();
-        std::fs::write(&key, random).unwrap();
-        use std::os::unix::fs::PermissionsExt as _;
-        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o400)).unwrap();
-        let d = |name: &str| dir.join(name).display().to_string();
-        let socket = d("munge/munge.socket");
-        run(Command::new("munged").args([
-            "-f",
-            &format!("--key-file={}", key.display()),
-            &format!("--socket={socket}"),
-            &format!("--pid-file={}", d("munge/munged.pid")),
-            &format!("--log-file={}", d("munge/munged.log")),
-            &format!("--seed-file={}", d("munge/munge.seed")),
-        ]));
-        let (ctld, slurmd) = (free_port(), free_port());
-        // `cred_expire` is also how long Slurm holds a requeued job before it runs again
-        // (slurm.conf(5)): 120 s by default, which the two requeues below would only wait
-        // out. 15 s still outlasts a batch launch here by far.
-        let conf = dir.join("slurm.conf");
-        std::fs::write(
-            &conf,
-            format!(
-                "ClusterName=armprior-test\n\
-                 SlurmctldHost={host}(127.0.0.1)\n\
-                 SlurmUser=root\nSlurmdUser=root\n\
-                 SlurmctldPort={ctld}\nSlurmdPort={slurmd}\n\
-                 AuthType=auth/munge\nCredType=cred/munge\nAuthInfo=socket={socket},cred_expire=15\n\
-                 StateSaveLocation={state}\nSlurmdSpoolDir={spool}\n\
-                 SlurmctldPidFile={ctld_pid}\nSlurmdPidFile={slurmd_pid}\n\
-                 SlurmctldLogFile={ctld_log}\nSlurmdLogFile={slurmd_log}\n\
-                 ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\n\
-                 MpiDefault=none\nReturnToService=2\n\
-                 SchedulerType=sched/builtin\nSchedulerParameters=sched_interval=2\n\
-                 SelectType=select/cons_tres\nSelectTypeParameters=CR_CPU\n\
-                 AccountingStorageType=accounting_storage/none\n\
-                 JobAcctGatherType=jobacct_gather/none\nJobCompType=jobcomp/none\n\
-                 SlurmdParameters=config_overrides\n\
-                 NodeName={host} NodeAddr=127.0.0.1 CPUs=2 RealMemory=16000 State=UNKNOWN\n\
-                 PartitionName=test Nodes={host} Default=YES MaxTime=INFINITE State=UP\n",
-                state = d("state"),
-                spool = d("spool"),
-                ctld_pid = d("slurmctld.pid"),
-                slurmd_pid = d("slurmd.pid"),
-                ctld_log = d("slurmctld.log"),
-                slurmd_log = d("slurmd.log"),
-            ),
-        )
-        .unwrap();
-        let cluster = Self {
+        assert!(
+            out.status.success(),
+            "deploy/slurm-one-node.sh start: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        Self {
             dir: dir.to_owned(),
-            conf,
-        };
-        run(cluster.command("slurmctld").args(["-f", &d("slurm.conf")]));
-        run(cluster.command("slurmd").args(["-f", &d("slurm.conf")]));
-        eventually(Duration::from_secs(60), "the node to be idle", || {
-            let out = cluster
-                .command("sinfo")
-                .args(["-h", "-o", "%T"])
-                .output()
-                .ok()?;
-            String::from_utf8_lossy(&out.stdout)
-                .trim()
-                .starts_with("idle")
-                .then_some(())
-        });
-        cluster
+            conf: dir.join("slurm.conf"),
+        }
     }
 
     /// A Slurm command (or armprior) talking to this cluster.
@@ -189,50 +102,44 @@ impl Cluster {
     }
 }
 
-/// Runs a daemon's start command (each forks into the background) and asserts it started.
-fn run(command: &mut Command) {
-    let out = command.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{command:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+/// The processes whose command line holds `needle` (one of its arguments), from /proc.
+fn processes_with(needle: &str) -> Vec<i32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|entry| {
+            let pid: i32 = entry.file_name().to_str()?.parse().ok()?;
+            let cmdline = std::fs::read(entry.path().join("cmdline")).ok()?;
+            cmdline
+                .split(|&b| b == 0)
+                .any(|arg| arg == needle.as_bytes())
+                .then_some(pid)
+        })
+        .collect()
 }
 
-fn pid_of(file: &Path) -> Option<i32> {
-    std::fs::read_to_string(file).ok()?.trim().parse().ok()
+fn signal_all(pids: &[i32], signal: libc::c_int) {
+    for &pid in pids {
+        // SAFETY: kill(2) on a trial process this test's cluster started.
+        unsafe {
+            libc::kill(pid, signal);
+        }
+    }
+}
+
+fn one_node_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/slurm-one-node.sh")
 }
 
 impl Drop for Cluster {
+    /// Cancels every job and stops the daemons (`deploy/slurm-one-node.sh stop`).
     fn drop(&mut self) {
-        let _ = self
-            .command("scancel")
-            .args(["--full", "--quiet", "--user=root"])
+        let _ = Command::new(one_node_script())
+            .arg("stop")
+            .arg(&self.dir)
             .status();
-        // The jobs' processes end with their cancellation; give slurmd the time to kill them.
-        for _ in 0..100 {
-            let queue = self.command("squeue").args(["-h"]).output();
-            if queue.is_ok_and(|o| o.status.success() && o.stdout.is_empty()) {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(200));
-        }
-        for pid_file in ["slurmd.pid", "slurmctld.pid", "munge/munged.pid"] {
-            let Some(pid) = pid_of(&self.dir.join(pid_file)) else {
-                continue;
-            };
-            // SAFETY: kill(2) on a daemon this test started.
-            unsafe {
-                libc::kill(pid, libc::SIGTERM);
-            }
-            for _ in 0..100 {
-                // SAFETY: signal 0 only asks whether the process exists.
-                if unsafe { libc::kill(pid, 0) } != 0 {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(100));
-            }
-        }
     }
 }
 
@@ -519,18 +426,22 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         ],
         "watcher-3.log",
     );
-    let running = eventually(Duration::from_secs(600), "a trial part of the way", || {
-        std::thread::sleep(Duration::from_millis(500));
+    // The trial is frozen (SIGSTOP) as soon as it has checkpointed, until the cancel is in,
+    // so that it is still running when the cancel reaches it: on a fast machine a 3000-step
+    // trial could run from its first checkpoint to its end before `sweep --cancel` had
+    // started, and was then done, not stopped.
+    let (running, frozen) = eventually(Duration::from_secs(600), "a trial part of the way", || {
+        std::thread::sleep(Duration::from_millis(100));
         let trials = std::fs::read_to_string(dir.join("slurm/sub-0.trials")).ok()?;
-        trials
-            .lines()
-            .find(|id| {
-                dir.join("runs")
-                    .join(id)
-                    .join("checkpoint/counters.json")
-                    .is_file()
-            })
-            .map(str::to_owned)
+        trials.lines().find_map(|id| {
+            let run = dir.join("runs").join(id);
+            if !run.join("checkpoint/counters.json").is_file() {
+                return None;
+            }
+            let pids = processes_with(&run.display().to_string());
+            signal_all(&pids, libc::SIGSTOP);
+            (!pids.is_empty()).then(|| (id.to_owned(), pids))
+        })
     });
     let out = cluster
         .command(exe.to_str().unwrap())
@@ -542,6 +453,14 @@ fn a_slurm_sweep_requeued_and_its_watcher_killed_ends_with_every_trial_done_once
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // Slurm has signalled the job once nothing of it is RUNNING; the trial then takes its
+    // SIGTERM as soon as it runs again.
+    eventually(
+        Duration::from_secs(60),
+        "the cancel to reach the job",
+        || (!cluster.queue().iter().any(|q| q.1 == "RUNNING")).then_some(()),
+    );
+    signal_all(&frozen, libc::SIGCONT);
     let status = eventually(
         Duration::from_secs(60),
         "the watcher to see the cancel",
