@@ -31,7 +31,7 @@ mod report;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{bail, Context as _};
 use armprior_common::config::SacVariant;
@@ -364,94 +364,127 @@ impl ReproduceSpec {
     }
 }
 
+/// `armprior reproduce`: one of --estimate, --report and --export on a folder made before;
+/// else a new reproduction (only planned with --plan) or --resume of one, its report, and
+/// what failed.
 pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     if !args.times_from.is_empty() && !args.plan && args.estimate.is_none() {
         bail!("--times-from goes with --plan (a new plan) or --estimate DIR (one made before)");
     }
     if let Some(dir) = &args.estimate {
-        let spec = ReproduceSpec::read(dir)?;
-        let estimate = estimate::estimate(dir, &spec, &args.times_from)?;
-        let path = estimate.write_new(dir)?;
-        eprint!("{}", estimate.text());
-        eprintln!(
-            "wrote {}; the report shows it (`armprior reproduce --report {}` rewrites it now)",
-            path.display(),
-            dir.display()
-        );
-        return Ok(());
+        return write_estimate(dir, &args.times_from);
     }
     if let Some(dir) = &args.report {
-        let spec = ReproduceSpec::read(dir)?;
-        let path = report::write(dir, &spec)?;
+        let path = report::write(dir, &ReproduceSpec::read(dir)?)?;
         eprintln!("wrote {}", path.display());
         return Ok(());
     }
     if let Some(dir) = &args.export {
-        let spec = ReproduceSpec::read(dir)?;
         let out = args
             .out
             .as_deref()
             .expect("clap requires --out with --export");
-        let bytes = export::export(dir, &spec, out)?;
-        eprintln!(
-            "copied {} into {} ({:.1} MB): `armprior reproduce --report {1}` rebuilds its report, \
-             `--resume {1}` continues it",
-            dir.display(),
-            out.display(),
-            bytes as f64 / 1e6
-        );
-        return Ok(());
+        return copy_out(dir, out);
     }
     let stop = crate::cli::stop::on_signal()?;
     let (dir, spec) = match &args.resume {
-        Some(dir) => {
-            let spec = ReproduceSpec::read(dir)?;
-            for part in spec.parts(dir) {
-                let (sweep, before) =
-                    crate::sweep::prepare_resume(&part.dir(dir), args.parallel, args.retries)?;
-                run_part(dir, &spec, part, &sweep, &before, &stop)?;
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-            }
-            (dir.clone(), spec)
-        }
+        Some(dir) => (dir.clone(), resume(dir, &args, &stop)?),
         None => {
             let dir = args.out.clone().expect("clap requires --out here");
-            let (spec, sweeps) = resolve(&args)?;
-            estimate::check_sources(&args.times_from)?;
-            create(&dir, &spec, &sweeps, args.plan)?;
-            if args.plan {
-                for (part, sweep) in &sweeps {
-                    eprintln!("{}: {} trials", part.label(), sweep.trials()?.len());
-                }
-                if args.times_from.is_empty() {
-                    eprintln!(
-                        "no time estimate: give --times-from DIR, a finished reproduction or \
-                         sweep of the same configs (a committed one will do), to scale its \
-                         per-trial times"
-                    );
-                } else {
-                    let estimate = estimate::estimate(&dir, &spec, &args.times_from)?;
-                    estimate.write_new(&dir)?;
-                    eprint!("{}", estimate.text());
-                }
-                eprintln!(
-                    "planned; run it with `armprior reproduce --resume {}`",
-                    dir.display()
-                );
+            let Some(spec) = start(&dir, &args, &stop)? else {
                 return Ok(());
-            }
-            for (part, sweep) in &sweeps {
-                run_part(&dir, &spec, *part, sweep, &BTreeMap::new(), &stop)?;
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-            }
+            };
             (dir, spec)
         }
     };
-    let path = report::write(&dir, &spec)?;
+    finish(&dir, &spec, &stop)
+}
+
+/// `--estimate DIR`: the time estimate of a reproduction made before, from `--times-from`.
+fn write_estimate(dir: &Path, times_from: &[PathBuf]) -> anyhow::Result<()> {
+    let spec = ReproduceSpec::read(dir)?;
+    let estimate = estimate::estimate(dir, &spec, times_from)?;
+    let path = estimate.write_new(dir)?;
+    eprint!("{}", estimate.text());
+    eprintln!(
+        "wrote {}; the report shows it (`armprior reproduce --report {}` rewrites it now)",
+        path.display(),
+        dir.display()
+    );
+    Ok(())
+}
+
+/// `--export DIR --out OUT`: the folder's results, without what can be rebuilt.
+fn copy_out(dir: &Path, out: &Path) -> anyhow::Result<()> {
+    let spec = ReproduceSpec::read(dir)?;
+    let bytes = export::export(dir, &spec, out)?;
+    eprintln!(
+        "copied {} into {} ({:.1} MB): `armprior reproduce --report {1}` rebuilds its report, \
+         `--resume {1}` continues it",
+        dir.display(),
+        out.display(),
+        bytes as f64 / 1e6
+    );
+    Ok(())
+}
+
+/// `--resume DIR`: every part's sweep continued in order, until one is stopped.
+fn resume(dir: &Path, args: &ReproduceArgs, stop: &AtomicBool) -> anyhow::Result<ReproduceSpec> {
+    let spec = ReproduceSpec::read(dir)?;
+    for part in spec.parts(dir) {
+        let (sweep, before) =
+            crate::sweep::prepare_resume(&part.dir(dir), args.parallel, args.retries)?;
+        run_part(dir, &spec, part, &sweep, &before, stop)?;
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+    }
+    Ok(spec)
+}
+
+/// A new reproduction in `dir`: its folder, then (unless `--plan` only plans it, returning
+/// `None`) every part's sweep in order, until one is stopped.
+fn start(
+    dir: &Path,
+    args: &ReproduceArgs,
+    stop: &AtomicBool,
+) -> anyhow::Result<Option<ReproduceSpec>> {
+    let (spec, sweeps) = resolve(args)?;
+    estimate::check_sources(&args.times_from)?;
+    create(dir, &spec, &sweeps, args.plan)?;
+    if args.plan {
+        for (part, sweep) in &sweeps {
+            eprintln!("{}: {} trials", part.label(), sweep.trials()?.len());
+        }
+        if args.times_from.is_empty() {
+            eprintln!(
+                "no time estimate: give --times-from DIR, a finished reproduction or sweep of \
+                 the same configs (a committed one will do), to scale its per-trial times"
+            );
+        } else {
+            let estimate = estimate::estimate(dir, &spec, &args.times_from)?;
+            estimate.write_new(dir)?;
+            eprint!("{}", estimate.text());
+        }
+        eprintln!(
+            "planned; run it with `armprior reproduce --resume {}`",
+            dir.display()
+        );
+        return Ok(None);
+    }
+    for (part, sweep) in &sweeps {
+        run_part(dir, &spec, *part, sweep, &BTreeMap::new(), stop)?;
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+    }
+    Ok(Some(spec))
+}
+
+/// After the sweeps: the report, then how to continue a stopped reproduction or which trials
+/// failed.
+fn finish(dir: &Path, spec: &ReproduceSpec, stop: &AtomicBool) -> anyhow::Result<()> {
+    let path = report::write(dir, spec)?;
     eprintln!("wrote {}", path.display());
     if stop.load(Ordering::Relaxed) {
         eprintln!(
@@ -460,7 +493,7 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let failed = failed_trials(&dir, &spec)?;
+    let failed = failed_trials(dir, spec)?;
     if !failed.is_empty() {
         bail!(
             "trials failed (the report leaves them out): {}; see `armprior sweep --status \
@@ -480,7 +513,7 @@ fn run_part(
     part: Part,
     sweep: &SweepSpec,
     before: &BTreeMap<String, u32>,
-    stop: &std::sync::atomic::AtomicBool,
+    stop: &AtomicBool,
 ) -> anyhow::Result<()> {
     let sub = part.dir(dir);
     if part.half == Half::PaperPlanner {

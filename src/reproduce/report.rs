@@ -352,28 +352,15 @@ fn table1(md: &mut String, results: &[Finished]) {
     }
 }
 
+/// The section that says what ran: the seeds and the statistics, then a sentence per part
+/// from the trials' recorded configs.
 fn what_ran(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
-    let list = |seeds: &[u64]| {
-        let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
-        seeds.join(", ")
-    };
-    let seeds = match &spec.weight_seeds {
-        None => format!(
-            "Seeds {} (each experiment once per seed)",
-            list(&spec.seeds)
-        ),
-        Some(fewer) => format!(
-            "Seeds {} for the baseline and the costs at w = {TABLE_WEIGHT} (Table 1), seeds {} \
-             for the other weights (each experiment once per seed)",
-            list(&spec.seeds),
-            list(fewer)
-        ),
-    };
     let _ = write!(
         md,
         "## What ran\n\n\
-         Read from the trials' own recorded configs. {seeds}, torque control. Claims: \
+         Read from the trials' own recorded configs. {}, torque control. Claims: \
          percentile bootstrap over seeds, {} resamples, {:.0}% intervals. Made on {}.\n",
+        seeds_sentence(spec),
         spec.bootstrap.resamples,
         100.0 * spec.bootstrap.confidence,
         spec.machine
@@ -388,54 +375,7 @@ fn what_ran(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
     for &setting in &spec.settings {
         let _ = write!(md, "\n### {}\n\n", capitalised(setting.title()));
         for d in data.iter().filter(|d| d.part.setting == setting) {
-            let c = &d.ran.config;
-            let text = match d.part.half {
-                Half::ModelFree => format!(
-                    "Model-free (`{}/`): {}, {} hidden units, {} environment steps per agent, \
-                     {}, discount {}, {}, continuity's joint scale {} rad/s, the weights {:?}, \
-                     scored on the {} grid.",
-                    d.part.label(),
-                    variant(c.sac.variant),
-                    c.sac.hidden,
-                    c.train.steps,
-                    warmup(c.sac.cost_warmup),
-                    c.sac.gamma,
-                    if c.sac.bootstrap_truncated {
-                        "bootstrapping at the time limit"
-                    } else {
-                        "no bootstrapping at the time limit"
-                    },
-                    c.env.joint_velocity_tolerance,
-                    d.sweep.weights,
-                    grid(c)
-                ),
-                Half::ModelBased => format!(
-                    "Model-based (`{}/`): PlaNet, one model per seed trained for {} environment \
-                     steps on the task reward ({} training steps per environment step, chunks \
-                     of {}, reward scale {}); it plans with {}, in training and on the {} grid, \
-                     the weights {:?}.",
-                    d.part.label(),
-                    c.train.steps,
-                    c.planet.update_to_data_ratio,
-                    c.planet.chunk_length,
-                    c.planet.reward_scale,
-                    c.planet.planner_label(),
-                    grid(c),
-                    d.sweep.weights
-                ),
-                Half::PaperPlanner => format!(
-                    "The paper's planner (`{}/`): the paper planned with CEM, 10 iterations of \
-                     1000 candidates (top 100) at every step, too slow here to train every \
-                     model with or to score every grid (`armprior planbench` times it), so the \
-                     runs above plan with a cheaper planner and this one scores {} with {} on the \
-                     {} grid, the baseline and each cost at w = {TABLE_WEIGHT}.",
-                    d.part.label(),
-                    models_of(&d.sweep),
-                    c.planet.planner_label(),
-                    grid(c)
-                ),
-            };
-            let _ = writeln!(md, "- {text}");
+            let _ = writeln!(md, "- {}", part_sentence(d));
             let _ = writeln!(md, "  (From {}.)", d.ran.source);
             if !d.ran.differing.is_empty() {
                 let _ = writeln!(
@@ -450,6 +390,76 @@ fn what_ran(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
         "\nEach sweep is an ordinary sweep folder (`armprior sweep --status DIR/PART` on any \
          of them; each has its own `table.md` and `results.csv`).\n",
     );
+}
+
+/// Which seeds ran which experiments.
+fn seeds_sentence(spec: &ReproduceSpec) -> String {
+    let list = |seeds: &[u64]| {
+        let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
+        seeds.join(", ")
+    };
+    match &spec.weight_seeds {
+        None => format!(
+            "Seeds {} (each experiment once per seed)",
+            list(&spec.seeds)
+        ),
+        Some(fewer) => format!(
+            "Seeds {} for the baseline and the costs at w = {TABLE_WEIGHT} (Table 1), seeds {} \
+             for the other weights (each experiment once per seed)",
+            list(&spec.seeds),
+            list(fewer)
+        ),
+    }
+}
+
+/// What one part ran, from its first trial's recorded config.
+fn part_sentence(d: &Data) -> String {
+    let c = &d.ran.config;
+    match d.part.half {
+        Half::ModelFree => format!(
+            "Model-free (`{}/`): {}, {} hidden units, {} environment steps per agent, {}, \
+             discount {}, {}, continuity's joint scale {} rad/s, the weights {:?}, scored on \
+             the {} grid.",
+            d.part.label(),
+            variant(c.sac.variant),
+            c.sac.hidden,
+            c.train.steps,
+            warmup(c.sac.cost_warmup),
+            c.sac.gamma,
+            if c.sac.bootstrap_truncated {
+                "bootstrapping at the time limit"
+            } else {
+                "no bootstrapping at the time limit"
+            },
+            c.env.joint_velocity_tolerance,
+            d.sweep.weights,
+            grid(c)
+        ),
+        Half::ModelBased => format!(
+            "Model-based (`{}/`): PlaNet, one model per seed trained for {} environment steps on \
+             the task reward ({} training steps per environment step, chunks of {}, reward \
+             scale {}); it plans with {}, in training and on the {} grid, the weights {:?}.",
+            d.part.label(),
+            c.train.steps,
+            c.planet.update_to_data_ratio,
+            c.planet.chunk_length,
+            c.planet.reward_scale,
+            c.planet.planner_label(),
+            grid(c),
+            d.sweep.weights
+        ),
+        Half::PaperPlanner => format!(
+            "The paper's planner (`{}/`): the paper planned with CEM, 10 iterations of 1000 \
+             candidates (top 100) at every step, too slow here to train every model with or to \
+             score every grid (`armprior planbench` times it), so the runs above plan with a \
+             cheaper planner and this one scores {} with {} on the {} grid, the baseline and \
+             each cost at w = {TABLE_WEIGHT}.",
+            d.part.label(),
+            models_of(&d.sweep),
+            c.planet.planner_label(),
+            grid(c)
+        ),
+    }
 }
 
 fn capitalised(s: &str) -> String {
