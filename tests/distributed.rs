@@ -11,9 +11,8 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use armprior_bus::{self as bus, BusOptions, Inbox, Keys, TransitionBatch, WeightsMessage};
+use armprior_bus::{self as bus, BusOptions, Keys, TransitionBatch, WeightsMessage};
 use support::{free_port, write_tiny, Proc};
-use zenoh::Wait as _;
 
 /// The tiny config written into `dir`, a free loopback endpoint for the router, and the
 /// run folder.
@@ -39,19 +38,9 @@ fn learner_two_actors_and_an_evaluator_train_through_a_router() {
     // The test's own client watches everything of the run.
     let session = router_client(&endpoint);
     let keys = Keys::new("it").unwrap();
-    let (on_sample, inbox) = Inbox::bounded(100_000.into());
-    let _sub = session
-        .declare_subscriber(keys.all())
-        .callback(on_sample)
-        .wait()
-        .unwrap();
-
-    let (on_metrics, learner_metrics) = Inbox::bounded(100_000.into());
-    let _metrics = session
-        .declare_subscriber(keys.metrics("learner", "l0"))
-        .callback(on_metrics)
-        .wait()
-        .unwrap();
+    let inbox = bus::subscribe(&session, &keys.all(), 100_000).unwrap();
+    let learner_metrics =
+        bus::subscribe(&session, &keys.metrics("learner", "l0"), 100_000).unwrap();
 
     let bus_args = ["--connect", endpoint.as_str(), "--run", "it"];
     let with = |own: &[&str]| support::role_args(own, &bus_args);
@@ -196,12 +185,7 @@ fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() 
     let learner_steps = |timeout: Duration| -> Option<(u64, Duration)> {
         let start = std::time::Instant::now();
         let session = router_client(&endpoint);
-        let (on_metrics, metrics) = Inbox::bounded(1000.into());
-        let _sub = session
-            .declare_subscriber(keys.metrics("learner", "l0"))
-            .callback(on_metrics)
-            .wait()
-            .unwrap();
+        let metrics = bus::subscribe(&session, &keys.metrics("learner", "l0"), 1000).unwrap();
         let (_, bytes) = metrics.recv_timeout(timeout)?;
         let m: bus::LearnerMetrics = serde_json::from_slice(&bytes).unwrap();
         bus::close(&session);
@@ -210,12 +194,7 @@ fn a_router_restarted_mid_run_is_rejoined_by_every_role_and_the_run_completes() 
     // Watched on one session from the start: a fresh client per look took long enough that
     // on a fast machine the 3000 steps could be in before the router went down.
     let watcher = router_client(&endpoint);
-    let (on_metrics, metrics) = Inbox::bounded(1000.into());
-    let _sub = watcher
-        .declare_subscriber(keys.metrics("learner", "l0"))
-        .callback(on_metrics)
-        .wait()
-        .unwrap();
+    let metrics = bus::subscribe(&watcher, &keys.metrics("learner", "l0"), 1000).unwrap();
     support::eventually(Duration::from_secs(120), "600 steps taken in", || {
         let (_, bytes) = metrics.recv_timeout(Duration::from_millis(100))?;
         let m: bus::LearnerMetrics = serde_json::from_slice(&bytes).ok()?;

@@ -40,7 +40,9 @@ with zenoh.open(conf) as session:
             continue
         if "/metrics/learner/" in key:
             m = json.loads(payload)
-            if m.get("updates", 0) > 0:
+            # Between curve rows the live counters move on and the statistics are the last
+            # row's: the first message past learning_starts can carry updates but no losses.
+            if m.get("updates", 0) > 0 and "alpha" in m.get("losses", {}):
                 metrics = m
         elif "/scorecards/" in key:
             card = json.loads(payload)
