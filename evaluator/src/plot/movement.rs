@@ -3,6 +3,7 @@
 
 use armprior_common::config::EnvConfig;
 use armprior_common::kinematics::joint_positions;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::{draw_legend, plot_error, series, LEGEND_ROW, REFERENCE, WIDTH};
@@ -58,34 +59,7 @@ pub fn trajectories_svg(
             .draw()
             .map_err(plot_error)?;
 
-        // The target region: the annular sector, shaded; the full reach as a thin circle.
-        let [r_in, r_out] = env.target_radii();
-        let [a0, a1] = env.target_angle_deg.map(f64::to_radians);
-        let arc = |r: f64, from: f64, to: f64| {
-            (0..=64).map(move |i| {
-                let a = from + (to - from) * i as f64 / 64.0;
-                (r * a.cos(), r * a.sin())
-            })
-        };
-        let region: Vec<(f64, f64)> = arc(r_out, a0, a1).chain(arc(r_in, a1, a0)).collect();
-        let grey = RGBColor(0xf0, 0xf0, 0xf0);
-        chart
-            .draw_series(std::iter::once(Polygon::new(region, grey.filled())))
-            .map_err(plot_error)?;
-        let full = std::f64::consts::TAU;
-        chart
-            .draw_series(LineSeries::new(
-                arc(reach, 0.0, full),
-                RGBColor(0xbb, 0xbb, 0xbb),
-            ))
-            .map_err(plot_error)?;
-        // The arm at home, and the hand's start.
-        let joints = joint_positions(&env.link_lengths, &env.home_pose);
-        let arm: Vec<(f64, f64)> = joints.iter().map(|p| (p[0], p[1])).collect();
-        let arm_style = RGBColor(0x44, 0x44, 0x44).mix(0.35).stroke_width(6);
-        chart
-            .draw_series(LineSeries::new(arm, arm_style))
-            .map_err(plot_error)?;
+        let hand = draw_workspace(&mut chart, env)?;
 
         // Paths, the first evaluation drawn last so it lies on top.
         for (k, evaluation) in evaluations.iter().enumerate().rev() {
@@ -97,45 +71,92 @@ pub fn trajectories_svg(
                     .map_err(plot_error)?;
             }
         }
-        // Targets: a circle of radius d_target, filled where the first evaluation reached it.
         if let Some(first) = evaluations.first() {
             let radius = (env.target_tolerance / (2.1 * reach) * plot_width as f64).max(2.0);
-            chart
-                .draw_series(first.episodes.iter().map(|e| {
-                    let style = if e.success {
-                        TARGET.mix(0.4).filled()
-                    } else {
-                        TARGET.stroke_width(1)
-                    };
-                    Circle::new((e.target[0], e.target[1]), radius as i32, style)
-                }))
-                .map_err(plot_error)?;
+            draw_targets(&mut chart, first, radius as i32)?;
         }
-        let hand = joints[joints.len() - 1];
         chart
-            .draw_series(std::iter::once(Circle::new(
-                (hand[0], hand[1]),
-                4,
-                BLACK.filled(),
-            )))
+            .draw_series(std::iter::once(Circle::new(hand, 4, BLACK.filled())))
             .map_err(plot_error)?;
-        let entries: Vec<(String, RGBColor)> = evaluations
-            .iter()
-            .enumerate()
-            .map(|(k, evaluation)| {
-                let reached = evaluation.episodes.iter().filter(|e| e.success).count();
-                let label = format!(
-                    "{}: {reached}/{} targets reached",
-                    evaluation.agent,
-                    evaluation.episodes.len()
-                );
-                (label, colour(k))
-            })
-            .collect();
-        draw_legend(&legend, &entries)?;
+        draw_legend(&legend, &reached_entries(evaluations))?;
         root.present().map_err(plot_error)?;
     }
     Ok(svg)
+}
+
+/// The workspace's chart of [`trajectories_svg`].
+type Workspace<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The target region (the annular sector, shaded), the full reach as a thin circle, and the
+/// arm at its home pose; returns where the hand starts.
+fn draw_workspace<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Workspace<'a, DB>,
+    env: &EnvConfig,
+) -> Result<(f64, f64)> {
+    let [r_in, r_out] = env.target_radii();
+    let [a0, a1] = env.target_angle_deg.map(f64::to_radians);
+    let arc = |r: f64, from: f64, to: f64| {
+        (0..=64).map(move |i| {
+            let a = from + (to - from) * i as f64 / 64.0;
+            (r * a.cos(), r * a.sin())
+        })
+    };
+    let region: Vec<(f64, f64)> = arc(r_out, a0, a1).chain(arc(r_in, a1, a0)).collect();
+    let grey = RGBColor(0xf0, 0xf0, 0xf0);
+    chart
+        .draw_series(std::iter::once(Polygon::new(region, grey.filled())))
+        .map_err(plot_error)?;
+    let full = std::f64::consts::TAU;
+    chart
+        .draw_series(LineSeries::new(
+            arc(env.reach(), 0.0, full),
+            RGBColor(0xbb, 0xbb, 0xbb),
+        ))
+        .map_err(plot_error)?;
+    let joints = joint_positions(&env.link_lengths, &env.home_pose);
+    let arm: Vec<(f64, f64)> = joints.iter().map(|p| (p[0], p[1])).collect();
+    let arm_style = RGBColor(0x44, 0x44, 0x44).mix(0.35).stroke_width(6);
+    chart
+        .draw_series(LineSeries::new(arm, arm_style))
+        .map_err(plot_error)?;
+    let hand = joints[joints.len() - 1];
+    Ok((hand[0], hand[1]))
+}
+
+/// Each target of `evaluation` as a circle of `radius` px, filled where it was reached.
+fn draw_targets<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Workspace<'a, DB>,
+    evaluation: &Evaluation,
+    radius: i32,
+) -> Result<()> {
+    chart
+        .draw_series(evaluation.episodes.iter().map(|e| {
+            let style = if e.success {
+                TARGET.mix(0.4).filled()
+            } else {
+                TARGET.stroke_width(1)
+            };
+            Circle::new((e.target[0], e.target[1]), radius, style)
+        }))
+        .map_err(plot_error)?;
+    Ok(())
+}
+
+/// The legend of [`trajectories_svg`]: each evaluation's agent and targets reached.
+fn reached_entries(evaluations: &[&Evaluation]) -> Vec<(String, RGBColor)> {
+    evaluations
+        .iter()
+        .enumerate()
+        .map(|(k, evaluation)| {
+            let reached = evaluation.episodes.iter().filter(|e| e.success).count();
+            let label = format!(
+                "{}: {reached}/{} targets reached",
+                evaluation.agent,
+                evaluation.episodes.len()
+            );
+            (label, colour(k))
+        })
+        .collect()
 }
 
 /// The hand's speed |v(t)| (m/s, from the velocity column) against time (s).
