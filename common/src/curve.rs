@@ -233,6 +233,8 @@ fn optional(cell: (u64, &str, &str)) -> std::result::Result<Option<f64>, String>
 pub struct CurveFile {
     writer: csv::Writer<File>,
     stat_names: Vec<String>,
+    /// `header(stat_names)`, made once.
+    header: Vec<String>,
     path: PathBuf,
 }
 
@@ -246,10 +248,11 @@ impl CurveFile {
         let mut curve = Self {
             writer: csv::Writer::from_writer(file),
             stat_names: stat_names.iter().map(|s| s.as_ref().to_owned()).collect(),
+            header: header(stat_names),
             path: path.to_owned(),
         };
-        let header = header(&curve.stat_names);
-        curve.record(&header)?;
+        let columns = curve.header.clone();
+        curve.record(&columns)?;
         for row in kept {
             curve.append(row)?;
         }
@@ -257,8 +260,8 @@ impl CurveFile {
     }
 
     /// The columns this file was created with.
-    pub fn header(&self) -> Vec<String> {
-        header(&self.stat_names)
+    pub fn header(&self) -> &[String] {
+        &self.header
     }
 
     /// Appends `row` and flushes it; returns the cells written.
