@@ -8,7 +8,7 @@
 #   cp target/release/armprior /tmp/armprior-before   # then change, rebuild
 #   bench/ab_planet_train.sh /tmp/armprior-before target/release/armprior [STEPS] [ROUNDS]
 #
-# Each round runs `armprior planbench --train-only` (the [planet] defaults: batch 50, chunk
+# Each round runs `armprior planbench --train-only` (the [planet.train] defaults: batch 50, chunk
 # 25, one libtorch thread) on a fresh model, STEPS steps (default 60), ROUNDS rounds
 # (default 5). Extra `planbench` arguments may follow the rounds (e.g. --config FILE).
 set -euo pipefail

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # PlaNet model-training steps per second of one armprior build under two configs, alternating
 # in one run (bench/ab_planet_train.sh with a wrapper for each config), for a setting of the
-# trainer such as `planet.train_threads`:
+# trainer such as `planet.train.threads`:
 #
 #   bench/ab_planet_train_configs.sh target/release/armprior A.toml B.toml [STEPS] [ROUNDS]
 #

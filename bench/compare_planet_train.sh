@@ -20,8 +20,8 @@ cargo build --quiet --bin armprior
 config=$(mktemp --suffix=.toml)
 results=$(mktemp)
 trap 'rm -f "$results" "$config"' EXIT
-printf '[planet]\nchunk_length = %s\n' "$chunk" >"$config"
-# The [planet] defaults otherwise: batch 50; one intra-op thread ([train] torch_threads).
+printf '[planet.train]\nchunk_length = %s\n' "$chunk" >"$config"
+# The [planet.train] defaults otherwise: batch 50; one intra-op thread ([train] torch_threads).
 for round in $(seq "$rounds"); do
     ./target/debug/armprior planbench --train-only --train-steps "$steps" --config "$config" >>"$results"
     "$venv/bin/python" bench/planet_train_pytorch.py "$steps" 50 "$chunk" 1 >>"$results"

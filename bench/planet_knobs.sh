@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The planner's settings at evaluation time, on one trained PlaNet model: `armprior eval
-# --policy RUN` once per variant, each with RUN's own config.toml but for the `[planet]`
-# fields the variant names, then one Markdown row per variant (means over the grid, and the
-# [min, max] of the velocity peaks). Evaluations run one after another on 2 workers.
+# --policy RUN` once per variant, each with RUN's own config.toml but for the PlaNet fields
+# (`[planet.search]`, `[planet.objective]`, ...) the variant names, then one Markdown row per
+# variant (means over the grid, and the [min, max] of the velocity peaks). Evaluations run one
+# after another on 2 workers.
 #
 #   bench/planet_knobs.sh RUN_DIR OUT_DIR VARIANT...
 #   VARIANT is NAME or NAME:FIELD=VALUE,FIELD=VALUE, e.g.
@@ -35,19 +36,22 @@ for variant in "$@"; do
     python3 - "$run/config.toml" "$out/$name.toml" "$fields" <<'PY'
 import sys
 source, target, fields = sys.argv[1:]
-text = open(source).read()
-head, marker, rest = text.partition("[planet]\n")
-if not marker:
-    sys.exit(f"{source} has no [planet] table")
-body, next_marker, tail = rest.partition("\n[")
-lines = body.split("\n")
+lines = open(source).read().split("\n")
+# The field in whichever [planet...] table holds it: [planet.search] and its siblings since
+# config version 3, the flat [planet] of a run saved before.
+section = ""
+where = {}
+for i, line in enumerate(lines):
+    if line.startswith("["):
+        section = line.strip("[] ")
+    elif section.split(".")[0] == "planet" and "=" in line:
+        where.setdefault(line.split("=")[0].strip(), i)
 for pair in filter(None, fields.split(",")):
     key, value = pair.split("=", 1)
-    at = [i for i, line in enumerate(lines) if line.split("=")[0].strip() == key]
-    if not at:
-        sys.exit(f"[planet] has no field {key!r}")
-    lines[at[0]] = f"{key} = {value}"
-open(target, "w").write(head + marker + "\n".join(lines) + next_marker + tail)
+    if key not in where:
+        sys.exit(f"{source} has no PlaNet field {key!r} in its [planet...] tables")
+    lines[where[key]] = f"{key} = {value}"
+open(target, "w").write("\n".join(lines))
 PY
     "$bin" eval --policy "$run" --config "$out/$name.toml" --workers 2 --seed "${SEED:-0}" \
         ${GRID:+--grid "$GRID"} --out "$out/$name" \

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use armprior_bus::{self as bus, BusOptions, Inbox, Keys};
-use armprior_common::{Algo, Config, PlanetConfig};
+use armprior_common::{Algo, Config};
 use armprior_evaluator::ScorecardMessage;
 use armprior_planner::{ModelTrainer, PlanningAgent};
 use zenoh::Wait as _;
@@ -40,16 +40,10 @@ fn a_cost_weight_put_changes_the_running_planners_weights() {
     let mut config = Config::default();
     config.train.algo = Algo::Planet;
     // A small model and CEM keep each scorecard to about a second.
-    config.planet = PlanetConfig {
-        deterministic: 16,
-        stochastic: 4,
-        hidden: 16,
-        horizon: 4,
-        iterations: 3,
-        candidates: 60,
-        top_k: 6,
-        ..PlanetConfig::default()
-    };
+    let p = &mut config.planet;
+    (p.model.deterministic, p.model.stochastic, p.model.hidden) = (16, 4, 16);
+    (p.search.horizon, p.search.iterations) = (4, 3);
+    (p.search.candidates, p.search.top_k) = (60, 6);
     config.env.episode_steps = 25;
     config.eval.rings = 1;
     config.eval.sectors = 2;

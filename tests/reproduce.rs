@@ -100,8 +100,8 @@ fn a_quick_reproduction_in_both_settings_reports_them_side_by_side_and_rebuilds_
     assert_eq!(ours["sac"]["variant"].as_str(), Some("crossq"));
     assert_eq!(ours["sac"]["cost_warmup"].as_float(), Some(0.4));
     let cem = recorded("paper/paper-planner/runs/planet-torque-none-seed0/config.toml");
-    assert_eq!(cem["planet"]["planner"].as_str(), Some("cem"));
-    assert_eq!(cem["planet"]["horizon"].as_integer(), Some(12));
+    assert_eq!(cem["planet"]["search"]["planner"].as_str(), Some("cem"));
+    assert_eq!(cem["planet"]["search"]["horizon"].as_integer(), Some(12));
 
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     for section in [
@@ -539,7 +539,7 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
         armprior_ok(&args);
         dir
     };
-    // Each trial's (train.torch_threads, planet.train_threads, eval.workers), over both
+    // Each trial's (train.torch_threads, planet.train.threads, eval.workers), over both
     // sweeps.
     let threads = |dir: &std::path::Path| -> Vec<(i64, i64, i64)> {
         let mut found = Vec::new();
@@ -550,7 +550,7 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
                 let config: toml::Table = toml::from_str(&text).unwrap();
                 found.push((
                     config["train"]["torch_threads"].as_integer().unwrap(),
-                    config["planet"]["train_threads"].as_integer().unwrap(),
+                    config["planet"]["train"]["threads"].as_integer().unwrap(),
                     config["eval"]["workers"].as_integer().unwrap(),
                 ));
             }
@@ -562,7 +562,7 @@ fn reproduce_threads_sets_every_trials_libtorch_threads_and_plan_runs_nothing() 
     // thread.
     let expected = |n: i64| {
         // The model-free trials keep the default, which they do not read.
-        let untouched = armprior_common::PlanetConfig::default().train_threads as i64;
+        let untouched = armprior_common::PlanetConfig::default().train.threads as i64;
         let mut all = vec![(n, untouched, n); 16];
         all.extend(vec![(1, n.min(8), n); 17]);
         all

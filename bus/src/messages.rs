@@ -213,7 +213,7 @@ pub struct NamedTensor {
     pub data: Vec<f32>,
 }
 
-/// The PlaNet world model, published every `planet.weight_publish_period` training steps. The
+/// The PlaNet world model, published every `planet.train.weight_publish_period` training steps. The
 /// receiver checks every name and shape against its own model and every value for finiteness.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelMessage {
@@ -311,7 +311,7 @@ pub struct LearnerMetrics {
     /// over the row's updates, `*_max` their largest (SAC: `losses/critic`, `losses/actor`,
     /// `losses/alpha`, `alpha`, `entropy`, `cost_scale`; PlaNet: `losses/observation`,
     /// `losses/reward`, `losses/kl`, `kl`, `grad_norm`, `grad_norm_max`, and `losses/value`
-    /// with `planet.terminal_value`).
+    /// with `planet.model.terminal_value`).
     pub losses: BTreeMap<String, f64>,
     pub episodes: u64,
     pub episode_return: f64,

@@ -30,7 +30,8 @@ pub mod trajectory;
 pub mod transition;
 
 pub use config::{
-    Algo, Config, ControlMode, DeviceChoice, Plane, PlanetConfig, PlannerKind, Validated,
+    Algo, Config, ControlMode, DeviceChoice, Plane, PlanetConfig, PlannerKind, SearchConfig,
+    Validated,
 };
 pub use costs::{CostTerms, CostWeights, COST_NAMES};
 pub use env::{Observation, ReachEnv, Step, ACTION_DIM, OBS_DIM};

@@ -2,20 +2,20 @@
 //! default, or the paper's CEM) on the world model, with the human-prior costs priced on the
 //! model's decoded imagined observations.
 //!
-//! Per action, candidate sequences of `planet.horizon` steps are rolled out all at once from
+//! Per action, candidate sequences of `planet.search.horizon` steps are rolled out all at once from
 //! the current belief through the transition and the prior's mean, and each is scored by
 //!   sum_k ( dec_r(h_k, z_k) / reward_scale - sum_cost w_cost r_cost(dec_o(h_k, z_k), a_k) )
-//! The first action of the chosen sequence is taken (plus `planet.exploration_noise` while
-//! collecting data), or its first `planet.replan_every` actions one per control step before
+//! The first action of the chosen sequence is taken (plus `planet.train.exploration_noise` while
+//! collecting data), or its first `planet.search.replan_every` actions one per control step before
 //! the next search.
 //!
 //! The costs come from [`CostTerms::compute`], the code the simulator's reward uses, on inputs
 //! read from decoded observation vectors by [`cost_inputs_from_vectors`]; x_ini and the target
 //! are the real ones (constant in an episode), the elapsed time is the real one plus the
 //! imagined steps. The observation decoder runs when some weight is non-zero or
-//! `planet.imagined_termination` reads the decoded hand, which ends a plan's score at the
-//! first imagined step within the target tolerance (`planet.discount` weighs step k by
-//! discount^k). With `planet.terminal_value` a plan that has not ended there also scores
+//! `planet.objective.imagined_termination` reads the decoded hand, which ends a plan's score at the
+//! first imagined step within the target tolerance (`planet.objective.discount` weighs step k by
+//! discount^k). With `planet.model.terminal_value` a plan that has not ended there also scores
 //! discount^horizon V(h_H, z_H) / reward_scale, the value head's estimate of the task return
 //! after its last step (the costs are priced over the horizon only).
 //!
@@ -98,10 +98,10 @@ impl PlanningAgent {
             env: env.clone(),
             device,
             settings: planet.clone(),
-            noise: ColouredNoise::new(planet.horizon, planet.noise_beta),
-            reward_scale: planet.reward_scale,
+            noise: ColouredNoise::new(planet.search.horizon, planet.search.noise_beta),
+            reward_scale: planet.model.reward_scale,
             exploration_noise: if explore {
-                planet.exploration_noise
+                planet.train.exploration_noise
             } else {
                 0.0
             },
@@ -132,7 +132,7 @@ impl PlanningAgent {
     ) -> armprior_common::Result<()> {
         self.vs.load(path).map_err(|e| {
             let hint = if self.model.sizes.value {
-                " (planet.terminal_value = true plans with a value head: a model trained \
+                " (planet.model.terminal_value = true plans with a value head: a model trained \
                  without one has none; set it to false)"
             } else {
                 ""
@@ -150,16 +150,16 @@ impl PlanningAgent {
     /// Plans with other settings from the next action on (every arm's warm start dropped).
     /// Only the planner's fields of `settings` are read (`planner` to `terminal_value`);
     /// the model keeps the sizes it was built with, so a model without a value head plans
-    /// without one whatever `settings.terminal_value` says.
+    /// without one whatever `settings.model.terminal_value` says.
     pub fn set_settings(&mut self, mut settings: PlanetConfig) {
-        if settings.terminal_value && !self.model.sizes.value {
-            tracing::warn!("planet.terminal_value ignored: this model has no value head");
-            settings.terminal_value = false;
+        if settings.model.terminal_value && !self.model.sizes.value {
+            tracing::warn!("planet.model.terminal_value ignored: this model has no value head");
+            settings.model.terminal_value = false;
         }
-        if (settings.horizon, settings.noise_beta)
-            != (self.noise.horizon(), self.settings.noise_beta)
+        if (settings.search.horizon, settings.search.noise_beta)
+            != (self.noise.horizon(), self.settings.search.noise_beta)
         {
-            self.noise = ColouredNoise::new(settings.horizon, settings.noise_beta);
+            self.noise = ColouredNoise::new(settings.search.horizon, settings.search.noise_beta);
         }
         self.settings = settings;
         for belief in &mut self.beliefs {
@@ -212,10 +212,10 @@ impl PlanningAgent {
         });
         let belief = &mut self.beliefs[arm];
         let action = if let Some(next) = belief.queued.pop_front() {
-            let keep = self.settings.carried();
+            let keep = self.settings.search.carried();
             belief
                 .plan
-                .advance(keep, self.settings.init_std as f32, &mut self.rng);
+                .advance(keep, self.settings.search.init_std as f32, &mut self.rng);
             self.last_stats = PlanStats::default();
             next
         } else {
@@ -223,7 +223,7 @@ impl PlanningAgent {
             let chosen = tch::no_grad(|| self.search_from(arm, &h, &z, &vector, obs, elapsed));
             let mut steps = chosen
                 .chunks_exact(ACTION_DIM)
-                .take(self.settings.replan_every)
+                .take(self.settings.search.replan_every)
                 .map(|a| std::array::from_fn(|j| f64::from(a[j]).clamp(-1.0, 1.0)));
             let first = steps.next().expect("a plan of at least one step");
             self.beliefs[arm].queued.extend(steps);
@@ -247,12 +247,12 @@ impl PlanningAgent {
         obs: &Observation,
         elapsed: f64,
     ) -> Vec<f32> {
-        let hz = self.settings.horizon;
+        let hz = self.settings.search.horizon;
         let a = ACTION_DIM;
         let costs_active = self.weights.as_array().iter().any(|&w| w != 0.0);
-        let terminal = self.settings.imagined_termination;
-        let discount = self.settings.discount;
-        let valued = self.settings.terminal_value;
+        let terminal = self.settings.objective.imagined_termination;
+        let discount = self.settings.objective.discount;
+        let valued = self.settings.model.terminal_value;
         let (model, env, weights, reward_scale, device) = (
             &self.model,
             &self.env,
@@ -329,10 +329,10 @@ impl PlanningAgent {
                 *score = total;
             }
         };
-        let (chosen, stats) = match self.settings.planner {
-            PlannerKind::Cem => search::cross_entropy(&self.settings, &mut self.rng, score),
+        let (chosen, stats) = match self.settings.search.planner {
+            PlannerKind::Cem => search::cross_entropy(&self.settings.search, &mut self.rng, score),
             PlannerKind::Icem => search::icem(
-                &self.settings,
+                &self.settings.search,
                 &mut self.beliefs[arm].plan,
                 &mut self.noise,
                 &mut self.rng,
@@ -418,10 +418,8 @@ mod tests {
     fn a_model_without_a_value_head_is_refused_for_terminal_value_plans() {
         let env = EnvConfig::default();
         let plain = PlanetConfig::default();
-        let valued = PlanetConfig {
-            terminal_value: true,
-            ..PlanetConfig::default()
-        };
+        let mut valued = PlanetConfig::default();
+        valued.model.terminal_value = true;
         let dir = tempfile::tempdir().unwrap();
         // A fresh model trained with `cfg`, saved as a run folder's model file.
         let saved = |cfg: &PlanetConfig, name: &str| {
@@ -445,16 +443,14 @@ mod tests {
             .unwrap();
         // And a model without one ignores the setting rather than planning half-valued.
         agent.set_settings(valued);
-        assert!(!agent.settings().terminal_value);
+        assert!(!agent.settings().model.terminal_value);
     }
 
     #[test]
     fn a_plan_is_followed_for_replan_every_steps_before_the_next_search() {
         // An untrained model: which calls search does not depend on the weights.
-        let planet = PlanetConfig {
-            replan_every: 3,
-            ..PlanetConfig::default()
-        };
+        let mut planet = PlanetConfig::default();
+        planet.search.replan_every = 3;
         let env = EnvConfig::default();
         let mut agent =
             PlanningAgent::new(&planet, &env, CostWeights::default(), false, Device::Cpu);

@@ -30,7 +30,7 @@ impl Algorithm for PlanetLearner {
             .with_budget(Self::schedule(config).updates_by(config.train.steps));
         Ok(Self {
             trainer,
-            replay: SequenceReplay::new(config.planet.replay_capacity),
+            replay: SequenceReplay::new(config.planet.train.replay_capacity),
         })
     }
 
@@ -47,7 +47,7 @@ impl Algorithm for PlanetLearner {
         .with_budget(Self::schedule(config).updates_by(config.train.steps));
         trainer.load(dir, counters.updates)?;
         let path = dir.join("sequences.bin");
-        let replay = SequenceReplay::load(&path, config.planet.replay_capacity)
+        let replay = SequenceReplay::load(&path, config.planet.train.replay_capacity)
             .map_err(|e| Error::Checkpoint(format!("{}: {e}", path.display())))?;
         Ok(Self { trainer, replay })
     }
@@ -57,7 +57,7 @@ impl Algorithm for PlanetLearner {
     }
 
     fn schedule(config: &Config) -> Schedule {
-        let p = &config.planet;
+        let p = &config.planet.train;
         Schedule {
             learning_starts: p.learning_starts,
             update_to_data_ratio: p.update_to_data_ratio,
@@ -86,7 +86,7 @@ impl Algorithm for PlanetLearner {
     }
 
     /// The model's losses, and the value head's where the model has one
-    /// (`planet.terminal_value`).
+    /// (`planet.model.terminal_value`).
     fn stats(&self) -> Vec<Stat> {
         let value = self.trainer.model().sizes.value;
         columns(

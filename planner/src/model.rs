@@ -7,9 +7,9 @@
 //! - decoders:    o_t and reward_scale * r_t from [h_t, z_t] (2-layer MLPs, unit-variance
 //!   Gaussians, so their log-likelihoods are half squared errors)
 //! - value:       reward_scale * the discounted task return from [h_t, z_t] (a 2-layer MLP,
-//!   only with `planet.terminal_value`; the trainer fits it on detached features)
+//!   only with `planet.model.terminal_value`; the trainer fits it on detached features)
 //!
-//! Standard deviations are softplus(.) + `planet.min_std`. The first frame of a sequence
+//! Standard deviations are softplus(.) + `planet.model.min_std`. The first frame of a sequence
 //! starts from h = 0, z = 0 and a zero action, the same way the planner's belief starts an
 //! episode, so training and acting see the same first step.
 //!
@@ -31,7 +31,7 @@ pub struct Sizes {
     pub stochastic: i64,
     pub hidden: i64,
     pub min_std: f64,
-    /// Whether the model has a value head (`planet.terminal_value`).
+    /// Whether the model has a value head (`planet.model.terminal_value`).
     pub value: bool,
 }
 
@@ -40,11 +40,11 @@ impl Sizes {
         Self {
             obs: OBS_DIM as i64,
             action: ACTION_DIM as i64,
-            deterministic: cfg.deterministic as i64,
-            stochastic: cfg.stochastic as i64,
-            hidden: cfg.hidden as i64,
-            min_std: cfg.min_std,
-            value: cfg.terminal_value,
+            deterministic: cfg.model.deterministic as i64,
+            stochastic: cfg.model.stochastic as i64,
+            hidden: cfg.model.hidden as i64,
+            min_std: cfg.model.min_std,
+            value: cfg.model.terminal_value,
         }
     }
 

@@ -24,7 +24,7 @@
 //!   (`keep_best`), or of the final mean.
 
 use armprior_common::env::standard_normal;
-use armprior_common::{PlanetConfig, ACTION_DIM};
+use armprior_common::{SearchConfig, ACTION_DIM};
 use rand::Rng;
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftPlanner};
@@ -131,11 +131,11 @@ impl ColouredNoise {
 /// each iteration draws `candidates` sequences, `score` fills one score per candidate, and
 /// the Gaussian is refitted to the best `top_k`. Returns the final mean, `[horizon][ACTION_DIM]`.
 pub fn cross_entropy(
-    settings: &PlanetConfig,
+    settings: &SearchConfig,
     rng: &mut impl Rng,
     mut score: impl FnMut(&[f32], &mut [f64]),
 ) -> (Vec<f32>, SearchStats) {
-    let &PlanetConfig {
+    let &SearchConfig {
         horizon: hz,
         iterations,
         candidates: n,
@@ -169,7 +169,7 @@ pub fn cross_entropy(
 /// iCEM (see the module's documentation). Returns the sequence whose first action is taken,
 /// `[horizon][ACTION_DIM]`, and updates `memory` for the episode's next action.
 pub fn icem(
-    settings: &PlanetConfig,
+    settings: &SearchConfig,
     memory: &mut PlanMemory,
     noise: &mut ColouredNoise,
     rng: &mut impl Rng,
@@ -300,10 +300,10 @@ mod tests {
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
-    fn settings(kind: PlannerKind) -> PlanetConfig {
-        PlanetConfig {
+    fn settings(kind: PlannerKind) -> SearchConfig {
+        SearchConfig {
             planner: kind,
-            ..PlanetConfig::default()
+            ..SearchConfig::default()
         }
     }
 
@@ -324,7 +324,7 @@ mod tests {
     #[test]
     fn cross_entropy_finds_the_optimum_of_a_toy_objective() {
         // The optimum a*, inside [-1, 1], with return 0; CEM from N(0, 1) must land on it.
-        let s = PlanetConfig {
+        let s = SearchConfig {
             horizon: 4,
             iterations: 10,
             candidates: 400,
@@ -347,7 +347,7 @@ mod tests {
     fn cross_entropy_respects_the_action_bounds() {
         // The return grows with every action without limit; the best feasible sequence is all
         // ones, which clipping makes reachable and never exceedable.
-        let s = PlanetConfig {
+        let s = SearchConfig {
             horizon: 2,
             iterations: 6,
             candidates: 200,
@@ -405,7 +405,7 @@ mod tests {
 
     /// Mean absolute error of the first action against a moving smooth target over 20
     /// receding-horizon calls (after 5 to settle), for the planner `s`.
-    fn receding_error(s: &PlanetConfig, seed: u64) -> f32 {
+    fn receding_error(s: &SearchConfig, seed: u64) -> f32 {
         let hz = s.horizon;
         // Each joint a ramp (slopes -0.05, 0, 0.05 per step), as a reach's plan would be,
         // moving one step a call as a receding horizon's target does.
@@ -455,7 +455,7 @@ mod tests {
         // 32 + 26 + 20 fresh, 1 carried elite in each later iteration and the mean at the end.
         assert_eq!(budget, 32 + 26 + 20 + 2 + 1);
         // Plain CEM with the same sequences per action (3 x 27) and elite.
-        let cem = PlanetConfig {
+        let cem = SearchConfig {
             planner: PlannerKind::Cem,
             candidates: budget / s.iterations,
             ..s
@@ -471,7 +471,7 @@ mod tests {
     fn icem_keeps_the_best_sequence_it_scored() {
         // Whatever the objective, the sequence taken is the best one scored in any
         // iteration, not the final mean: its score is the highest the closure saw.
-        let s = PlanetConfig {
+        let s = SearchConfig {
             warm_start: false,
             ..settings(PlannerKind::Icem)
         };
@@ -492,7 +492,7 @@ mod tests {
 
     #[test]
     fn icem_population_shrinks_by_its_decay_down_to_twice_the_elite() {
-        let s = PlanetConfig {
+        let s = SearchConfig {
             iterations: 6,
             candidates: 100,
             top_k: 10,
@@ -503,7 +503,7 @@ mod tests {
         let sizes: Vec<usize> = (0..6).map(|i| s.population(i)).collect();
         assert_eq!(sizes, [100, 50, 25, 20, 20, 20]);
         assert_eq!(s.carried(), 3);
-        let cem = PlanetConfig {
+        let cem = SearchConfig {
             planner: PlannerKind::Cem,
             ..s
         };

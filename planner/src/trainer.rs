@@ -7,12 +7,12 @@
 //! with each expectation over the chunk's real frames (padding masked out), z sampled from
 //! the posterior, and the free-nats floor per frame as in PlaNet.
 //!
-//! With `planet.terminal_value` the value head is fitted beside it on the same features,
+//! With `planet.model.terminal_value` the value head is fitted beside it on the same features,
 //! detached (so the value shapes neither the model nor its features):
 //!      + E[ 0.5 (V(h_k, z_k) - G_k)^2 ]                  (value)
 //! G_k the lambda-return of [`lambda_returns`] on the chunk's scaled rewards.
 //!
-//! With `planet.train_threads` above 1 a step splits its batch's sequences into that many
+//! With `planet.train.threads` above 1 a step splits its batch's sequences into that many
 //! shares, each on its own thread with its own copy of the model ([`Replica`]); every share
 //! divides its sums by the whole batch's counts ([`Normalisers`]), so the shares' losses and
 //! gradients add up to the batch's, and one Adam step follows their sum.
@@ -89,7 +89,7 @@ pub struct ModelTrainer {
     model: Rssm,
     adam: Adam,
     steps: u64,
-    /// The training steps of the whole run, which `planet.lr_decay_fraction` decays the
+    /// The training steps of the whole run, which `planet.train.lr_decay_fraction` decays the
     /// learning rate toward the end of (0: none known, the rate stays whole).
     budget: u64,
     /// `env.target_tolerance`: a frame whose hand is this near the target ended its episode
@@ -101,7 +101,7 @@ pub struct ModelTrainer {
     replicas: Vec<Replica>,
 }
 
-/// A copy of the model for one more training thread (`planet.train_threads`). Before each
+/// A copy of the model for one more training thread (`planet.train.threads`). Before each
 /// step its parameters are set to the model's; after it, its gradients are added to the
 /// model's. It is never saved: the model is the trainer's.
 struct Replica {
@@ -178,8 +178,8 @@ impl ModelTrainer {
         tch::manual_seed(seed as i64);
         let vs = nn::VarStore::new(device);
         let model = Rssm::new(&vs.root(), Sizes::new(cfg));
-        let adam = Adam::new(&vs, cfg.lr).with_eps(cfg.adam_eps);
-        let replicas = (1..cfg.train_threads)
+        let adam = Adam::new(&vs, cfg.train.lr).with_eps(cfg.train.adam_eps);
+        let replicas = (1..cfg.train.threads)
             .map(|_| {
                 let vs = nn::VarStore::new(device);
                 let model = Rssm::new(&vs.root(), Sizes::new(cfg));
@@ -211,10 +211,11 @@ impl ModelTrainer {
         self
     }
 
-    /// The learning rate of the next training step: `planet.lr`, decayed linearly toward zero
-    /// over the last `planet.lr_decay_fraction` of the run's budget.
+    /// The learning rate of the next training step: `planet.train.lr`, decayed linearly toward zero
+    /// over the last `planet.train.lr_decay_fraction` of the run's budget.
     pub fn learning_rate(&self) -> f64 {
-        self.cfg.lr * linear_decay_factor(self.steps, self.budget, self.cfg.lr_decay_fraction)
+        self.cfg.train.lr
+            * linear_decay_factor(self.steps, self.budget, self.cfg.train.lr_decay_fraction)
     }
 
     /// Training steps taken.
@@ -260,7 +261,7 @@ impl ModelTrainer {
 
     /// One training step on a batch drawn from `replay`.
     pub fn train_step(&mut self, replay: &SequenceReplay, rng: &mut impl Rng) -> TrainStats {
-        let chunks = replay.sample(self.cfg.batch_size, self.cfg.chunk_length, rng);
+        let chunks = replay.sample(self.cfg.train.batch_size, self.cfg.train.chunk_length, rng);
         self.train_on(&chunks)
     }
 
@@ -281,7 +282,7 @@ impl ModelTrainer {
         } else {
             self.shared_gradient(chunks, noise, &norm)
         };
-        stats.grad_norm = self.adam.clip_grad_norm(self.cfg.grad_clip);
+        stats.grad_norm = self.adam.clip_grad_norm(self.cfg.train.grad_clip);
         self.adam.set_lr(self.learning_rate());
         self.adam.step();
         self.steps += 1;
@@ -429,13 +430,14 @@ impl Objective<'_> {
                 * &mask)
                 .sum(Kind::Float)
                 / norm.frames;
-        let target = rewards * self.cfg.reward_scale;
+        let target = rewards * self.cfg.model.reward_scale;
         let reward = ((m.decode_reward(&features) - target).square() * 0.5 * &reward_mask)
             .sum(Kind::Float)
             / norm.reward_frames;
-        let kl_floor = (kl.clamp_min(self.cfg.free_nats) * &mask).sum(Kind::Float) / norm.frames;
+        let kl_floor =
+            (kl.clamp_min(self.cfg.model.free_nats) * &mask).sum(Kind::Float) / norm.frames;
         let kl_mean = (kl.detach() * &mask).sum(Kind::Float) / norm.frames;
-        let mut loss = &observation + &reward + &kl_floor * self.cfg.kl_scale;
+        let mut loss = &observation + &reward + &kl_floor * self.cfg.model.kl_scale;
         let value_loss = m.value(&features.detach()).map(|value| {
             let value_loss = self.value_loss(chunks, &value, norm);
             loss = &loss + &value_loss;
@@ -500,7 +502,7 @@ impl Objective<'_> {
         let scaled: Vec<f32> = chunks
             .rewards
             .iter()
-            .map(|&r| r * self.cfg.reward_scale as f32)
+            .map(|&r| r * self.cfg.model.reward_scale as f32)
             .collect();
         let (targets, weights) = lambda_returns(
             &estimates,
@@ -508,8 +510,8 @@ impl Objective<'_> {
             &chunks.mask,
             &ended,
             chunks.batch,
-            self.cfg.discount as f32,
-            self.cfg.value_lambda as f32,
+            self.cfg.objective.discount as f32,
+            self.cfg.model.value_lambda as f32,
         );
         let shape = [chunks.frames as i64, chunks.batch as i64];
         let put = |data: &[f32]| Tensor::from_slice(data).view(shape).to_device(self.device);
@@ -650,14 +652,14 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn small() -> PlanetConfig {
-        PlanetConfig {
-            deterministic: 32,
-            stochastic: 8,
-            hidden: 32,
-            batch_size: 8,
-            chunk_length: 10,
-            ..PlanetConfig::default()
-        }
+        let mut cfg = PlanetConfig::default();
+        (
+            cfg.model.deterministic,
+            cfg.model.stochastic,
+            cfg.model.hidden,
+        ) = (32, 8, 32);
+        (cfg.train.batch_size, cfg.train.chunk_length) = (8, 10);
+        cfg
     }
 
     /// Episodes of a toy system: the observation drifts by the action, the reward is the
@@ -803,10 +805,10 @@ mod tests {
     fn a_step_split_over_threads_gives_the_one_thread_gradient_and_losses() {
         let replay = toy_replay();
         // The value head too, so its share of the loss is split as well.
-        let cfg = |train_threads| PlanetConfig {
-            train_threads,
-            terminal_value: true,
-            ..small()
+        let cfg = |threads| {
+            let mut cfg = small();
+            (cfg.train.threads, cfg.model.terminal_value) = (threads, true);
+            cfg
         };
         let env = EnvConfig::default();
         let mut one = ModelTrainer::new(&cfg(1), &env, 5, Device::Cpu);
@@ -899,14 +901,12 @@ mod tests {
         // 10, target 1 m from the hand, reward 0.1 a step, so 1 scaled by reward_scale 10.
         // The value of frame k is sum_{j < 8 - k} gamma^j = (1 - gamma^(8 - k)) / (1 - gamma):
         // with gamma 0.9, 5.70 at frame 0, 4.10 at frame 3 and 1 at frame 7.
-        let cfg = PlanetConfig {
-            terminal_value: true,
-            discount: 0.9,
-            // Every episode fits in its chunk: lambda 1 fits each frame to its exact return
-            // (the recursion itself is checked by hand above).
-            value_lambda: 1.0,
-            ..small()
-        };
+        let mut cfg = small();
+        cfg.model.terminal_value = true;
+        cfg.objective.discount = 0.9;
+        // Every episode fits in its chunk: lambda 1 fits each frame to its exact return
+        // (the recursion itself is checked by hand above).
+        cfg.model.value_lambda = 1.0;
         let mut replay = SequenceReplay::new(10_000);
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         for _ in 0..20 {
@@ -999,10 +999,8 @@ mod tests {
     #[test]
     fn the_learning_rate_decays_over_the_last_fraction_of_the_budget() {
         let replay = toy_replay();
-        let cfg = PlanetConfig {
-            lr_decay_fraction: 0.5,
-            ..small()
-        };
+        let mut cfg = small();
+        cfg.train.lr_decay_fraction = 0.5;
         let env = EnvConfig::default();
         let mut decayed = ModelTrainer::new(&cfg, &env, 8, Device::Cpu).with_budget(10);
         let mut whole = ModelTrainer::new(&small(), &env, 9, Device::Cpu);
@@ -1014,7 +1012,7 @@ mod tests {
         for (step, factor) in factors.into_iter().enumerate() {
             let rate = decayed.learning_rate();
             assert!(
-                (rate - cfg.lr * factor).abs() < 1e-12,
+                (rate - cfg.train.lr * factor).abs() < 1e-12,
                 "step {step}: {rate}"
             );
             let chunks = replay.sample(8, 10, &mut rng);

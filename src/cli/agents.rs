@@ -15,7 +15,7 @@ use {
 };
 
 /// An exploring agent for actor `id`: SAC's stochastic policy, or the planner with
-/// `planet.exploration_noise`, planning with the config's cost weights.
+/// `planet.train.exploration_noise`, planning with the config's cost weights.
 pub fn actor_agent(config: &Config, id: &str) -> anyhow::Result<Box<dyn Agent>> {
     Ok(match config.train.algo {
         Algo::Sac => Box::new(SacAgent::new(

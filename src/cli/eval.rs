@@ -44,20 +44,20 @@ pub struct EvalArgs {
     /// Threads the targets are split over [config: eval.workers, default 2].
     #[arg(long)]
     pub workers: Option<usize>,
-    /// PlaNet: imagined steps per candidate [config: planet.horizon, default 8].
+    /// PlaNet: imagined steps per candidate [config: planet.search.horizon, default 8].
     #[arg(long)]
     pub horizon: Option<usize>,
-    /// PlaNet: search iterations per action [config: planet.iterations, default 3].
+    /// PlaNet: search iterations per action [config: planet.search.iterations, default 3].
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// PlaNet: candidates of the first iteration [config: planet.candidates, default 32].
+    /// PlaNet: candidates of the first iteration [config: planet.search.candidates, default 32].
     #[arg(long)]
     pub candidates: Option<usize>,
-    /// PlaNet: elite size [config: planet.top_k, default 4].
+    /// PlaNet: elite size [config: planet.search.top_k, default 4].
     #[arg(long)]
     pub top_k: Option<usize>,
     /// PlaNet: control steps each plan is followed before the next search [config:
-    /// planet.replan_every, default 1].
+    /// planet.search.replan_every, default 1].
     #[arg(long)]
     pub replan_every: Option<usize>,
 }
@@ -158,11 +158,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
         config.eval.workers = args.workers.unwrap_or(config.eval.workers);
         let p = &mut config.planet;
-        p.horizon = args.horizon.unwrap_or(p.horizon);
-        p.iterations = args.iterations.unwrap_or(p.iterations);
-        p.candidates = args.candidates.unwrap_or(p.candidates);
-        p.top_k = args.top_k.unwrap_or(p.top_k);
-        p.replan_every = args.replan_every.unwrap_or(p.replan_every);
+        p.search.horizon = args.horizon.unwrap_or(p.search.horizon);
+        p.search.iterations = args.iterations.unwrap_or(p.search.iterations);
+        p.search.candidates = args.candidates.unwrap_or(p.search.candidates);
+        p.search.top_k = args.top_k.unwrap_or(p.search.top_k);
+        p.search.replan_every = args.replan_every.unwrap_or(p.search.replan_every);
         config.train.seed = args.seed.unwrap_or(config.train.seed);
     })?;
     // The run's own evaluations seed episode i with train.seed + i (evaluator/src/worker.rs),

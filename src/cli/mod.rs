@@ -57,7 +57,7 @@ pub struct ConfigArgs {
     /// `sac.cost_warmup` (default 0.4); `0` trains with fixed weights, as the paper did.
     #[arg(long, value_name = "F")]
     pub cost_warmup: Option<f64>,
-    /// PlaNet's planner, overriding the config's `planet.planner`: `icem`, `cem` (plain CEM at
+    /// PlaNet's planner, overriding the config's `planet.search.planner`: `icem`, `cem` (plain CEM at
     /// the config's numbers) or `paper` (the paper's CEM: 10 iterations of 1000 candidates,
     /// top 100, from N(0, 1), horizon 12).
     #[arg(long, value_name = "icem|cem|paper")]
@@ -102,7 +102,7 @@ impl std::fmt::Display for PlannerChoice {
 impl PlannerChoice {
     pub fn apply(self, planet: &mut armprior_common::PlanetConfig) {
         match self {
-            Self::Kind(kind) => planet.planner = kind,
+            Self::Kind(kind) => planet.search.planner = kind,
             Self::Paper => planet.use_paper_planner(),
         }
     }

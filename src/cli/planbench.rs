@@ -40,7 +40,7 @@ pub struct PlanbenchArgs {
     pub policy: Option<PathBuf>,
     /// The planners to compare, by name: paper (CEM 10 x 1000, top 100, std 1, the plain
     /// sum of rewards to the horizon), cheap-cem (the same at 3 x 100, top 10: the default
-    /// setting before iCEM), icem (the config's planner settings with planet.planner = icem),
+    /// setting before iCEM), icem (the config's planner settings with planet.search.planner = icem),
     /// icem-white (noise_beta 0), icem-cold (no warm start), icem-mean (the final mean's
     /// action, not the best sequence's), icem-2x (twice the candidates), icem-paper-objective
     /// (no discount, no imagined termination), icem-replan2 and icem-replan3 (each plan
@@ -68,37 +68,37 @@ pub struct PlanbenchArgs {
 /// The planner named `name`, from the config's `[planet]` (see `--planners`).
 pub fn named_planner(name: &str, base: &PlanetConfig) -> anyhow::Result<PlanetConfig> {
     let mut p = base.clone();
-    let icem = |p: &mut PlanetConfig| p.planner = PlannerKind::Icem;
+    let icem = |p: &mut PlanetConfig| p.search.planner = PlannerKind::Icem;
     match name {
         "paper" => p.use_paper_planner(),
         "cheap-cem" => {
             p.use_paper_planner();
-            (p.iterations, p.candidates, p.top_k) = (3, 100, 10);
+            (p.search.iterations, p.search.candidates, p.search.top_k) = (3, 100, 10);
         }
         "icem" => icem(&mut p),
         "icem-white" => {
             icem(&mut p);
-            p.noise_beta = 0.0;
+            p.search.noise_beta = 0.0;
         }
         "icem-cold" => {
             icem(&mut p);
-            p.warm_start = false;
+            p.search.warm_start = false;
         }
         "icem-mean" => {
             icem(&mut p);
-            p.keep_best = false;
+            p.search.keep_best = false;
         }
         "icem-2x" => {
             icem(&mut p);
-            p.candidates *= 2;
+            p.search.candidates *= 2;
         }
         "icem-paper-objective" => {
             icem(&mut p);
-            (p.discount, p.imagined_termination) = (1.0, false);
+            (p.objective.discount, p.objective.imagined_termination) = (1.0, false);
         }
         "icem-replan2" | "icem-replan3" => {
             icem(&mut p);
-            p.replan_every = if name == "icem-replan2" { 2 } else { 3 };
+            p.search.replan_every = if name == "icem-replan2" { 2 } else { 3 };
         }
         other => bail!(
             "unknown planner {other:?} in --planners: expected paper, cheap-cem, icem, \
@@ -191,16 +191,15 @@ impl ActionTimer {
     /// `replan_every` steps searches once per that many actions: its search is timed alone
     /// (every call a search) and shared out over them.
     fn seconds(&self, agent: &mut PlanningAgent, planet: &PlanetConfig, costs: CostWeights) -> f64 {
-        agent.set_settings(PlanetConfig {
-            replan_every: 1,
-            ..planet.clone()
-        });
+        let mut every_step = planet.clone();
+        every_step.search.replan_every = 1;
+        agent.set_settings(every_step);
         agent.set_cost_weights(costs);
         agent.reset(0, 1);
         let search = best_of(self.actions, || {
             agent.plan(0, &self.obs);
         });
-        search / planet.replan_every as f64
+        search / planet.search.replan_every as f64
     }
 }
 
@@ -228,17 +227,17 @@ fn planner_table(
     let paper_steps = {
         let mut p = config.planet.clone();
         p.use_paper_planner();
-        p.iterations * p.candidates * p.horizon
+        p.search.iterations * p.search.candidates * p.search.horizon
     };
     for (name, planet) in planners {
         let plain = timer.seconds(agent, planet, CostWeights::default());
         let stats = agent.last_stats();
         let costly = timer.seconds(agent, planet, all_costs());
         let macs = agent.model().planning_macs_per_step(stats.decoded) as f64;
-        let steps = stats.imagined_steps / planet.replan_every as u64;
+        let steps = stats.imagined_steps / planet.search.replan_every as u64;
         // The value head, where it plans with one, runs once per sequence, not per step.
-        let sequences = steps as f64 / planet.horizon as f64;
-        let value_macs = if planet.terminal_value {
+        let sequences = steps as f64 / planet.search.horizon as f64;
+        let value_macs = if planet.model.terminal_value {
             agent.model().value_macs() as f64
         } else {
             0.0
@@ -247,7 +246,7 @@ fn planner_table(
         println!(
             "| {name} | {} | {} | {} | {:.1}% | {:.1} | {:.1} | {gflops:.1} | {:.0}% |",
             planet.planner_label(),
-            steps / planet.horizon as u64,
+            steps / planet.search.horizon as u64,
             steps,
             100.0 * steps as f64 / paper_steps as f64,
             1e3 * plain,
@@ -272,10 +271,8 @@ fn horizon_table(
     println!("| horizon | ms / action, no costs | ms / action, five costs |");
     println!("|---:|---:|---:|");
     for &horizon in horizons {
-        let planet = PlanetConfig {
-            horizon,
-            ..config.planet.clone()
-        };
+        let mut planet = config.planet.clone();
+        planet.search.horizon = horizon;
         planet.validate()?;
         let plain = timer.seconds(agent, &planet, CostWeights::default());
         let costly = timer.seconds(agent, &planet, all_costs());
@@ -345,7 +342,7 @@ fn grid_table(
 /// prints one JSON line.
 fn train_steps(config: &Config, steps: usize) -> anyhow::Result<()> {
     let p = &config.planet;
-    let mut replay = SequenceReplay::new(p.replay_capacity);
+    let mut replay = SequenceReplay::new(p.train.replay_capacity);
     let mut env = ReachEnv::new(config.env.clone(), CostWeights::default());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     for episode in 0..40 {
@@ -370,7 +367,7 @@ fn train_steps(config: &Config, steps: usize) -> anyhow::Result<()> {
     }
     let device = armprior_learner::device::resolve(config.train.device)?;
     let mut trainer = ModelTrainer::new(p, &config.env, 0, device);
-    let chunks = replay.sample(p.batch_size, p.chunk_length, &mut rng);
+    let chunks = replay.sample(p.train.batch_size, p.train.chunk_length, &mut rng);
     for _ in 0..3 {
         trainer.train_on(&chunks);
     }
@@ -383,10 +380,10 @@ fn train_steps(config: &Config, steps: usize) -> anyhow::Result<()> {
         "{{\"implementation\": \"armprior (tch)\", \"batch\": {}, \"chunk\": {}, \
          \"threads\": {}, \"train_threads\": {}, \"steps\": {steps}, \
          \"seconds\": {seconds:.4}, \"steps_per_second\": {:.3}}}",
-        p.batch_size,
-        p.chunk_length,
+        p.train.batch_size,
+        p.train.chunk_length,
         config.train.torch_threads,
-        p.train_threads,
+        p.train.threads,
         steps as f64 / seconds
     );
     Ok(())

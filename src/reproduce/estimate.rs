@@ -267,7 +267,7 @@ fn comparable(config: &Config) -> Config {
     c.costs = Default::default();
     c.eval = Default::default();
     c.train.torch_threads = 1;
-    c.planet.train_threads = 1;
+    c.planet.train.threads = 1;
     c
 }
 

@@ -118,7 +118,7 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub parallel: Option<usize>,
     /// libtorch threads of each trial (its `eval.workers`, and SAC's `train.torch_threads` or
-    /// PlaNet's `planet.train_threads`) [default: the cores shared out between the --parallel
+    /// PlaNet's `planet.train.threads`) [default: the cores shared out between the --parallel
     /// trials, at least 1]. Give 1
     /// when another reproduction, sweep or run shares the machine (`armprior sweep --help`).
     #[arg(long)]

@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
-use armprior_common::config::SacVariant;
+use armprior_common::config::{saved, SacVariant};
 use armprior_common::scorecard::Row;
 use armprior_common::{Config, COST_NAMES};
 use time::format_description::well_known::Rfc3339;
@@ -441,9 +441,9 @@ fn part_sentence(d: &Data) -> String {
              scale {}); it plans with {}, in training and on the {} grid, the weights {:?}.",
             d.part.label(),
             c.train.steps,
-            c.planet.update_to_data_ratio,
-            c.planet.chunk_length,
-            c.planet.reward_scale,
+            c.planet.train.update_to_data_ratio,
+            c.planet.train.chunk_length,
+            c.planet.model.reward_scale,
             c.planet.planner_label(),
             grid(c),
             d.sweep.weights
@@ -495,7 +495,7 @@ const COMPUTE: [&str; 7] = [
     "train.device",
     "train.memory_limit_mb",
     "eval.workers",
-    "planet.train_threads",
+    "planet.train.threads",
     "train.seed",
     "bus.",
 ];
@@ -549,7 +549,9 @@ fn sources(text: &str) -> BTreeMap<String, String> {
         } else if line.is_empty() {
             pending.clear();
         } else if let Some((key, _)) = line.split_once('=') {
-            out.insert(format!("{section}.{}", key.trim()), pending.join(" "));
+            // A setting.toml written before PlaNet's fields had sections names them flat.
+            let field = format!("{section}.{}", key.trim());
+            out.insert(saved::renamed(&field).to_owned(), pending.join(" "));
             pending.clear();
         }
     }
@@ -645,15 +647,16 @@ const DEPARTS: &str = "Departs from";
 /// [`DEPARTS`], which the table above misses where armprior's default is the same. Nothing
 /// where there are none.
 fn departures(md: &mut String, text: &str) {
-    let table: toml::Table = toml::from_str(text).unwrap_or_default();
+    let mut table: toml::Table = toml::from_str(text).unwrap_or_default();
+    // Today's names, as `sources` gives them; a file it cannot move is shown without values.
+    if saved::move_fields(&mut table, 0).is_err() {
+        table.clear();
+    }
     let lines: Vec<String> = sources(text)
         .into_iter()
         .filter(|(_, source)| source.starts_with(DEPARTS))
         .map(|(field, source)| {
-            let value = field
-                .split_once('.')
-                .and_then(|(section, key)| table.get(section)?.get(key))
-                .map_or_else(String::new, |v| format!(" = {v}"));
+            let value = saved::get(&table, &field).map_or_else(String::new, |v| format!(" = {v}"));
             format!("- `{field}{value}`: {source}\n")
         })
         .collect();
@@ -956,11 +959,10 @@ mod tests {
             assert!(!source.is_empty(), "{field} has no source");
         }
         // Both overlays in one file are one TOML document: no table is set twice.
+        fn fields(table: &toml::Table) -> usize {
+            table.values().map(|v| v.as_table().map_or(1, fields)).sum()
+        }
         let table: toml::Table = toml::from_str(&text).unwrap();
-        let lines: usize = table
-            .values()
-            .map(|v| v.as_table().map_or(1, toml::Table::len))
-            .sum();
-        assert_eq!(sources.len(), lines);
+        assert_eq!(sources.len(), fields(&table));
     }
 }

@@ -66,7 +66,7 @@ pub struct SweepArgs {
     /// Which SAC, overriding the base config's `sac.variant`.
     #[arg(long, value_name = "sac|crossq")]
     pub sac_variant: Option<SacVariant>,
-    /// PlaNet's planner, overriding the base config's `planet.planner` (`paper`: the paper's
+    /// PlaNet's planner, overriding the base config's `planet.search.planner` (`paper`: the paper's
     /// CEM, 10 x 1000).
     #[arg(long, value_name = "icem|cem|paper")]
     pub planner: Option<crate::cli::PlannerChoice>,
@@ -89,7 +89,7 @@ pub struct SweepArgs {
     #[arg(long)]
     pub parallel: Option<usize>,
     /// libtorch threads of each trial (its `eval.workers`, and SAC's `train.torch_threads` or
-    /// PlaNet's `planet.train_threads`) [spec: threads; default: the cores shared out between
+    /// PlaNet's `planet.train.threads`) [spec: threads; default: the cores shared out between
     /// the --parallel trials, at least 1].
     /// Give 1 when another sweep or run shares the machine: libtorch's OpenMP threads spin
     /// while they wait, and a machine with more threads than cores slows every trial.
@@ -355,7 +355,7 @@ fn resolve(args: &SweepArgs) -> anyhow::Result<SweepSpec> {
 /// `parallel` trials at once. Warns when a local sweep's own trials would want more threads
 /// than the machine has cores.
 /// Gives a trial its `threads`: the evaluation's workers, and SAC's libtorch intra-op threads
-/// or a PlaNet training step's threads (`planet.train_threads`, at most its batch) with one
+/// or a PlaNet training step's threads (`planet.train.threads`, at most its batch) with one
 /// intra-op thread each. Two training threads with two intra-op threads each train at 0.61x
 /// of two with one (OpenMP spins while it waits; docs/benchmarks.md).
 pub(crate) fn give_threads(config: &mut Config, threads: i32) {
@@ -364,7 +364,8 @@ pub(crate) fn give_threads(config: &mut Config, threads: i32) {
         Algo::Sac => config.train.torch_threads = threads,
         Algo::Planet => {
             config.train.torch_threads = 1;
-            config.planet.train_threads = (threads as usize).clamp(1, config.planet.batch_size);
+            config.planet.train.threads =
+                (threads as usize).clamp(1, config.planet.train.batch_size);
         }
     }
 }

@@ -46,15 +46,19 @@ eval_period = 400
 log_period = 200
 checkpoint_period = 400
 
-[planet]
+[planet.model]
 deterministic = 16
 stochastic = 4
 hidden = 16
+
+[planet.train]
 batch_size = 8
 chunk_length = 10
 learning_starts = 200
 update_to_data_ratio = 0.5
 weight_publish_period = 10
+
+[planet.search]
 horizon = 4
 iterations = 2
 candidates = 30

@@ -46,7 +46,7 @@ impl Config {
             // Each transition, and the u32 slot of its successor for n-step targets.
             Algo::Sac => n(self.sac.replay_capacity) * (transition + 4),
             // One frame per step: observation, action, reward (and the episode's first frame).
-            Algo::Planet => n(self.planet.replay_capacity) * (obs + act + 1) * F32 * 2,
+            Algo::Planet => n(self.planet.train.replay_capacity) * (obs + act + 1) * F32 * 2,
         };
         // The channel allocates a slot (48 bytes) per message up front; the payloads it
         // holds are bounded by bus.inbox_bytes as well as by their count.
@@ -62,12 +62,18 @@ impl Config {
             }
             Algo::Planet => {
                 let p = &self.planet;
-                let (d, s, h) = (n(p.deterministic), n(p.stochastic), n(p.hidden));
+                let (d, s, h) = (
+                    n(p.model.deterministic),
+                    n(p.model.stochastic),
+                    n(p.model.hidden),
+                );
                 let state = d + s;
                 // GRU (3 gates over [z, a] and h), prior and posterior, encoder, decoders.
                 let parameters = 3 * d * (d + s + act + d) + 6 * h * (state + h) + h * obs * 4;
-                let training = n(p.batch_size) * n(p.chunk_length + 1) * (state + h) * 8 * F32;
-                let planning = n(p.candidates) * n(p.horizon) * (state + h + obs) * 2 * F32;
+                let training =
+                    n(p.train.batch_size) * n(p.train.chunk_length + 1) * (state + h) * 8 * F32;
+                let planning =
+                    n(p.search.candidates) * n(p.search.horizon) * (state + h + obs) * 2 * F32;
                 parameters * PER_PARAMETER + training + planning
             }
         };

@@ -11,14 +11,18 @@
 //! A hand-written config (`--config`, a spec file's base) has no `config_version` and keeps
 //! the documented rule: what it leaves out takes today's defaults.
 //!
+//! A field that moved (config version 3 put PlaNet's 36 flat fields into `[planet.model]`,
+//! `[planet.train]`, `[planet.search]` and `[planet.objective]`) is moved back into place
+//! first ([`MOVES`]), in hand-written configs too: an old name means one thing only.
+//!
 //! When a field is added, or a default changes in a way a whole file cannot carry (a field
 //! renamed or its unit changed), raise [`CONFIG_VERSION`] and add a migration with
-//! `since` = the new version.
+//! `since` = the new version (a move, to [`MOVES`]).
 
 use crate::{Error, Result};
 
 /// The version of the configs this build writes.
-pub const CONFIG_VERSION: u32 = 2;
+pub const CONFIG_VERSION: u32 = 3;
 
 /// The top-level key that carries the version.
 pub const VERSION_KEY: &str = "config_version";
@@ -44,7 +48,89 @@ pub struct Migration {
     pub why: &'static str,
 }
 
-/// Every field added after the first saved configs, oldest first.
+/// The version whose files first hold PlaNet's fields in their sections.
+pub const MOVED_IN: u32 = 3;
+
+/// Every field that moved, as (its name in files before [`MOVED_IN`], its name since).
+pub const MOVES: &[(&str, &str)] = &[
+    ("planet.deterministic", "planet.model.deterministic"),
+    ("planet.stochastic", "planet.model.stochastic"),
+    ("planet.hidden", "planet.model.hidden"),
+    ("planet.min_std", "planet.model.min_std"),
+    ("planet.free_nats", "planet.model.free_nats"),
+    ("planet.kl_scale", "planet.model.kl_scale"),
+    ("planet.reward_scale", "planet.model.reward_scale"),
+    ("planet.terminal_value", "planet.model.terminal_value"),
+    ("planet.value_lambda", "planet.model.value_lambda"),
+    ("planet.batch_size", "planet.train.batch_size"),
+    ("planet.chunk_length", "planet.train.chunk_length"),
+    ("planet.lr", "planet.train.lr"),
+    ("planet.lr_decay_fraction", "planet.train.lr_decay_fraction"),
+    ("planet.train_threads", "planet.train.threads"),
+    ("planet.adam_eps", "planet.train.adam_eps"),
+    ("planet.grad_clip", "planet.train.grad_clip"),
+    ("planet.learning_starts", "planet.train.learning_starts"),
+    (
+        "planet.update_to_data_ratio",
+        "planet.train.update_to_data_ratio",
+    ),
+    ("planet.replay_capacity", "planet.train.replay_capacity"),
+    (
+        "planet.weight_publish_period",
+        "planet.train.weight_publish_period",
+    ),
+    ("planet.exploration_noise", "planet.train.exploration_noise"),
+    ("planet.planner", "planet.search.planner"),
+    ("planet.horizon", "planet.search.horizon"),
+    ("planet.iterations", "planet.search.iterations"),
+    ("planet.candidates", "planet.search.candidates"),
+    ("planet.top_k", "planet.search.top_k"),
+    ("planet.init_std", "planet.search.init_std"),
+    ("planet.noise_beta", "planet.search.noise_beta"),
+    ("planet.population_decay", "planet.search.population_decay"),
+    ("planet.elite_fraction", "planet.search.elite_fraction"),
+    ("planet.momentum", "planet.search.momentum"),
+    ("planet.warm_start", "planet.search.warm_start"),
+    ("planet.keep_best", "planet.search.keep_best"),
+    ("planet.replan_every", "planet.search.replan_every"),
+    ("planet.discount", "planet.objective.discount"),
+    (
+        "planet.imagined_termination",
+        "planet.objective.imagined_termination",
+    ),
+];
+
+/// Today's name of a field a config of any version may name (`planet.horizon` is
+/// `planet.search.horizon`); a name that never moved is its own.
+pub fn renamed(path: &str) -> &str {
+    MOVES
+        .iter()
+        .find(|(from, _)| *from == path)
+        .map_or(path, |(_, to)| to)
+}
+
+/// Moves every field a document of `version` names by its old name to its place today
+/// ([`MOVES`]). An old name beside its new one is an error naming both.
+pub fn move_fields(table: &mut toml::Table, version: u32) -> Result<()> {
+    if version >= MOVED_IN {
+        return Ok(());
+    }
+    for (from, to) in MOVES {
+        let Some(value) = take(table, from) else {
+            continue;
+        };
+        if get(table, to).is_some() {
+            return Err(Error::Config(format!(
+                "{from} and {to} are both given: {from} is {to}'s name before config version                  {MOVED_IN}; keep one"
+            )));
+        }
+        set(table, to, value)?;
+    }
+    Ok(())
+}
+
+/// Every field added after the first saved configs, oldest first, by today's names (a file is
+/// migrated after its fields are moved).
 pub const MIGRATIONS: &[Migration] = &[
     Migration {
         field: "train.memory_limit_mb",
@@ -93,61 +179,61 @@ pub const MIGRATIONS: &[Migration] = &[
               thread scored the grid",
     },
     Migration {
-        field: "planet.planner",
+        field: "planet.search.planner",
         since: 1,
         before: Before::Value("\"cem\""),
         why: "1e4e3be added iCEM; before it PlaNet planned with plain CEM",
     },
     Migration {
-        field: "planet.init_std",
+        field: "planet.search.init_std",
         since: 1,
         before: Before::Value("1.0"),
         why: "1e4e3be; before it CEM sampled from N(0, 1) every step",
     },
     Migration {
-        field: "planet.noise_beta",
+        field: "planet.search.noise_beta",
         since: 1,
         before: Before::Value("3.0"),
         why: "1e4e3be; iCEM's, read by no earlier run",
     },
     Migration {
-        field: "planet.population_decay",
+        field: "planet.search.population_decay",
         since: 1,
         before: Before::Value("1.25"),
         why: "1e4e3be; iCEM's, read by no earlier run",
     },
     Migration {
-        field: "planet.elite_fraction",
+        field: "planet.search.elite_fraction",
         since: 1,
         before: Before::Value("0.3"),
         why: "1e4e3be; iCEM's, read by no earlier run",
     },
     Migration {
-        field: "planet.momentum",
+        field: "planet.search.momentum",
         since: 1,
         before: Before::Value("0.1"),
         why: "1e4e3be; iCEM's, read by no earlier run",
     },
     Migration {
-        field: "planet.warm_start",
+        field: "planet.search.warm_start",
         since: 1,
         before: Before::Value("true"),
         why: "1e4e3be; iCEM's, read by no earlier run",
     },
     Migration {
-        field: "planet.keep_best",
+        field: "planet.search.keep_best",
         since: 1,
         before: Before::Value("true"),
         why: "1e4e3be; iCEM's, read by no earlier run",
     },
     Migration {
-        field: "planet.discount",
+        field: "planet.objective.discount",
         since: 1,
         before: Before::Value("1.0"),
         why: "1e4e3be; before it a plan scored the plain sum of its rewards",
     },
     Migration {
-        field: "planet.imagined_termination",
+        field: "planet.objective.imagined_termination",
         since: 1,
         before: Before::Value("false"),
         why: "1e4e3be; before it imagined rollouts ran to the horizon",
@@ -184,31 +270,31 @@ pub const MIGRATIONS: &[Migration] = &[
               update",
     },
     Migration {
-        field: "planet.replan_every",
+        field: "planet.search.replan_every",
         since: 1,
         before: Before::Value("1"),
         why: "29c7a65; before it the planner searched at every step",
     },
     Migration {
-        field: "planet.terminal_value",
+        field: "planet.model.terminal_value",
         since: 1,
         before: Before::Value("false"),
         why: "36c5485; before it plans had no value at their end",
     },
     Migration {
-        field: "planet.value_lambda",
+        field: "planet.model.value_lambda",
         since: 1,
         before: Before::Value("0.95"),
         why: "36c5485; read only with terminal_value, which no earlier run had",
     },
     Migration {
-        field: "planet.lr_decay_fraction",
+        field: "planet.train.lr_decay_fraction",
         since: 1,
         before: Before::Value("0.0"),
         why: "62066a3; before it the learning rate was constant",
     },
     Migration {
-        field: "planet.train_threads",
+        field: "planet.train.threads",
         since: 1,
         before: Before::Value("1"),
         why: "807e19a; before it a training step ran on one thread",
@@ -256,6 +342,7 @@ pub fn take_version(table: &mut toml::Table) -> Result<u32> {
 /// `whole` is this build's config as a table (the field list); the error names the first
 /// field missing.
 pub fn migrate(table: &mut toml::Table, version: u32, whole: &toml::Table) -> Result<()> {
+    move_fields(table, version)?;
     for m in MIGRATIONS.iter().filter(|m| version < m.since) {
         if get(table, m.field).is_some() {
             continue;
@@ -269,7 +356,7 @@ pub fn migrate(table: &mut toml::Table, version: u32, whole: &toml::Table) -> Re
                 ))
             })?,
         };
-        set(table, m.field, value);
+        set(table, m.field, value)?;
     }
     if let Some(missing) = first_missing(table, whole, "") {
         return Err(Error::Config(format!(
@@ -288,7 +375,8 @@ fn parse_value(text: &str) -> toml::Value {
     doc["v"].clone()
 }
 
-fn get<'a>(table: &'a toml::Table, path: &str) -> Option<&'a toml::Value> {
+/// The value at a dotted path (`planet.search.horizon`) of a TOML document.
+pub fn get<'a>(table: &'a toml::Table, path: &str) -> Option<&'a toml::Value> {
     let mut parts = path.split('.');
     let mut value = table.get(parts.next()?)?;
     for part in parts {
@@ -297,17 +385,39 @@ fn get<'a>(table: &'a toml::Table, path: &str) -> Option<&'a toml::Value> {
     Some(value)
 }
 
-fn set(table: &mut toml::Table, path: &str, value: toml::Value) {
+/// Removes the field at `path`, leaving its sections (an emptied `[planet]` keeps its new
+/// sections).
+fn take(table: &mut toml::Table, path: &str) -> Option<toml::Value> {
     let (parents, leaf) = path.rsplit_once('.').unwrap_or(("", path));
     let mut at = table;
     for part in parents.split('.').filter(|p| !p.is_empty()) {
+        at = at.get_mut(part)?.as_table_mut()?;
+    }
+    at.remove(leaf)
+}
+
+/// Sets the field at `path`, making its sections where they are missing; a section given as
+/// a value (`search = 3`) is an error naming it.
+fn set(table: &mut toml::Table, path: &str, value: toml::Value) -> Result<()> {
+    let (parents, leaf) = path.rsplit_once('.').unwrap_or(("", path));
+    let mut at = table;
+    let mut walked = String::new();
+    for part in parents.split('.').filter(|p| !p.is_empty()) {
+        walked = if walked.is_empty() {
+            part.to_owned()
+        } else {
+            format!("{walked}.{part}")
+        };
         at = at
             .entry(part)
             .or_insert_with(|| toml::Value::Table(toml::Table::new()))
             .as_table_mut()
-            .expect("a migration's parent is a section");
+            .ok_or_else(|| {
+                Error::Config(format!("{walked} is a section ([{walked}]), not a value"))
+            })?;
     }
     at.insert(leaf.to_owned(), value);
+    Ok(())
 }
 
 /// The first field of `whole` (depth first, in its order) that `table` lacks.
@@ -415,7 +525,8 @@ mod tests {
             &mut table,
             "env.velocity_tolerance",
             toml::Value::Float(0.3),
-        );
+        )
+        .unwrap();
         let c = read(&toml::to_string(&table).unwrap());
         assert_eq!(c.env.joint_velocity_tolerance, 0.3);
     }
@@ -423,28 +534,24 @@ mod tests {
     #[test]
     fn an_old_file_without_the_planner_planned_with_the_papers_objective_and_cem() {
         let mut table = whole();
-        let planet = table
-            .get_mut("planet")
-            .and_then(toml::Value::as_table_mut)
-            .unwrap();
         for field in [
-            "planner",
-            "init_std",
-            "discount",
-            "imagined_termination",
-            "noise_beta",
-            "population_decay",
-            "elite_fraction",
-            "momentum",
-            "warm_start",
-            "keep_best",
+            "planet.search.planner",
+            "planet.search.init_std",
+            "planet.objective.discount",
+            "planet.objective.imagined_termination",
+            "planet.search.noise_beta",
+            "planet.search.population_decay",
+            "planet.search.elite_fraction",
+            "planet.search.momentum",
+            "planet.search.warm_start",
+            "planet.search.keep_best",
         ] {
-            planet.remove(field).unwrap();
+            take(&mut table, field).unwrap();
         }
         let p = read(&toml::to_string(&table).unwrap()).planet;
-        assert_eq!(p.planner, PlannerKind::Cem);
-        assert_eq!((p.init_std, p.discount), (1.0, 1.0));
-        assert!(!p.imagined_termination);
+        assert_eq!(p.search.planner, PlannerKind::Cem);
+        assert_eq!((p.search.init_std, p.objective.discount), (1.0, 1.0));
+        assert!(!p.objective.imagined_termination);
     }
 
     #[test]
@@ -455,8 +562,9 @@ mod tests {
     #[test]
     fn an_old_file_without_lr_decay_had_a_constant_rate() {
         assert_eq!(
-            read(&without("planet.lr_decay_fraction"))
+            read(&without("planet.train.lr_decay_fraction"))
                 .planet
+                .train
                 .lr_decay_fraction,
             0.0
         );
@@ -464,14 +572,21 @@ mod tests {
 
     #[test]
     fn an_old_file_without_replan_every_searched_every_step() {
-        assert_eq!(read(&without("planet.replan_every")).planet.replan_every, 1);
+        assert_eq!(
+            read(&without("planet.search.replan_every"))
+                .planet
+                .search
+                .replan_every,
+            1
+        );
     }
 
     #[test]
     fn an_old_file_without_terminal_value_planned_without_one() {
         assert!(
-            !read(&without("planet.terminal_value"))
+            !read(&without("planet.model.terminal_value"))
                 .planet
+                .model
                 .terminal_value
         );
     }
@@ -479,7 +594,7 @@ mod tests {
     #[test]
     fn an_old_file_without_train_threads_trained_on_one_thread() {
         assert_eq!(
-            read(&without("planet.train_threads")).planet.train_threads,
+            read(&without("planet.train.threads")).planet.train.threads,
             1
         );
     }
@@ -533,12 +648,7 @@ mod tests {
         // each field holds its migration's value.
         let mut table = whole();
         for m in MIGRATIONS {
-            let (parents, leaf) = m.field.rsplit_once('.').unwrap();
-            table
-                .get_mut(parents)
-                .and_then(toml::Value::as_table_mut)
-                .unwrap()
-                .remove(leaf);
+            take(&mut table, m.field).unwrap();
         }
         let text = toml::to_string(&table).unwrap();
         let c = read(&text);
@@ -583,5 +693,147 @@ mod tests {
         let c = Config::parse("[sac]\nhidden = 64\n", None).unwrap();
         assert_eq!(c.sac.hidden, 64);
         assert_eq!(c.sac.cost_warmup, Config::default().sac.cost_warmup);
+    }
+
+    /// Today's whole config laid out as version 2 wrote it: PlaNet's fields flat in `[planet]`.
+    fn flat(version: u32) -> String {
+        let mut table = whole();
+        for (from, to) in MOVES {
+            let value = take(&mut table, to).unwrap();
+            set(&mut table, from, value).unwrap();
+        }
+        let planet = table["planet"].as_table().unwrap();
+        for section in ["model", "train", "search", "objective"] {
+            assert!(planet[section].as_table().unwrap().is_empty(), "{section}");
+        }
+        let planet = table["planet"].as_table_mut().unwrap();
+        planet.retain(|_, v| !v.is_table());
+        format!(
+            "{VERSION_KEY} = {version}\n{}",
+            toml::to_string(&table).unwrap()
+        )
+    }
+
+    #[test]
+    fn the_moves_are_the_36_flat_fields_of_version_2_each_to_a_field_of_today() {
+        // PlaNet's fields as version 2 spelled them (the `[planet]` table of any committed
+        // config.toml of that version).
+        let flat_names = [
+            "deterministic",
+            "stochastic",
+            "hidden",
+            "min_std",
+            "free_nats",
+            "kl_scale",
+            "reward_scale",
+            "batch_size",
+            "chunk_length",
+            "lr",
+            "lr_decay_fraction",
+            "train_threads",
+            "adam_eps",
+            "grad_clip",
+            "learning_starts",
+            "update_to_data_ratio",
+            "replay_capacity",
+            "weight_publish_period",
+            "planner",
+            "horizon",
+            "iterations",
+            "candidates",
+            "top_k",
+            "init_std",
+            "noise_beta",
+            "population_decay",
+            "elite_fraction",
+            "momentum",
+            "warm_start",
+            "keep_best",
+            "discount",
+            "imagined_termination",
+            "replan_every",
+            "terminal_value",
+            "value_lambda",
+            "exploration_noise",
+        ];
+        let mut from: Vec<&str> = MOVES.iter().map(|(f, _)| *f).collect();
+        let mut expected: Vec<String> = flat_names.iter().map(|n| format!("planet.{n}")).collect();
+        from.sort_unstable();
+        expected.sort_unstable();
+        assert_eq!(from, expected);
+        // Every field of today's [planet] is where one of them went.
+        let table = whole();
+        let mut today = Vec::new();
+        for (section, fields) in table["planet"].as_table().unwrap() {
+            for field in fields.as_table().unwrap().keys() {
+                today.push(format!("planet.{section}.{field}"));
+            }
+        }
+        let mut to: Vec<String> = MOVES.iter().map(|(_, t)| (*t).to_owned()).collect();
+        today.sort_unstable();
+        to.sort_unstable();
+        assert_eq!(to, today);
+        assert_eq!(renamed("planet.train_threads"), "planet.train.threads");
+        assert_eq!(renamed("sac.hidden"), "sac.hidden");
+    }
+
+    #[test]
+    fn a_version_2_file_reads_each_planet_field_in_its_section() {
+        let mut c = Config::default();
+        c.planet.search.horizon = 12;
+        c.planet.train.threads = 1;
+        c.planet.model.reward_scale = 1.0;
+        let text = flat(2)
+            .replace("horizon = 8\n", "horizon = 12\n")
+            .replace("train_threads = 2\n", "train_threads = 1\n")
+            .replace("reward_scale = 10.0\n", "reward_scale = 1.0\n");
+        assert!(text.contains("\n[planet]\n"), "{text}");
+        assert_eq!(read(&text), c);
+        // Version 0 and 1 files were flat as well.
+        assert_eq!(read(&flat(1)), Config::default());
+        assert_eq!(
+            read(&flat(2).replacen(&format!("{VERSION_KEY} = 2\n"), "", 1)),
+            Config::default()
+        );
+    }
+
+    #[test]
+    fn a_hand_written_config_may_still_name_planet_fields_flat() {
+        let c = Config::parse("[planet]\nhorizon = 12\ntrain_threads = 1\n", None).unwrap();
+        assert_eq!((c.planet.search.horizon, c.planet.train.threads), (12, 1));
+        let mut expected = Config::default();
+        expected.planet.search.horizon = 12;
+        expected.planet.train.threads = 1;
+        assert_eq!(c, expected);
+        // Beside fields of the new sections, as an overlay too.
+        let c =
+            Config::parse("[planet]\nhorizon = 12\n[planet.search]\ntop_k = 5\n", None).unwrap();
+        assert_eq!((c.planet.search.horizon, c.planet.search.top_k), (12, 5));
+        let o = Config::default()
+            .overlay("[planet]\ndiscount = 1.0\n")
+            .unwrap();
+        assert_eq!(o.planet.objective.discount, 1.0);
+    }
+
+    #[test]
+    fn an_old_name_beside_its_new_one_is_refused_naming_both() {
+        let err = Config::parse(
+            "[planet]\nhorizon = 12\n[planet.search]\nhorizon = 8\n",
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("planet.horizon and planet.search.horizon are both given"),
+            "{err}"
+        );
+        // A section given as a value is an error, not a panic.
+        let err = Config::parse("[planet]\nsearch = 3\nhorizon = 12\n", None)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("planet.search is a section"), "{err}");
+        // Files of version 3 on are not moved: an old name there is an unknown field.
+        let text = format!("{VERSION_KEY} = {CONFIG_VERSION}\n[planet]\nhorizon = 12\n");
+        assert!(Config::parse_saved(&text).is_err());
     }
 }

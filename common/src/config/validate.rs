@@ -2,8 +2,9 @@
 //! accepted range, the cross-section checks, and [`Validated`], the type that says it was done.
 
 use super::{
-    BusConfig, Config, CrossqConfig, EnvConfig, EvalConfig, MetricsConfig, PlanetConfig, SacConfig,
-    SacVariant, ScriptedConfig, TrainConfig, MAX_N_STEP,
+    BusConfig, Config, CrossqConfig, EnvConfig, EvalConfig, MetricsConfig, ModelConfig,
+    ModelTrainConfig, PlanetConfig, SacConfig, SacVariant, ScriptedConfig, SearchConfig,
+    TrainConfig, MAX_N_STEP,
 };
 use crate::{Error, Result};
 
@@ -290,37 +291,74 @@ fn betas(name: &str, b: [f64; 2]) -> Result<()> {
 
 impl PlanetConfig {
     pub fn validate(&self) -> Result<()> {
-        at_least_one("planet.deterministic", self.deterministic as u64)?;
-        at_least_one("planet.stochastic", self.stochastic as u64)?;
-        at_least_one("planet.hidden", self.hidden as u64)?;
-        positive("planet.min_std", self.min_std)?;
-        non_negative("planet.free_nats", self.free_nats)?;
-        non_negative("planet.kl_scale", self.kl_scale)?;
-        positive("planet.reward_scale", self.reward_scale)?;
-        at_least_one("planet.batch_size", self.batch_size as u64)?;
-        at_least_one("planet.chunk_length", self.chunk_length as u64)?;
-        positive("planet.lr", self.lr)?;
-        in_range("planet.lr_decay_fraction", self.lr_decay_fraction, 0.0, 1.0)?;
-        at_least_one("planet.train_threads", self.train_threads as u64)?;
-        if self.train_threads > self.batch_size {
+        self.model.validate()?;
+        self.train.validate()?;
+        self.search.validate()?;
+        in_range(
+            "planet.objective.discount",
+            self.objective.discount,
+            0.0,
+            1.0,
+        )
+    }
+}
+
+impl ModelConfig {
+    fn validate(&self) -> Result<()> {
+        at_least_one("planet.model.deterministic", self.deterministic as u64)?;
+        at_least_one("planet.model.stochastic", self.stochastic as u64)?;
+        at_least_one("planet.model.hidden", self.hidden as u64)?;
+        positive("planet.model.min_std", self.min_std)?;
+        non_negative("planet.model.free_nats", self.free_nats)?;
+        non_negative("planet.model.kl_scale", self.kl_scale)?;
+        positive("planet.model.reward_scale", self.reward_scale)?;
+        in_range("planet.model.value_lambda", self.value_lambda, 0.0, 1.0)
+    }
+}
+
+impl ModelTrainConfig {
+    fn validate(&self) -> Result<()> {
+        at_least_one("planet.train.batch_size", self.batch_size as u64)?;
+        at_least_one("planet.train.chunk_length", self.chunk_length as u64)?;
+        positive("planet.train.lr", self.lr)?;
+        in_range(
+            "planet.train.lr_decay_fraction",
+            self.lr_decay_fraction,
+            0.0,
+            1.0,
+        )?;
+        at_least_one("planet.train.threads", self.threads as u64)?;
+        if self.threads > self.batch_size {
             return Err(Error::Config(format!(
-                "planet.train_threads = {}: at most planet.batch_size = {} (each thread takes \
-                 a share of the batch's sequences)",
-                self.train_threads, self.batch_size
+                "planet.train.threads = {}: at most planet.train.batch_size = {} (each thread \
+                 takes a share of the batch's sequences)",
+                self.threads, self.batch_size
             )));
         }
-        positive("planet.adam_eps", self.adam_eps)?;
-        positive("planet.grad_clip", self.grad_clip)?;
-        positive("planet.update_to_data_ratio", self.update_to_data_ratio)?;
-        at_least_one("planet.replay_capacity", self.replay_capacity as u64)?;
-        at_least_one("planet.weight_publish_period", self.weight_publish_period)?;
+        positive("planet.train.adam_eps", self.adam_eps)?;
+        positive("planet.train.grad_clip", self.grad_clip)?;
+        positive(
+            "planet.train.update_to_data_ratio",
+            self.update_to_data_ratio,
+        )?;
+        at_least_one("planet.train.replay_capacity", self.replay_capacity as u64)?;
+        at_least_one(
+            "planet.train.weight_publish_period",
+            self.weight_publish_period,
+        )?;
+        non_negative("planet.train.exploration_noise", self.exploration_noise)
+    }
+}
+
+impl SearchConfig {
+    fn validate(&self) -> Result<()> {
         // Upper bounds keep a typo from asking for hours per action or an allocation that
         // fails: the paper's planner is 12 x 10 x 1000.
         for (name, n, most) in [
-            ("planet.horizon", self.horizon, 1_000),
-            ("planet.iterations", self.iterations, 100),
-            ("planet.candidates", self.candidates, 100_000),
-            ("planet.top_k", self.top_k, 100_000),
+            ("planet.search.horizon", self.horizon, 1_000),
+            ("planet.search.iterations", self.iterations, 100),
+            ("planet.search.candidates", self.candidates, 100_000),
+            ("planet.search.top_k", self.top_k, 100_000),
         ] {
             at_least_one(name, n as u64)?;
             if n > most {
@@ -329,29 +367,38 @@ impl PlanetConfig {
         }
         if self.candidates < self.top_k {
             return Err(Error::Config(format!(
-                "planet.candidates = {} is below planet.top_k = {}",
+                "planet.search.candidates = {} is below planet.search.top_k = {}",
                 self.candidates, self.top_k
             )));
         }
-        positive("planet.init_std", self.init_std)?;
-        in_range("planet.noise_beta", self.noise_beta, 0.0, 5.0)?;
-        in_range("planet.population_decay", self.population_decay, 1.0, 100.0)?;
-        in_range("planet.elite_fraction", self.elite_fraction, 0.0, 1.0)?;
+        positive("planet.search.init_std", self.init_std)?;
+        in_range("planet.search.noise_beta", self.noise_beta, 0.0, 5.0)?;
+        in_range(
+            "planet.search.population_decay",
+            self.population_decay,
+            1.0,
+            100.0,
+        )?;
+        in_range(
+            "planet.search.elite_fraction",
+            self.elite_fraction,
+            0.0,
+            1.0,
+        )?;
         if !(0.0..1.0).contains(&self.momentum) {
             return Err(Error::Config(format!(
-                "planet.momentum = {}: need 0 <= momentum < 1",
+                "planet.search.momentum = {}: need 0 <= momentum < 1",
                 self.momentum
             )));
         }
-        in_range("planet.discount", self.discount, 0.0, 1.0)?;
         if !(1..=self.horizon).contains(&self.replan_every) {
             return Err(Error::Config(format!(
-                "planet.replan_every = {}: need 1 <= replan_every <= planet.horizon = {}",
+                "planet.search.replan_every = {}: need 1 <= replan_every <= \
+                 planet.search.horizon = {}",
                 self.replan_every, self.horizon
             )));
         }
-        in_range("planet.value_lambda", self.value_lambda, 0.0, 1.0)?;
-        non_negative("planet.exploration_noise", self.exploration_noise)
+        Ok(())
     }
 }
 
@@ -500,13 +547,10 @@ mod tests {
         };
         let err = metrics.validate().unwrap_err().to_string();
         assert!(err.contains("metrics.movement_threshold = 1.5"), "{err}");
-        let planet = PlanetConfig {
-            candidates: 5,
-            top_k: 10,
-            ..PlanetConfig::default()
-        };
+        let mut planet = PlanetConfig::default();
+        (planet.search.candidates, planet.search.top_k) = (5, 10);
         let err = planet.validate().unwrap_err().to_string();
-        assert!(err.contains("planet.candidates = 5"), "{err}");
+        assert!(err.contains("planet.search.candidates = 5"), "{err}");
     }
 
     #[test]
@@ -516,50 +560,70 @@ mod tests {
             assert!(err.contains(what), "{toml}: {err}");
         };
         refused("[planet]\nplanner = \"mppi\"\n", "unknown variant `mppi`");
+        // A field named flat, as before its section, is checked under its name today.
+        refused("[planet]\nhorizon = 0\n", "planet.search.horizon = 0");
         refused(
-            "[planet]\nlr_decay_fraction = 1.5\n",
-            "planet.lr_decay_fraction = 1.5",
+            "[planet.train]\nlr_decay_fraction = 1.5\n",
+            "planet.train.lr_decay_fraction = 1.5",
         );
         refused(
-            "[planet]\nlr_decay_fraction = nan\n",
-            "planet.lr_decay_fraction = NaN",
+            "[planet.train]\nlr_decay_fraction = nan\n",
+            "planet.train.lr_decay_fraction = NaN",
         );
-        refused("[planet]\ntrain_threads = 0\n", "planet.train_threads = 0");
+        refused("[planet.train]\nthreads = 0\n", "planet.train.threads = 0");
         refused(
-            "[planet]\nbatch_size = 4\ntrain_threads = 5\n",
-            "planet.train_threads = 5: at most planet.batch_size = 4",
-        );
-        refused("[planet]\nnoise_beta = -0.5\n", "planet.noise_beta = -0.5");
-        refused("[planet]\nnoise_beta = nan\n", "planet.noise_beta = NaN");
-        refused(
-            "[planet]\npopulation_decay = 0.9\n",
-            "planet.population_decay = 0.9",
+            "[planet.train]\nbatch_size = 4\nthreads = 5\n",
+            "planet.train.threads = 5: at most planet.train.batch_size = 4",
         );
         refused(
-            "[planet]\nelite_fraction = 1.5\n",
-            "planet.elite_fraction = 1.5",
-        );
-        refused("[planet]\nmomentum = 1.0\n", "planet.momentum = 1");
-        refused("[planet]\ninit_std = 0.0\n", "planet.init_std = 0");
-        refused("[planet]\nhorizon = 0\n", "planet.horizon = 0");
-        refused("[planet]\nreplan_every = 0\n", "planet.replan_every = 0");
-        refused(
-            "[planet]\nvalue_lambda = 1.5\n",
-            "planet.value_lambda = 1.5: need 0 <= planet.value_lambda <= 1",
+            "[planet.search]\nnoise_beta = -0.5\n",
+            "planet.search.noise_beta = -0.5",
         );
         refused(
-            "[planet]\nhorizon = 8\nreplan_every = 9\n",
-            "planet.replan_every = 9: need 1 <= replan_every <= planet.horizon = 8",
+            "[planet.search]\nnoise_beta = nan\n",
+            "planet.search.noise_beta = NaN",
         );
         refused(
-            "[planet]\nhorizon = 5000\n",
-            "planet.horizon = 5000: at most 1000",
+            "[planet.search]\npopulation_decay = 0.9\n",
+            "planet.search.population_decay = 0.9",
         );
         refused(
-            "[planet]\ncandidates = 1000000\ntop_k = 10\n",
-            "planet.candidates = 1000000: at most 100000",
+            "[planet.search]\nelite_fraction = 1.5\n",
+            "planet.search.elite_fraction = 1.5",
         );
-        refused("[planet]\nwarm_start = 1\n", "invalid type");
+        refused(
+            "[planet.search]\nmomentum = 1.0\n",
+            "planet.search.momentum = 1",
+        );
+        refused(
+            "[planet.search]\ninit_std = 0.0\n",
+            "planet.search.init_std = 0",
+        );
+        refused(
+            "[planet.search]\nhorizon = 0\n",
+            "planet.search.horizon = 0",
+        );
+        refused(
+            "[planet.search]\nreplan_every = 0\n",
+            "planet.search.replan_every = 0",
+        );
+        refused(
+            "[planet.model]\nvalue_lambda = 1.5\n",
+            "planet.model.value_lambda = 1.5: need 0 <= planet.model.value_lambda <= 1",
+        );
+        refused(
+            "[planet.search]\nhorizon = 8\nreplan_every = 9\n",
+            "planet.search.replan_every = 9: need 1 <= replan_every <= planet.search.horizon = 8",
+        );
+        refused(
+            "[planet.search]\nhorizon = 5000\n",
+            "planet.search.horizon = 5000: at most 1000",
+        );
+        refused(
+            "[planet.search]\ncandidates = 1000000\ntop_k = 10\n",
+            "planet.search.candidates = 1000000: at most 100000",
+        );
+        refused("[planet.search]\nwarm_start = 1\n", "invalid type");
         refused("[eval]\nworkers = 0\n", "eval.workers = 0");
         refused("[train]\ndevice = \"tpu\"\n", "unknown variant `tpu`");
         // The paper's preset and the iCEM defaults both pass.

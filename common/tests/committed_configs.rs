@@ -1,0 +1,55 @@
+//! Every `config.toml` committed under docs/results reads with the values it gives: saved by
+//! builds of config versions 0 to 2 (a run folder's) or written by hand (a sweep's base),
+//! PlaNet's fields stood flat in `[planet]`, and each must land in its section today holding
+//! the value the file gives it.
+
+use std::path::{Path, PathBuf};
+
+use armprior_common::config::saved::{get, MOVES};
+use armprior_common::Config;
+
+fn configs(dir: &Path, found: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            configs(&path, found);
+        } else if path.file_name().is_some_and(|n| n == "config.toml") {
+            found.push(path);
+        }
+    }
+}
+
+#[test]
+fn every_committed_run_config_reads_with_the_planet_values_it_was_saved_with() {
+    let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
+    let mut found = Vec::new();
+    configs(&results, &mut found);
+    // The reproduction alone commits 60 SAC runs and 5 PlaNet models.
+    assert!(
+        found.len() >= 65,
+        "{} configs under {}",
+        found.len(),
+        results.display()
+    );
+    let mut moved = 0;
+    for path in &found {
+        let text = std::fs::read_to_string(path).unwrap();
+        let saved: toml::Table = toml::from_str(&text).unwrap();
+        let config = if saved.contains_key("config_version") {
+            Config::read_saved(path)
+        } else {
+            Config::parse(&text, None)
+        }
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let today = toml::Value::try_from(&config).unwrap();
+        let today = today.as_table().unwrap();
+        for (from, to) in MOVES {
+            if let Some(value) = get(&saved, from) {
+                assert_eq!(get(today, to), Some(value), "{}: {from}", path.display());
+                moved += 1;
+            }
+        }
+    }
+    // The reproduction's 65 runs alone were saved whole at version 2, 36 flat fields each.
+    assert!(moved >= 36 * 65, "{moved} flat values checked");
+}
