@@ -1,7 +1,7 @@
-//! Every `config.toml` committed under docs/results reads with the values it gives: saved by
-//! builds of config versions 0 to 2 (a run folder's) or written by hand (a sweep's base),
-//! PlaNet's fields stood flat in `[planet]`, and each must land in its section today holding
-//! the value the file gives it.
+//! Every `config.toml` and `trial.toml` committed under docs/results reads with the values it
+//! gives: saved by builds of config versions 0 to 2 (a run folder's, a pending trial's) or
+//! written by hand (a sweep's base), PlaNet's fields stood flat in `[planet]`, and each must
+//! land in its section today holding the value the file gives it.
 
 use std::path::{Path, PathBuf};
 
@@ -13,7 +13,10 @@ fn configs(dir: &Path, found: &mut Vec<PathBuf>) {
         let path = entry.unwrap().path();
         if path.is_dir() {
             configs(&path, found);
-        } else if path.file_name().is_some_and(|n| n == "config.toml") {
+        } else if path
+            .file_name()
+            .is_some_and(|n| n == "config.toml" || n == "trial.toml")
+        {
             found.push(path);
         }
     }
@@ -50,6 +53,7 @@ fn every_committed_run_config_reads_with_the_planet_values_it_was_saved_with() {
             }
         }
     }
-    // The reproduction's 65 runs alone were saved whole at version 2, 36 flat fields each.
+    // The reproduction's paper/model-based runs alone (65) were saved whole at version 2, 36
+    // flat fields each.
     assert!(moved >= 36 * 65, "{moved} flat values checked");
 }
