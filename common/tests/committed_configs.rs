@@ -3,36 +3,20 @@
 //! written by hand (a sweep's base), PlaNet's fields stood flat in `[planet]`, and each must
 //! land in its section today holding the value the file gives it.
 
-use std::path::{Path, PathBuf};
-
 use armprior_common::config::saved::{get, MOVES};
 use armprior_common::Config;
 
-fn configs(dir: &Path, found: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            configs(&path, found);
-        } else if path
-            .file_name()
-            .is_some_and(|n| n == "config.toml" || n == "trial.toml")
-        {
-            found.push(path);
-        }
-    }
-}
+mod results;
 
 #[test]
 fn every_committed_run_config_reads_with_the_planet_values_it_was_saved_with() {
-    let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
-    let mut found = Vec::new();
-    configs(&results, &mut found);
+    let found = results::files_named(&["config.toml", "trial.toml"]);
     // The reproduction alone commits 60 SAC runs and 5 PlaNet models.
     assert!(
         found.len() >= 65,
         "{} configs under {}",
         found.len(),
-        results.display()
+        results::dir().display()
     );
     let mut moved = 0;
     for path in &found {

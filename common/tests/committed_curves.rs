@@ -2,32 +2,19 @@
 //! back byte for byte with the one writer: a resume that cuts a curve back rewrites the rows
 //! it keeps, so the pair must lose nothing of what older versions wrote.
 
-use std::path::{Path, PathBuf};
-
 use armprior_common::curve::{Curve, CurveFile};
 
-fn curves(dir: &Path, found: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            curves(&path, found);
-        } else if path.file_name().is_some_and(|n| n == "metrics.csv") {
-            found.push(path);
-        }
-    }
-}
+mod results;
 
 #[test]
 fn every_committed_curve_reads_and_writes_back_byte_for_byte() {
-    let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
-    let mut found = Vec::new();
-    curves(&results, &mut found);
+    let found = results::files_named(&["metrics.csv"]);
     // The reproduction alone commits 60 finished SAC runs.
     assert!(
         found.len() >= 60,
         "{} curves under {}",
         found.len(),
-        results.display()
+        results::dir().display()
     );
     let out = tempfile::tempdir().unwrap();
     let copy = out.path().join("metrics.csv");
