@@ -121,7 +121,8 @@ pub fn move_fields(table: &mut toml::Table, version: u32) -> Result<()> {
         };
         if get(table, to).is_some() {
             return Err(Error::Config(format!(
-                "{from} and {to} are both given: {from} is {to}'s name before config version                  {MOVED_IN}; keep one"
+                "{from} and {to} are both given: {from} is {to}'s name before config version \
+                 {MOVED_IN}; keep one"
             )));
         }
         set(table, to, value)?;
@@ -824,7 +825,10 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(
-            err.contains("planet.horizon and planet.search.horizon are both given"),
+            err.contains(
+                "planet.horizon and planet.search.horizon are both given: planet.horizon is \
+                 planet.search.horizon's name before config version 3; keep one"
+            ),
             "{err}"
         );
         // A section given as a value is an error, not a panic.
