@@ -43,6 +43,7 @@ fn tiny_training_run_writes_its_folder_and_evaluates_from_it() {
         "policy.json",
         "scorecard.json",
         "scorecard.md",
+        "episodes.csv",
         "checkpoint/actor.safetensors",
         "checkpoint/critic.safetensors",
         "checkpoint/counters.json",
@@ -90,6 +91,10 @@ fn tiny_training_run_writes_its_folder_and_evaluates_from_it() {
             .unwrap();
     // Same weights, same config from the run folder, same seed: the same row.
     assert_eq!(again["rows"][1], card["rows"][1]);
+    // And the same episodes: the evaluator's final evaluation, target by target, is the
+    // one `eval` writes (both the trained policy's and the random policy's).
+    let episodes = |d: &std::path::Path| std::fs::read_to_string(d.join("episodes.csv")).unwrap();
+    assert_eq!(episodes(&run), episodes(&eval_dir));
 }
 
 #[test]

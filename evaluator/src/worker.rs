@@ -6,7 +6,9 @@
 //! more than training, so the worker scores the first version at or past each multiple of
 //! `train.eval_period` environment steps (the learner publishes one exactly there) and the
 //! run's last version. On the last one it also writes the final `scorecard.json` and
-//! `scorecard.md` (the trained row beside the random and human rows) and returns.
+//! `scorecard.md` (the trained row beside the random and human rows), and `episodes.csv`
+//! (every episode of that evaluation, as `armprior eval` writes it, so that two runs scored
+//! on the same grid compare target by target), and returns.
 //!
 //! It scores with any [`Agent`]: SAC's deterministic policy, or PlaNet's planner without
 //! exploration noise. A planning evaluator takes new decision-time cost weights from
@@ -25,12 +27,19 @@ use armprior_bus::{
 use armprior_common::{Config, RandomPolicy, Validated};
 
 use crate::error::io_error;
-use crate::{evaluate, grid_targets, Result, Scorecard};
+use crate::{evaluate, grid_targets, Evaluation, Result, Scorecard};
 
 /// The scorecard row name of a trained SAC policy: the same whether the evaluator scores it
 /// during a run or `armprior eval --policy RUN_DIR` scores it later.
 pub fn sac_agent_name(config: &Config) -> String {
     armprior_common::policy_net::sac_agent_name(&config.costs)
+}
+
+/// A scored policy version: its card, and the evaluations it was made from (the trained
+/// agent's, then the random policy's where scored beside it).
+pub struct Scored {
+    pub card: ScorecardMessage,
+    pub evaluations: Vec<Evaluation>,
 }
 
 /// Scores `agent` (its current weights, acting without exploration) on the config's grid.
@@ -40,7 +49,7 @@ pub fn score(
     update: WeightsUpdate,
     run: &str,
     with_random: bool,
-) -> Result<ScorecardMessage> {
+) -> Result<Scored> {
     let (targets, _) = grid_targets(&config.env, &config.eval);
     let seed = config.train.seed;
     let mut policy = ArmPolicy { agent, arm: 0 };
@@ -49,21 +58,23 @@ pub fn score(
         .agent
         .cost_weights()
         .map_or_else(|| "none".to_owned(), |w| w.label());
-    let mut rows = vec![trained.row()];
+    let success_rate = trained.success_rate();
+    let mut evaluations = vec![trained];
     if with_random {
         let mut random = RandomPolicy::new(seed);
-        rows.push(evaluate(config, &mut random, &targets, seed, |_| {})?.row());
+        evaluations.push(evaluate(config, &mut random, &targets, seed, |_| {})?);
     }
-    Ok(ScorecardMessage {
+    let card = ScorecardMessage {
         schema: JSON_SCHEMA,
         run: run.to_owned(),
         policy_version: update.version,
         env_steps: update.env_steps,
         last: update.last,
         planner_costs,
-        success_rate: trained.success_rate(),
-        scorecard: Scorecard::with_human(rows),
-    })
+        success_rate,
+        scorecard: Scorecard::with_human(evaluations.iter().map(Evaluation::row)),
+    };
+    Ok(Scored { card, evaluations })
 }
 
 /// Who an evaluator is and what it trusts.
@@ -114,20 +125,21 @@ pub fn run(
             continue;
         };
         let _span = tracing::info_span!("evaluation", version = update.version).entered();
-        let card = match score(config, agent, update, keys.run(), update.last) {
-            Ok(card) => card,
-            Err(e) => {
-                due.rejected.bad_value += 1;
-                tracing::warn!("evaluator could not score version {}: {e}", update.version);
-                continue;
-            }
-        };
+        let Scored { card, evaluations } =
+            match score(config, agent, update, keys.run(), update.last) {
+                Ok(scored) => scored,
+                Err(e) => {
+                    due.rejected.bad_value += 1;
+                    tracing::warn!("evaluator could not score version {}: {e}", update.version);
+                    continue;
+                }
+            };
         due.scored += 1;
         bus::put_json_reliable(session, &keys.scorecard(card.policy_version), &card)?;
         let dropped = weights.dropped() + costs.dropped();
         bus::put_json(session, &metrics_key, &due.metrics(keys, &card, dropped));
         if let Some(out) = out {
-            write_card(out, &card)?;
+            write_card(out, &card, &evaluations)?;
         }
         tracing::info!(
             version = card.policy_version,
@@ -235,8 +247,9 @@ impl<'a> Due<'a> {
 }
 
 /// `scorecards/<version>.json` (`<version>-<costs>.json` when scored with decision-time
-/// costs) in the run folder, and on the run's last version the final scorecard.
-fn write_card(out: &Path, card: &ScorecardMessage) -> Result<()> {
+/// costs) in the run folder, and on the run's last version the final scorecard and its
+/// episodes.
+fn write_card(out: &Path, card: &ScorecardMessage, evaluations: &[Evaluation]) -> Result<()> {
     let name = match card.planner_costs.as_str() {
         "none" => format!("{}.json", card.policy_version),
         costs => format!("{}-{costs}.json", card.policy_version),
@@ -245,6 +258,9 @@ fn write_card(out: &Path, card: &ScorecardMessage) -> Result<()> {
     std::fs::write(&path, serde_json::to_vec_pretty(card)?).map_err(io_error(&path))?;
     if card.last {
         write_final(out, &card.scorecard)?;
+        let path = out.join("episodes.csv");
+        let csv = armprior_common::evaluation::episodes_csv(evaluations)?;
+        std::fs::write(&path, csv).map_err(io_error(&path))?;
     }
     Ok(())
 }
