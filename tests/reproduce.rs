@@ -369,6 +369,103 @@ fn a_quick_reproduction_in_both_settings_reports_them_side_by_side_and_rebuilds_
         assert_eq!((&r[1], &r[2]), ("done", expected), "{r:?}");
     }
     assert!(runs.join(id).join("scorecard.json").is_file());
+
+    the_experiments_run_after_the_parts_and_rebuild_from_their_export(tmp.path(), &dir);
+}
+
+/// `--why` on a finished quick reproduction of two seeds: each arm a sweep of its part with
+/// one change, run by `--resume`, tested in the report, exported with the training runs'
+/// episodes, and rebuilt byte for byte.
+fn the_experiments_run_after_the_parts_and_rebuild_from_their_export(
+    tmp: &std::path::Path,
+    dir: &std::path::Path,
+) {
+    let dir_arg = dir.to_str().unwrap();
+    let why = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_armprior"))
+            .args(args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(out.status.success(), "{args:?}: {stderr}");
+        stderr
+    };
+    let planned = why(&["reproduce", "--why", dir_arg]);
+    // (arm, its trials on the two seeds): the costs of each arm times two, PlaNet's with a
+    // model a seed.
+    let arms = [
+        ("both-reach/paper", 2 * 2),
+        ("both-reach/armprior", 2 * 2),
+        ("vertical-plane/horizontal", 3 * 2),
+        ("vertical-plane/vertical", 3 * 2),
+        ("longer-budget/twice", 3 * 2),
+        ("continuity-scale/joint-scale", 2),
+        ("planet-updates/ratio-0.5", 2 * 2),
+    ];
+    for (arm, n) in arms {
+        assert!(
+            planned.contains(&format!("why/{arm}: {n} trials, about ")),
+            "{arm}: {planned}"
+        );
+    }
+    assert!(why(&["reproduce", "--why", dir_arg]).contains("is planned already"));
+    why(&["reproduce", "--resume", dir_arg]);
+    for (arm, n) in arms {
+        let done = trials(&dir.join("why").join(arm));
+        assert_eq!(done.len(), n, "{arm}");
+        assert!(done.iter().all(|t| t.1 == "done"), "{arm}: {done:?}");
+    }
+    // Each arm ran its part's config with its one change.
+    let recorded = |path: &str| -> toml::Table {
+        toml::from_str(&std::fs::read_to_string(dir.join("why").join(path)).unwrap()).unwrap()
+    };
+    let up = recorded("vertical-plane/vertical/runs/sac-torque-energy0.1-seed1/config.toml");
+    assert_eq!(up["env"]["plane"].as_str(), Some("vertical"));
+    assert_eq!(up["sac"]["variant"].as_str(), Some("crossq"));
+    let twice = recorded("longer-budget/twice/runs/sac-torque-energy0.5-seed0/config.toml");
+    assert_eq!(twice["train"]["steps"].as_integer(), Some(2 * 1200));
+    let scale =
+        recorded("continuity-scale/joint-scale/runs/sac-torque-continuity0.1-seed0/config.toml");
+    assert_eq!(
+        scale["env"]["joint_velocity_tolerance"].as_float(),
+        Some(0.5)
+    );
+    assert_eq!(scale["sac"]["variant"].as_str(), Some("sac"));
+    let model = recorded("planet-updates/ratio-0.5/runs/planet-torque-model-seed0/config.toml");
+    assert_eq!(
+        model["planet"]["train"]["update_to_data_ratio"].as_float(),
+        Some(0.5)
+    );
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for section in [
+        "## Why a claim fails here",
+        "### both-reach",
+        "| the energy agent beats the duration agent on the targets both reach (w = 0.1) | the paper's setting, targets both reach |",
+        "- `why/vertical-plane/vertical`: armprior/model-free's config with `env.plane = \"vertical\"`, `env.torque_limits = [12.0, 5.0, 1.5]`, the baseline, energy, duration at w = 0.1: 6 of 6 trials done",
+        "### baselines",
+        "| the baseline is already at or past the human row | armprior's setting: velocity peaks |",
+        "### longer-budget",
+        "### continuity-scale",
+        "### planet-updates",
+    ] {
+        assert!(report.contains(section), "no {section:?} in:\n{report}");
+    }
+    // The export keeps each finished training run's final episodes; the copy rebuilds the
+    // report with its experiments byte for byte.
+    let copy = tmp.join("copy-with-experiments");
+    armprior_ok(&[
+        "reproduce",
+        "--export",
+        dir_arg,
+        "--out",
+        copy.to_str().unwrap(),
+    ]);
+    let runs = copy.join("why/both-reach/paper/runs");
+    assert!(runs
+        .join("sac-torque-energy0.1-seed0/episodes.csv")
+        .is_file());
+    assert!(!runs.join("sac-torque-energy0.1-seed0/policy.json").exists());
+    assert_eq!(rebuilt(&copy), report);
 }
 
 /// The reproduction committed in docs/results/ rewrites its own report byte for byte: every

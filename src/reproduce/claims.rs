@@ -51,7 +51,7 @@ pub struct Interval {
 }
 
 impl Interval {
-    fn text(&self) -> String {
+    pub(super) fn text(&self) -> String {
         format!("{:+.3} [{:+.3}, {:+.3}]", self.estimate, self.lo, self.hi)
     }
 }
@@ -126,7 +126,7 @@ impl Verdict {
     }
 
     /// Holds when `held`, else fails.
-    fn of(held: bool) -> Self {
+    pub(super) fn of(held: bool) -> Self {
         if held {
             Self::Holds
         } else {
@@ -185,14 +185,19 @@ impl<'a> Trials<'a> {
     }
 
     /// Each seed's grid mean of metric `metric` (an index into [`METRIC_NAMES`]).
-    fn metric(&self, cost: &str, weight: Option<f64>, metric: usize) -> BTreeMap<u64, f64> {
+    pub(super) fn metric(
+        &self,
+        cost: &str,
+        weight: Option<f64>,
+        metric: usize,
+    ) -> BTreeMap<u64, f64> {
         self.rows(cost, weight)
             .into_iter()
             .filter_map(|(s, r)| Some((s, r.metrics.0[metric]?.mean)))
             .collect()
     }
 
-    fn success(&self, cost: &str, weight: Option<f64>) -> BTreeMap<u64, f64> {
+    pub(super) fn success(&self, cost: &str, weight: Option<f64>) -> BTreeMap<u64, f64> {
         self.rows(cost, weight)
             .into_iter()
             .filter_map(|(s, r)| Some((s, r.success_rate?)))
@@ -610,7 +615,7 @@ pub fn duration_at_decision_time_changes_nothing(
 
 /// "`agent` is lower than `baseline`": holds when the whole interval of agent - baseline is
 /// below zero.
-fn lower(
+pub(super) fn lower(
     settings: &Bootstrap,
     claim: &'static str,
     case: String,

@@ -6,12 +6,14 @@
 //! - `reproduce.toml`, `report.md`, `estimate.toml` (where made), and per setting `setting.toml` and `figures/*.svg` (the
 //!   figures are kept as drawn: they are redrawn only where the policies are there);
 //! - per sweep `sweep.toml`, `trials.csv`, `results.csv` and `table.md`;
-//! - per finished trial its recorded `config.toml`, `scorecard.json`, the
-//!   evaluations `scorecards/*.json` (the learning curve) and `metrics.csv`;
+//! - per finished trial its recorded `config.toml`, `scorecard.json`, `episodes.csv` (the
+//!   final evaluation's episodes, where its build wrote them), the evaluations
+//!   `scorecards/*.json` (the learning curve) and `metrics.csv`;
 //! - per trial not finished only its `trial.toml`, so a resume starts it afresh: a trial that
 //!   was running when the copy was made loses what it had trained, no more;
 //! - a PlaNet model's `model.safetensors` (and its counters) while any decision-time
-//!   evaluation of it is not finished, so the resume can plan with it.
+//!   evaluation of it is not finished, so the resume can plan with it;
+//! - the same of every sweep of the experiments (`why/EXPERIMENT/ARM/`).
 
 use std::path::Path;
 
@@ -19,13 +21,14 @@ use anyhow::{bail, Context as _};
 
 use super::{sweep_of, ReproduceSpec};
 use crate::sweep::ledger::{Ledger, State};
-use crate::sweep::spec::{Trial, TrialKind};
+use crate::sweep::spec::{SweepSpec, Trial, TrialKind};
 
 /// The files of a finished trial's run folder that are kept (its `trial.toml` only starts a
 /// trial, and its `config.toml` records what ran).
-const TRIAL_FILES: [&str; 4] = [
+const TRIAL_FILES: [&str; 5] = [
     "config.toml",
     "scorecard.json",
+    "episodes.csv",
     "metrics.csv",
     "checkpoint/counters.json",
 ];
@@ -58,27 +61,14 @@ pub fn export(dir: &Path, spec: &ReproduceSpec, out: &Path) -> anyhow::Result<u6
     }
     for part in spec.parts(dir) {
         let rel = format!("{}/{}", part.setting.name(), part.half.dir_name());
-        for file in ["sweep.toml", "trials.csv", "results.csv", "table.md"] {
-            copier.file(&format!("{rel}/{file}"))?;
-        }
-        let sweep = sweep_of(dir, part)?;
-        let ledger = Ledger::open(&part.dir(dir))?;
-        let trials = sweep.trials()?;
-        let done = |id: &str| ledger.get(id).is_some_and(|r| r.state == State::Done);
-        for trial in &trials {
-            let run = format!("{rel}/runs/{}", trial.id);
-            if !done(&trial.id) {
-                copier.file(&format!("{run}/trial.toml"))?;
-                continue;
-            }
-            for file in TRIAL_FILES {
-                copier.file(&format!("{run}/{file}"))?;
-            }
-            copier.folder(&format!("{run}/scorecards"), "json")?;
-            if serves_pending(trial, &trials, &done) {
-                copier.file(&format!("{run}/model.safetensors"))?;
-            }
-        }
+        copier.sweep(&rel, &sweep_of(dir, part)?)?;
+    }
+    for (experiment, arm) in super::why::planned(dir) {
+        let sub = arm.dir(dir, experiment);
+        copier.sweep(
+            &arm.label(experiment),
+            &SweepSpec::read(&sub.join("sweep.toml"))?,
+        )?;
     }
     Ok(copier.bytes)
 }
@@ -98,6 +88,31 @@ struct Copier<'a> {
 }
 
 impl Copier<'_> {
+    /// A sweep's files at `rel`: its own, and each trial's as [`export`] says.
+    fn sweep(&mut self, rel: &str, sweep: &SweepSpec) -> anyhow::Result<()> {
+        for file in ["sweep.toml", "trials.csv", "results.csv", "table.md"] {
+            self.file(&format!("{rel}/{file}"))?;
+        }
+        let ledger = Ledger::open(&self.from.join(rel))?;
+        let trials = sweep.trials()?;
+        let done = |id: &str| ledger.get(id).is_some_and(|r| r.state == State::Done);
+        for trial in &trials {
+            let run = format!("{rel}/runs/{}", trial.id);
+            if !done(&trial.id) {
+                self.file(&format!("{run}/trial.toml"))?;
+                continue;
+            }
+            for file in TRIAL_FILES {
+                self.file(&format!("{run}/{file}"))?;
+            }
+            self.folder(&format!("{run}/scorecards"), "json")?;
+            if serves_pending(trial, &trials, &done) {
+                self.file(&format!("{run}/model.safetensors"))?;
+            }
+        }
+        Ok(())
+    }
+
     /// Copies `rel` where it exists.
     fn file(&mut self, rel: &str) -> anyhow::Result<()> {
         let source = self.from.join(rel);

@@ -13,9 +13,12 @@
 //!     baseline and each cost at 0.1, on a smaller grid ([`Half::PaperPlanner`]);
 //!   - `figures/`: Fig. 1b and Fig. 1c from the first seed's policies;
 //!   - `setting.toml` (the paper's): the overlay it was made with, each line with its source;
+//! - `why/EXPERIMENT/ARM/` (after `--why`): the experiments of "Why a claim fails here",
+//!   each arm a sweep made from one of the parts with one change ([`why`]);
 //! - `report.md`: what ran (read from every trial's own recorded config), the settings side
 //!   by side, where the time went, the Table 1s, the weight tables, the figures and the
-//!   claims, each claim's verdict in each setting in one table ([`report`], [`claims`]).
+//!   claims, each claim's verdict in each setting in one table ([`report`], [`claims`]), and
+//!   what the experiments found.
 //!
 //! The sweeps run one after the other on the sweep machinery, so `--resume` continues from
 //! where it stopped, and the report is rewritten from whatever is done each time. `--export`
@@ -28,6 +31,7 @@ mod estimate;
 mod export;
 mod figures;
 mod report;
+mod why;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -71,6 +75,7 @@ const PAPER_PLANNER_GRID: (u32, u32) = (1, 8);
     armprior reproduce --resume repro/paper\n  \
     armprior reproduce --report repro/paper          # rewrite report.md from what is done\n  \
     armprior reproduce --export repro/paper --out docs/results/r  # the files to commit\n  \
+    armprior reproduce --why repro/paper             # plan the experiments of the failing claims\n  \
     armprior reproduce --plan --times-from docs/results/r --out r2  # with a time estimate\n  \
     armprior reproduce --estimate r2 --times-from docs/results/s     # estimate a plan made before")]
 pub struct ReproduceArgs {
@@ -141,7 +146,7 @@ pub struct ReproduceArgs {
     #[arg(long)]
     pub confidence: Option<f64>,
     /// The reproduction's folder (with --export: where the copy goes).
-    #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "report", "estimate"])]
+    #[arg(long, value_name = "DIR", required_unless_present_any = ["resume", "report", "estimate", "why"])]
     pub out: Option<PathBuf>,
     /// Write the reproduction's folder (every sweep's trials) but run nothing; `--resume DIR`
     /// runs it.
@@ -171,6 +176,13 @@ pub struct ReproduceArgs {
     /// "Committing a reproduction").
     #[arg(long, value_name = "DIR", requires = "out", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "plan", "partition", "time", "cpus_per_trial", "mem_per_trial", "account", "qos", "signal_before", "sbatch", "live_endpoint"])]
     pub export: Option<PathBuf>,
+    /// Plan the experiments of "Why a claim fails here" in the reproduction in DIR: each a
+    /// hypothesis for a claim that fails, tested on its first three seeds by sweeps made from
+    /// its parts with one change, in DIR/why/ (the sweeps share the parts' --parallel,
+    /// threads and backend); `--resume DIR` runs them after the parts, and the report tests
+    /// each. Runs nothing.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["setting", "seeds", "weight_seeds", "paper_planner_seeds", "quick", "sac_variant", "cost_warmup", "sac_steps", "planet_steps", "planner", "parallel", "threads", "backend", "image", "retries", "resamples", "confidence", "out", "plan", "resume", "report", "export", "estimate", "partition", "time", "cpus_per_trial", "mem_per_trial", "account", "qos", "signal_before", "sbatch", "live_endpoint"])]
+    pub why: Option<PathBuf>,
 }
 
 /// `--setting`.
@@ -379,6 +391,9 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         eprintln!("wrote {}", path.display());
         return Ok(());
     }
+    if let Some(dir) = &args.why {
+        return plan_why(dir);
+    }
     if let Some(dir) = &args.export {
         let out = args
             .out
@@ -414,6 +429,44 @@ fn write_estimate(dir: &Path, times_from: &[PathBuf]) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--why DIR`: the experiments' sweeps, planned beside the parts.
+fn plan_why(dir: &Path) -> anyhow::Result<()> {
+    let spec = ReproduceSpec::read(dir)?;
+    let made = why::plan(dir, &spec)?;
+    if made.is_empty() {
+        eprintln!(
+            "{}: every experiment the reproduction has parts for is planned already",
+            dir.display()
+        );
+        return Ok(());
+    }
+    let mut total = 0.0;
+    for (label, trials, seconds) in &made {
+        match seconds {
+            Some(seconds) => {
+                total += seconds;
+                eprintln!(
+                    "{label}: {trials} trials, about {:.0} min of trial time (at the mean of \
+                     its part's finished trials)",
+                    seconds / 60.0
+                );
+            }
+            None => eprintln!(
+                "{label}: {trials} trials, not estimated (its part has no finished trial of \
+                 each kind it runs)"
+            ),
+        }
+    }
+    eprintln!(
+        "planned; about {:.1} h of trial time in all, as estimated (divide by the trials run \
+         at once); run them with `armprior reproduce --resume {}` (after any part not \
+         finished)",
+        total / 3600.0,
+        dir.display()
+    );
+    Ok(())
+}
+
 /// `--export DIR --out OUT`: the folder's results, without what can be rebuilt.
 fn copy_out(dir: &Path, out: &Path) -> anyhow::Result<()> {
     let spec = ReproduceSpec::read(dir)?;
@@ -428,13 +481,33 @@ fn copy_out(dir: &Path, out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--resume DIR`: every part's sweep continued in order, until one is stopped.
+/// `--resume DIR`: every part's sweep continued in order, then the experiments' arms,
+/// until one is stopped.
 fn resume(dir: &Path, args: &ReproduceArgs, stop: &AtomicBool) -> anyhow::Result<ReproduceSpec> {
     let spec = ReproduceSpec::read(dir)?;
     for part in spec.parts(dir) {
         let (sweep, before) =
             crate::sweep::prepare_resume(&part.dir(dir), args.parallel, args.retries)?;
         run_part(dir, &spec, part, &sweep, &before, stop)?;
+        if stop.load(Ordering::Relaxed) {
+            return Ok(spec);
+        }
+    }
+    for (experiment, arm) in why::planned(dir) {
+        let sub = arm.dir(dir, experiment);
+        let (sweep, before) = crate::sweep::prepare_resume(&sub, args.parallel, args.retries)?;
+        eprintln!(
+            "reproduce {}: the {} sweep, {} trials",
+            dir.display(),
+            arm.label(experiment),
+            sweep.trials()?.len()
+        );
+        if let Err(e) = crate::sweep::execute(&sub, &sweep, &before, stop) {
+            if why::failed_trials(dir)?.is_empty() {
+                return Err(e);
+            }
+            eprintln!("the {} sweep: {e:#}", arm.label(experiment));
+        }
         if stop.load(Ordering::Relaxed) {
             break;
         }
@@ -602,7 +675,7 @@ fn armprior_planner_model_file() -> &'static str {
     "model.safetensors"
 }
 
-/// The failed trials of every part, as `part/id`.
+/// The failed trials of every part, as `part/id`, then of the experiments' arms.
 fn failed_trials(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<Vec<String>> {
     let mut failed = Vec::new();
     for part in spec.parts(dir) {
@@ -615,6 +688,7 @@ fn failed_trials(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<Vec<String>
             }
         }
     }
+    failed.extend(why::failed_trials(dir)?);
     Ok(failed)
 }
 

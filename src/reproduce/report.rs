@@ -1,7 +1,7 @@
 //! `DIR/report.md`: what ran (read from every trial's own recorded config, never from this
 //! build's defaults), the settings side by side, where the time went, the Table 1s, the weight
-//! tables, the figures and the claims, each claim's verdict in each setting, from whatever
-//! trials are done (a partial report says what is missing). It reads only the files
+//! tables, the figures and the claims, each claim's verdict in each setting, and the
+//! experiments of "Why a claim fails here" ([`super::why`]), from whatever trials are done (a partial report says what is missing). It reads only the files
 //! [`super::export`] keeps, so a committed copy rewrites the same report.
 
 use std::collections::BTreeMap;
@@ -70,6 +70,17 @@ pub fn write(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<PathBuf> {
         figures_section(&mut md, dir, &data, setting)?;
     }
     claims_section(&mut md, spec, &data);
+    let parts = data
+        .iter()
+        .map(|d| {
+            (
+                (d.part.setting, d.part.half.dir_name()),
+                d.finished.as_slice(),
+            )
+        })
+        .collect();
+    let evidence = super::why::Evidence::read(dir, &spec.bootstrap, parts)?;
+    super::why::section(&mut md, &evidence);
     let path = dir.join("report.md");
     std::fs::write(&path, md).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
