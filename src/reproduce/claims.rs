@@ -146,6 +146,19 @@ pub struct Line {
     pub numbers: String,
 }
 
+impl Line {
+    /// Its row of a `| claim | case | holds here | numbers |` table, with its newline.
+    pub fn row(&self) -> String {
+        format!(
+            "| {} | {} | {} | {} |\n",
+            self.claim,
+            self.case,
+            self.verdict.text(),
+            self.numbers
+        )
+    }
+}
+
 /// One sweep's finished trials, by (cost, weight) and seed.
 pub struct Trials<'a> {
     by: BTreeMap<(String, Option<u64>), BTreeMap<u64, &'a Row>>,

@@ -894,14 +894,7 @@ fn claims_section(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
             setting.title()
         );
         for line in lines {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} |",
-                line.claim,
-                line.case,
-                line.verdict.text(),
-                line.numbers
-            );
+            md.push_str(&line.row());
         }
     }
 }

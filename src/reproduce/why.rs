@@ -808,14 +808,7 @@ pub fn section(md: &mut String, e: &Evidence) {
         }
         md.push_str("\n| test | case | holds here | numbers |\n|---|---|---|---|\n");
         for line in (experiment.test)(e) {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} |",
-                line.claim,
-                line.case,
-                line.verdict.text(),
-                line.numbers
-            );
+            md.push_str(&line.row());
         }
     }
 }
