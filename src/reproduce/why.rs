@@ -802,7 +802,8 @@ pub fn section(md: &mut String, e: &Evidence) {
                 data.finished
                     .iter()
                     .filter_map(|f| f.wall_seconds)
-                    .sum::<f64>()
+                    // From +0: an empty f64 sum is -0, which prints "-0 min".
+                    .fold(0.0, |a, b| a + b)
                     / 60.0,
             );
         }
