@@ -679,17 +679,23 @@ fn armprior_planner_model_file() -> &'static str {
 fn failed_trials(dir: &Path, spec: &ReproduceSpec) -> anyhow::Result<Vec<String>> {
     let mut failed = Vec::new();
     for part in spec.parts(dir) {
-        let sub = part.dir(dir);
-        if sub.join("trials.csv").is_file() {
-            for r in Ledger::open(&sub)?.records {
-                if r.state == State::Failed {
-                    failed.push(format!("{}/{}", part.label(), r.id));
-                }
-            }
-        }
+        failed.extend(failed_in(&part.dir(dir), &part.label())?);
     }
     failed.extend(why::failed_trials(dir)?);
     Ok(failed)
+}
+
+/// The failed trials of the sweep in `sub`, as `label/id` (none before it has a ledger).
+fn failed_in(sub: &Path, label: &str) -> anyhow::Result<Vec<String>> {
+    if !sub.join("trials.csv").is_file() {
+        return Ok(Vec::new());
+    }
+    Ok(Ledger::open(sub)?
+        .records
+        .into_iter()
+        .filter(|r| r.state == State::Failed)
+        .map(|r| format!("{label}/{}", r.id))
+        .collect())
 }
 
 /// A setting's base config for `algo`: the defaults, the paper's overlay for the paper's

@@ -818,14 +818,10 @@ pub fn section(md: &mut String, e: &Evidence) {
 pub fn failed_trials(dir: &Path) -> anyhow::Result<Vec<String>> {
     let mut failed = Vec::new();
     for (experiment, arm) in planned(dir) {
-        let sub = arm.dir(dir, experiment);
-        if sub.join("trials.csv").is_file() {
-            for r in Ledger::open(&sub)?.records {
-                if r.state == State::Failed {
-                    failed.push(format!("{}/{}", arm.label(experiment), r.id));
-                }
-            }
-        }
+        failed.extend(super::failed_in(
+            &arm.dir(dir, experiment),
+            &arm.label(experiment),
+        )?);
     }
     Ok(failed)
 }
