@@ -401,6 +401,8 @@ fn the_experiments_run_after_the_parts_and_rebuild_from_their_export(
         ("longer-budget/twice", 3 * 2),
         ("continuity-scale/joint-scale", 2),
         ("planet-updates/ratio-0.5", 2 * 2),
+        // The baseline and duration at three weights.
+        ("top-speed/twice-torque", 4 * 2),
     ];
     for (arm, n) in arms {
         assert!(
@@ -447,6 +449,7 @@ fn the_experiments_run_after_the_parts_and_rebuild_from_their_export(
         "### longer-budget",
         "### continuity-scale",
         "### planet-updates",
+        "- `why/top-speed/twice-torque`: armprior/model-free's config with `env.torque_limits = [12.0, 6.0, 2.0]`, the baseline, duration at w = 0.01, 0.1, 0.5: 8 of 8 trials done",
     ] {
         assert!(report.contains(section), "no {section:?} in:\n{report}");
     }

@@ -20,7 +20,7 @@ use anyhow::{bail, Context as _};
 use armprior_common::scorecard::{Row, METRIC_HEADINGS};
 use armprior_common::METRIC_NAMES;
 
-use super::claims::{interval, lower, own_metric, Line, Trials, Verdict};
+use super::claims::{self, interval, lower, own_metric, Line, Trials, Verdict};
 use super::{Bootstrap, Half, Part, ReproduceSpec, Setting, TABLE_WEIGHT};
 use crate::sweep::ledger::{Ledger, State};
 use crate::sweep::results::{finished, Finished};
@@ -37,9 +37,9 @@ pub struct Arm {
     pub name: &'static str,
     /// The part whose config (as its sweep planned it) the arm starts from.
     pub from: (Setting, Half),
-    /// The cost axis (`none`: the baseline), each at `weight`.
+    /// The cost axis (`none`: the baseline), each at every one of `weights`.
     pub costs: &'static [&'static str],
-    pub weight: f64,
+    pub weights: &'static [f64],
     /// TOML laid over the part's config; each line's comment says why.
     pub overlay: &'static str,
     /// `train.steps` is the part's times this.
@@ -60,6 +60,14 @@ pub struct Experiment {
 const ENERGY_AGAINST_DURATION: &str =
     "the energy agent beats the duration agent on normalised duration (w = 0.1)";
 const LEARNS: &str = "every cost agent learns the task (>= 95% on every seed) at every weight";
+const GROWS: &str =
+    "the effect grows with the weight (own metric falls from each weight to the next)";
+
+/// Twice the default torque limits, so that the joint damping's cap on each joint's speed
+/// under full torque (limit / damping) is 8 rad/s, not 4.
+const TWICE_TORQUE: &str = "[env]\n\
+    # Twice the default limits: full torque against the damping tops out at 8 rad/s, not 4.\n\
+    torque_limits = [12.0, 6.0, 2.0]\n";
 
 /// Torque limits at which the arm holds every grid target outstretched in a vertical plane
 /// (it needs [8.49, 2.60, 0.37] N m, which validation computes), the same in both planes so
@@ -75,7 +83,7 @@ const VERTICAL: &str = "[env]\n\
     torque_limits = [12.0, 5.0, 1.5]\n";
 
 /// The experiments, in the order they run and are reported.
-pub const EXPERIMENTS: [Experiment; 6] = [
+pub const EXPERIMENTS: [Experiment; 7] = [
     Experiment {
         name: "both-reach",
         claim: ENERGY_AGAINST_DURATION,
@@ -86,7 +94,7 @@ pub const EXPERIMENTS: [Experiment; 6] = [
                 name: "paper",
                 from: (Setting::Paper, Half::ModelFree),
                 costs: &["energy", "duration"],
-                weight: TABLE_WEIGHT,
+                weights: &[TABLE_WEIGHT],
                 overlay: "",
                 steps_factor: 1,
             },
@@ -94,7 +102,7 @@ pub const EXPERIMENTS: [Experiment; 6] = [
                 name: "armprior",
                 from: (Setting::Armprior, Half::ModelFree),
                 costs: &["energy", "duration"],
-                weight: TABLE_WEIGHT,
+                weights: &[TABLE_WEIGHT],
                 overlay: "",
                 steps_factor: 1,
             },
@@ -112,7 +120,7 @@ pub const EXPERIMENTS: [Experiment; 6] = [
                 name: "horizontal",
                 from: (Setting::Armprior, Half::ModelFree),
                 costs: &["none", "energy", "duration"],
-                weight: TABLE_WEIGHT,
+                weights: &[TABLE_WEIGHT],
                 overlay: HORIZONTAL,
                 steps_factor: 1,
             },
@@ -120,7 +128,7 @@ pub const EXPERIMENTS: [Experiment; 6] = [
                 name: "vertical",
                 from: (Setting::Armprior, Half::ModelFree),
                 costs: &["none", "energy", "duration"],
-                weight: TABLE_WEIGHT,
+                weights: &[TABLE_WEIGHT],
                 overlay: VERTICAL,
                 steps_factor: 1,
             },
@@ -143,7 +151,7 @@ pub const EXPERIMENTS: [Experiment; 6] = [
             name: "twice",
             from: (Setting::Armprior, Half::ModelFree),
             costs: &["energy", "directness", "smoothness"],
-            weight: 0.5,
+            weights: &[0.5],
             overlay: "",
             steps_factor: 2,
         }],
@@ -159,7 +167,7 @@ pub const EXPERIMENTS: [Experiment; 6] = [
             name: "joint-scale",
             from: (Setting::Paper, Half::ModelFree),
             costs: &["continuity"],
-            weight: TABLE_WEIGHT,
+            weights: &[TABLE_WEIGHT],
             overlay: "[env]\n\
                 # armprior's joint scale of the continuity cost (docs/design.md).\n\
                 joint_velocity_tolerance = 0.5\n",
@@ -177,13 +185,30 @@ pub const EXPERIMENTS: [Experiment; 6] = [
             name: "ratio-0.5",
             from: (Setting::Paper, Half::ModelBased),
             costs: &["none"],
-            weight: TABLE_WEIGHT,
+            weights: &[TABLE_WEIGHT],
             overlay: "[planet.train]\n\
                 # armprior's ratio, five times the paper setting's.\n\
                 update_to_data_ratio = 0.5\n",
             steps_factor: 1,
         }],
         test: planet_updates,
+    },
+    Experiment {
+        name: "top-speed",
+        claim: GROWS,
+        hypothesis: "the duration agents already move the arm as fast as it goes (the joint \
+                     damping caps every joint at 4 rad/s under full torque), so a larger \
+                     weight has nothing left to buy: with twice the torque limits (8 rad/s), \
+                     normalised duration falls from each weight to the next",
+        arms: &[Arm {
+            name: "twice-torque",
+            from: (Setting::Armprior, Half::ModelFree),
+            costs: &["none", "duration"],
+            weights: &[0.01, TABLE_WEIGHT, 0.5],
+            overlay: TWICE_TORQUE,
+            steps_factor: 1,
+        }],
+        test: top_speed,
     },
 ];
 
@@ -206,7 +231,7 @@ impl Arm {
         base.train.steps *= self.steps_factor;
         Ok(SweepSpec {
             costs: self.costs.iter().map(|c| (*c).to_owned()).collect(),
-            weights: vec![self.weight],
+            weights: self.weights.to_vec(),
             seeds: seeds.iter().copied().take(SEEDS).collect(),
             weight_seeds: Vec::new(),
             base,
@@ -591,11 +616,7 @@ fn longer_budget(e: &Evidence) -> Vec<Line> {
         return Vec::new();
     };
     let ours = e.part(Setting::Armprior, Half::ModelFree);
-    let costs = EXPERIMENTS
-        .iter()
-        .find(|x| x.name == "longer-budget")
-        .and_then(|x| x.arms.first())
-        .map_or(&[][..], |a| a.costs);
+    let costs = find_arm("longer-budget", "twice").map_or(&[][..], |(_, a)| a.costs);
     costs
         .iter()
         .map(|cost| {
@@ -717,6 +738,58 @@ fn planet_updates(e: &Evidence) -> Vec<Line> {
     }]
 }
 
+/// Duration's weights with twice the torque, beside the reproduction's at the default limits;
+/// the premise (more torque makes the baseline quicker) and duration at 0.1 against the
+/// baseline with it.
+fn top_speed(e: &Evidence) -> Vec<Line> {
+    let m = duration_metric();
+    let Some((_, arm)) = find_arm("top-speed", "twice-torque") else {
+        return Vec::new();
+    };
+    let ours = e.part(Setting::Armprior, Half::ModelFree);
+    let twice = e.arm_trials("top-speed", "twice-torque");
+    let duration_line = |trials: &Trials, case: &str| {
+        claims::grows_with_the_weight(e.bootstrap, trials, arm.weights)
+            .into_iter()
+            .find(|l| l.case.starts_with("model-free duration"))
+            .map(|l| Line {
+                case: case.to_owned(),
+                ..l
+            })
+    };
+    let mut lines: Vec<Line> = [
+        duration_line(
+            &ours,
+            "armprior's setting, the default limits (the reproduction's trials)",
+        ),
+        duration_line(&twice, "armprior's setting, twice the torque limits"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    lines.push(lower(
+        e.bootstrap,
+        "duration lowers normalised duration against the baseline (w = 0.1)",
+        "armprior's setting, twice the torque limits".into(),
+        &twice.metric("none", None, m),
+        &twice.metric("duration", Some(TABLE_WEIGHT), m),
+    ));
+    lines.push(lower(
+        e.bootstrap,
+        "the baseline is quicker with twice the torque limits (the premise)",
+        "twice against the default limits".into(),
+        &ours.metric("none", None, m),
+        &twice.metric("none", None, m),
+    ));
+    lines
+}
+
+/// An experiment and one of its arms, by name.
+fn find_arm(experiment: &str, arm: &str) -> Option<(&'static Experiment, &'static Arm)> {
+    let e = EXPERIMENTS.iter().find(|e| e.name == experiment)?;
+    Some((e, e.arms.iter().find(|a| a.name == arm)?))
+}
+
 /// The fields an overlay sets, as `section.field = value`.
 fn changes(overlay: &str) -> Vec<String> {
     let mut section = "";
@@ -793,7 +866,8 @@ pub fn section(md: &mut String, e: &Evidence) {
                 },
                 costs.join(", "),
                 if arm.costs.iter().any(|c| *c != "none") {
-                    format!(" at w = {}", arm.weight)
+                    let weights: Vec<String> = arm.weights.iter().map(f64::to_string).collect();
+                    format!(" at w = {}", weights.join(", "))
                 } else {
                     String::new()
                 },
@@ -836,8 +910,7 @@ mod tests {
     use crate::sweep::spec::{Trial, TrialKind};
 
     fn find(experiment: &str, arm: &str) -> (&'static Experiment, &'static Arm) {
-        let e = EXPERIMENTS.iter().find(|e| e.name == experiment).unwrap();
-        (e, e.arms.iter().find(|a| a.name == arm).unwrap())
+        find_arm(experiment, arm).unwrap()
     }
 
     fn part_sweep(algo: Algo) -> SweepSpec {
@@ -898,6 +971,20 @@ mod tests {
         let planet = planet.unwrap();
         assert_eq!(planet.base.planet.train.update_to_data_ratio, 0.5);
         assert_eq!(planet.trials().unwrap().len(), 3 * 2);
+        // Duration's three weights and the baseline with twice the torque: 12 trials, and the
+        // damping's cap on each joint's speed (limit / damping) doubles from 6 / 1.5 = 3 / 0.75
+        // = 1 / 0.25 = 4 rad/s to 8.
+        let (_, torque) = find("top-speed", "twice-torque");
+        let faster = torque.sweep(&part, &[0, 1, 2, 3, 4]).unwrap();
+        assert_eq!(faster.trials().unwrap().len(), 3 * (1 + 3));
+        assert_eq!(faster.weights, [0.01, 0.1, 0.5]);
+        let caps: Vec<f64> = (0..3)
+            .map(|j| faster.base.env.torque_limits[j] / faster.base.env.joint_damping[j])
+            .collect();
+        assert_eq!(caps, [8.0, 8.0, 8.0]);
+        let mut rest = faster.base.clone();
+        rest.env.torque_limits = part.base.env.torque_limits;
+        assert_eq!(rest, part.base, "nothing else changes");
         // Fewer seeds than three: all of them.
         assert_eq!(flat_seeds(&part, &[0, 1]), [0, 1]);
     }
@@ -1053,5 +1140,79 @@ mod tests {
         assert_eq!(energy, BTreeMap::from([(0, 3.0)]));
         assert_eq!(duration, BTreeMap::from([(0, 2.0)]));
         assert_eq!(common, BTreeMap::from([(0, 2)]));
+    }
+
+    /// A finished trial whose grid means are all 1 but normalised duration's, `duration`.
+    fn timed(cost: &str, weight: Option<f64>, seed: u64, duration: f64) -> Finished {
+        let mut f = finished(cost, seed);
+        f.trial.weight = weight;
+        f.row.metrics.0[duration_metric()] = Some(Stat::exact(duration));
+        f
+    }
+
+    #[test]
+    fn top_speed_tests_durations_weights_at_both_limits_and_its_premise() {
+        // Normalised duration by seed 0, 1, 2 (each seed off the mean by -0.01, 0, +0.01).
+        let series = |cost: &str, weight: Option<f64>, mean: f64| -> Vec<Finished> {
+            (0..3)
+                .map(|s| timed(cost, weight, s, mean + 0.01 * (s as f64 - 1.0)))
+                .collect()
+        };
+        // The default limits: flat past 0.01 (0.80, 0.84, 0.83), as the reproduction found.
+        let part: Vec<Finished> = [
+            series("none", None, 0.87),
+            series("duration", Some(0.01), 0.80),
+            series("duration", Some(0.1), 0.84),
+            series("duration", Some(0.5), 0.83),
+        ]
+        .concat();
+        // Twice the torque: quicker, and falling with the weight.
+        let twice: Vec<Finished> = [
+            series("none", None, 0.70),
+            series("duration", Some(0.01), 0.68),
+            series("duration", Some(0.1), 0.60),
+            series("duration", Some(0.5), 0.50),
+        ]
+        .concat();
+        let bootstrap = Bootstrap::default();
+        let mut e = Evidence {
+            bootstrap: &bootstrap,
+            parts: BTreeMap::from([((Setting::Armprior, Half::ModelFree.dir_name()), &part[..])]),
+            arms: BTreeMap::new(),
+        };
+        e.arms.insert(
+            "why/top-speed/twice-torque".into(),
+            ArmData {
+                finished: twice,
+                episodes: BTreeMap::new(),
+                progress: (12, 12),
+            },
+        );
+        let lines = top_speed(&e);
+        let verdicts: Vec<(&str, bool)> = lines
+            .iter()
+            .map(|l| (l.case.as_str(), l.verdict == Verdict::Holds))
+            .collect();
+        assert_eq!(
+            verdicts,
+            [
+                (
+                    "armprior's setting, the default limits (the reproduction's trials)",
+                    false
+                ),
+                ("armprior's setting, twice the torque limits", true),
+                ("armprior's setting, twice the torque limits", true),
+                ("twice against the default limits", true),
+            ]
+        );
+        // Every seed's 0.5 - 0.01 is -0.18 exactly: the interval is that one point.
+        assert!(lines[1]
+            .numbers
+            .contains("w = 0.01: 0.680, w = 0.1: 0.600, w = 0.5: 0.500"));
+        assert!(
+            lines[3].numbers.starts_with("0.700 against 0.870"),
+            "{}",
+            lines[3].numbers
+        );
     }
 }
