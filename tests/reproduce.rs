@@ -449,6 +449,8 @@ fn the_experiments_run_after_the_parts_and_rebuild_from_their_export(
         "### longer-budget",
         "### continuity-scale",
         "### planet-updates",
+        "| the decision-time continuity agent is not shown smoother than the model-free one (w = 0.1; the interval of decision-time - model-free holds 0 or lies above it) | armprior's setting |",
+        "### top-speed",
         "- `why/top-speed/twice-torque`: armprior/model-free's config with `env.torque_limits = [12.0, 6.0, 2.0]`, the baseline, duration at w = 0.01, 0.1, 0.5: 8 of 8 trials done",
     ] {
         assert!(report.contains(section), "no {section:?} in:\n{report}");

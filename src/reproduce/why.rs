@@ -83,7 +83,7 @@ const VERTICAL: &str = "[env]\n\
     torque_limits = [12.0, 5.0, 1.5]\n";
 
 /// The experiments, in the order they run and are reported.
-pub const EXPERIMENTS: [Experiment; 7] = [
+pub const EXPERIMENTS: [Experiment; 8] = [
     Experiment {
         name: "both-reach",
         claim: ENERGY_AGAINST_DURATION,
@@ -192,6 +192,17 @@ pub const EXPERIMENTS: [Experiment; 7] = [
             steps_factor: 1,
         }],
         test: planet_updates,
+    },
+    Experiment {
+        name: "rougher-planner",
+        claim: "decision-time costs improve their own metric less than model-free ones \
+                (w = 0.1), for continuity",
+        hypothesis: "the claim compares shares of each baseline, and the planning baseline's \
+                     joints move more roughly than the model-free baseline's, so the same \
+                     cost takes a larger share of a larger number: the decision-time \
+                     continuity agent ends no smoother than the model-free one",
+        arms: &[],
+        test: rougher_planner,
     },
     Experiment {
         name: "top-speed",
@@ -738,6 +749,46 @@ fn planet_updates(e: &Evidence) -> Vec<Line> {
     }]
 }
 
+/// Per setting: the premise (the planning baseline's joint variation above the model-free
+/// baseline's) and the prediction (the decision-time continuity agent's joint variation not
+/// shown below the model-free agent's: the interval of decision-time - model-free holds 0 or
+/// lies above it).
+fn rougher_planner(e: &Evidence) -> Vec<Line> {
+    let m = own_metric("continuity").expect("continuity has its metric");
+    let w = Some(TABLE_WEIGHT);
+    let mut lines = Vec::new();
+    for setting in [Setting::Paper, Setting::Armprior] {
+        let (free, based) = (
+            e.part(setting, Half::ModelFree),
+            e.part(setting, Half::ModelBased),
+        );
+        lines.push(lower(
+            e.bootstrap,
+            "the model-free baseline's joint variation is below the planning baseline's (the \
+             premise)",
+            setting.title().to_owned(),
+            &based.metric("none", None, m),
+            &free.metric("none", None, m),
+        ));
+        // `lower` tests "decision-time below model-free"; the prediction is its negation.
+        let mut line = lower(
+            e.bootstrap,
+            "the decision-time continuity agent is not shown smoother than the model-free one \
+             (w = 0.1; the interval of decision-time - model-free holds 0 or lies above it)",
+            setting.title().to_owned(),
+            &free.metric("continuity", w, m),
+            &based.metric("continuity", w, m),
+        );
+        line.verdict = match line.verdict {
+            Verdict::Holds => Verdict::Fails,
+            Verdict::Fails => Verdict::Holds,
+            untested => untested,
+        };
+        lines.push(line);
+    }
+    lines
+}
+
 /// Duration's weights with twice the torque, beside the reproduction's at the default limits;
 /// the premise (more torque makes the baseline quicker) and duration at 0.1 against the
 /// baseline with it.
@@ -1214,5 +1265,60 @@ mod tests {
             "{}",
             lines[3].numbers
         );
+    }
+
+    #[test]
+    fn rougher_planner_tests_its_premise_and_negates_smoother() {
+        // Joint variation by seed 0, 1, 2 (each seed off the mean by -0.01, 0, +0.01).
+        let series = |cost: &str, weight: Option<f64>, mean: f64| -> Vec<Finished> {
+            (0..3)
+                .map(|s| {
+                    let mut f = finished(cost, s);
+                    f.trial.weight = weight;
+                    let m = own_metric("continuity").unwrap();
+                    f.row.metrics.0[m] = Some(Stat::exact(mean + 0.01 * (s as f64 - 1.0)));
+                    f
+                })
+                .collect()
+        };
+        let w = Some(TABLE_WEIGHT);
+        // The paper's setting: the planner ends rougher (1.9 against 1.7); armprior's: it ends
+        // smoother on every seed (1.1 against 1.2, every seed 0.1 lower).
+        let paper_free = [series("none", None, 1.6), series("continuity", w, 1.7)].concat();
+        let paper_based = [series("none", None, 2.0), series("continuity", w, 1.9)].concat();
+        let ours_free = [series("none", None, 1.6), series("continuity", w, 1.2)].concat();
+        let ours_based = [series("none", None, 2.5), series("continuity", w, 1.1)].concat();
+        let bootstrap = Bootstrap::default();
+        let free = Half::ModelFree.dir_name();
+        let based = Half::ModelBased.dir_name();
+        let e = Evidence {
+            bootstrap: &bootstrap,
+            parts: BTreeMap::from([
+                ((Setting::Paper, free), &paper_free[..]),
+                ((Setting::Paper, based), &paper_based[..]),
+                ((Setting::Armprior, free), &ours_free[..]),
+                ((Setting::Armprior, based), &ours_based[..]),
+            ]),
+            arms: BTreeMap::new(),
+        };
+        let verdicts: Vec<Verdict> = rougher_planner(&e).into_iter().map(|l| l.verdict).collect();
+        assert_eq!(
+            verdicts,
+            [
+                Verdict::Holds, // 1.6 below 2.0
+                Verdict::Holds, // 1.9 - 1.7 = +0.2: not smoother
+                Verdict::Holds, // 1.6 below 2.5
+                Verdict::Fails, // 1.1 - 1.2 = -0.1 on every seed: smoother
+            ]
+        );
+        // Without the planning half there is no interval, and no verdict either way.
+        let e = Evidence {
+            parts: BTreeMap::from([((Setting::Paper, free), &paper_free[..])]),
+            ..e
+        };
+        assert!(matches!(
+            rougher_planner(&e)[1].verdict,
+            Verdict::Untested(_)
+        ));
     }
 }
