@@ -728,20 +728,35 @@ fn seconds_sum(walls: &[f64]) -> f64 {
     walls.iter().sum::<f64>() + 0.0
 }
 
-/// Minutes from the first start to the last end of `records`.
-fn span<'a>(records: impl Iterator<Item = &'a Record> + Clone) -> Option<f64> {
-    let starts = records.clone().filter_map(|r| parse(&r.started));
-    let ends = records.filter_map(|r| parse(&r.ended));
-    let (first, last) = (starts.min()?, ends.max()?);
-    Some((last - first).as_seconds_f64() / 60.0)
+/// Minutes during which any of `records` was running: the union of their start-to-end
+/// intervals, so trials side by side count once and the pauses between sittings not at all
+/// (a first-start-to-last-end span of a reproduction run over days counts the days).
+fn wall<'a>(records: impl Iterator<Item = &'a Record>) -> Option<f64> {
+    let mut runs: Vec<(OffsetDateTime, OffsetDateTime)> = records
+        .filter_map(|r| Some((parse(&r.started)?, parse(&r.ended)?)))
+        .collect();
+    runs.sort();
+    let mut runs = runs.into_iter();
+    let (mut from, mut to) = runs.next()?;
+    let mut seconds = 0.0;
+    for (start, end) in runs {
+        if start > to {
+            seconds += (to - from).as_seconds_f64();
+            from = start;
+        }
+        to = to.max(end);
+    }
+    Some((seconds + (to - from).as_seconds_f64()) / 60.0)
 }
 
 fn timing(md: &mut String, data: &[Data]) {
     md.push_str(
         "\n## Where the time went\n\nTrial time is each trial's last attempt, start to end; \
-         the span runs from the part's first start to its last end, trials overlapping \
-         (`--parallel`). The paper's planner plans with copies of the model-based sweep's \
-         models, so it trains none.\n\n| part | trials done | trial time, sum (min) | per trial (s) | span (min) |\n|---|---|---:|---:|---:|\n",
+         the wall time is the time any of them was running, so trials side by side \
+         (`--parallel`) count once and the pauses between sittings not at all. The paper's \
+         planner plans with copies of the model-based sweep's models, so it trains none.\n\n\
+         | part | trials done | trial time, sum (min) | per trial (s) | wall (min) |\n\
+         |---|---|---:|---:|---:|\n",
     );
     let mut total = 0.0;
     let mut count = 0;
@@ -773,7 +788,7 @@ fn timing(md: &mut String, data: &[Data]) {
                 format!("{m:.0} ± {s:.0}")
             };
             let ids: Vec<&str> = trials.iter().map(|f| f.trial.id.as_str()).collect();
-            let span = span(
+            let wall = wall(
                 d.ledger
                     .records
                     .iter()
@@ -782,14 +797,14 @@ fn timing(md: &mut String, data: &[Data]) {
             .map_or("-".to_owned(), |m| format!("{m:.1}"));
             let _ = writeln!(
                 md,
-                "| `{}`: {name} | {} | {:.1} | {per} | {span} |",
+                "| `{}`: {name} | {} | {:.1} | {per} | {wall} |",
                 d.part.label(),
                 trials.len(),
                 sum / 60.0
             );
         }
     }
-    let whole = span(data.iter().flat_map(|d| d.ledger.records.iter()))
+    let whole = wall(data.iter().flat_map(|d| d.ledger.records.iter()))
         .map_or("-".to_owned(), |m| format!("{m:.1}"));
     let _ = writeln!(md, "| all | {count} | {:.1} | | {whole} |", total / 60.0);
 }
@@ -902,6 +917,40 @@ fn claims_section(md: &mut String, spec: &ReproduceSpec, data: &[Data]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn ran(started: &str, ended: &str) -> Record {
+        Record {
+            id: "t".into(),
+            state: State::Done,
+            attempts: 1,
+            started: format!("2026-12-24T{started}:00Z"),
+            ended: if ended.is_empty() {
+                String::new()
+            } else {
+                format!("2026-12-24T{ended}:00Z")
+            },
+            reason: String::new(),
+            requeues: 0,
+        }
+    }
+
+    #[test]
+    fn the_wall_time_counts_overlapping_trials_once_and_skips_the_pauses() {
+        // 10:00-10:30 and 10:10-10:40 side by side are 40 minutes; 12:00-12:20 after a pause
+        // 20 more; 12:05-12:10 inside it nothing; a trial still running (no end) nothing.
+        let records = [
+            ran("10:10", "10:40"),
+            ran("10:00", "10:30"),
+            ran("12:00", "12:20"),
+            ran("12:05", "12:10"),
+            ran("13:00", ""),
+        ];
+        assert_eq!(wall(records.iter()), Some(60.0));
+        // Touching intervals join: 10:00-10:30 and 10:30-11:00 are one hour.
+        let touching = [ran("10:00", "10:30"), ran("10:30", "11:00")];
+        assert_eq!(wall(touching.iter()), Some(60.0));
+        assert_eq!(wall([ran("13:00", "")].iter()), None);
+    }
 
     #[test]
     fn a_part_not_run_yet_took_zero_minutes_not_minus_zero() {
