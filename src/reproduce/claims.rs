@@ -440,69 +440,75 @@ pub fn energy_beats_duration(settings: &Bootstrap, free: &Trials) -> Line {
 /// seed mean falls from each weight to the next, and the interval of (largest weight) -
 /// (smallest weight) lies below 0. Needs two weights at least.
 pub fn grows_with_the_weight(settings: &Bootstrap, free: &Trials, weights: &[f64]) -> Vec<Line> {
-    let claim = "the effect grows with the weight (own metric falls from each weight to the next)";
     COST_NAMES
         .iter()
-        .map(|cost| {
-            let m = own_metric(cost).expect("every cost has its metric");
-            let case = format!("model-free {cost}: {}", METRIC_HEADINGS[m]);
-            let (Some(&first), Some(&last)) = (weights.first(), weights.last()) else {
-                return Line {
-                    claim,
-                    case,
-                    verdict: Verdict::Untested("no weights".into()),
-                    numbers: String::new(),
-                };
-            };
-            if weights.len() < 2 {
-                return Line {
-                    claim,
-                    case,
-                    verdict: Verdict::Untested("one weight; the claim compares two".into()),
-                    numbers: String::new(),
-                };
-            }
-            let at: Vec<BTreeMap<u64, f64>> = weights
-                .iter()
-                .map(|&weight| free.metric(cost, Some(weight), m))
-                .collect();
-            let groups = aligned(&[&at[0], &at[at.len() - 1]]);
-            match interval(settings, &groups, |g| g[1] - g[0]) {
-                Some(iv) if at.iter().all(|a| !a.is_empty()) => {
-                    let means: Vec<f64> = at.iter().map(mean).collect();
-                    let monotone = means.windows(2).all(|p| p[1] < p[0]);
-                    Line {
-                        claim,
-                        case,
-                        verdict: Verdict::of(monotone && iv.hi < 0.0),
-                        numbers: format!(
-                            "{}; {last} - {first}: {} ({} seeds)",
-                            weights
-                                .iter()
-                                .zip(&means)
-                                .map(|(w, m)| format!("w = {w}: {m:.3}"))
-                                .collect::<Vec<_>>()
-                                .join(", "),
-                            iv.text(),
-                            iv.seeds
-                        ),
-                    }
-                }
-                Some(_) => Line {
-                    claim,
-                    case,
-                    verdict: Verdict::Untested("a trial is missing".into()),
-                    numbers: String::new(),
-                },
-                None => Line {
-                    claim,
-                    case,
-                    verdict: untested(&groups),
-                    numbers: String::new(),
-                },
-            }
-        })
+        .map(|cost| grows_for(settings, free, weights, cost))
         .collect()
+}
+
+pub(super) const GROWS: &str =
+    "the effect grows with the weight (own metric falls from each weight to the next)";
+
+/// [`grows_with_the_weight`] for one cost.
+pub(super) fn grows_for(settings: &Bootstrap, free: &Trials, weights: &[f64], cost: &str) -> Line {
+    let claim = GROWS;
+    let m = own_metric(cost).expect("every cost has its metric");
+    let case = format!("model-free {cost}: {}", METRIC_HEADINGS[m]);
+    let (Some(&first), Some(&last)) = (weights.first(), weights.last()) else {
+        return Line {
+            claim,
+            case,
+            verdict: Verdict::Untested("no weights".into()),
+            numbers: String::new(),
+        };
+    };
+    if weights.len() < 2 {
+        return Line {
+            claim,
+            case,
+            verdict: Verdict::Untested("one weight; the claim compares two".into()),
+            numbers: String::new(),
+        };
+    }
+    let at: Vec<BTreeMap<u64, f64>> = weights
+        .iter()
+        .map(|&weight| free.metric(cost, Some(weight), m))
+        .collect();
+    let groups = aligned(&[&at[0], &at[at.len() - 1]]);
+    match interval(settings, &groups, |g| g[1] - g[0]) {
+        Some(iv) if at.iter().all(|a| !a.is_empty()) => {
+            let means: Vec<f64> = at.iter().map(mean).collect();
+            let monotone = means.windows(2).all(|p| p[1] < p[0]);
+            Line {
+                claim,
+                case,
+                verdict: Verdict::of(monotone && iv.hi < 0.0),
+                numbers: format!(
+                    "{}; {last} - {first}: {} ({} seeds)",
+                    weights
+                        .iter()
+                        .zip(&means)
+                        .map(|(w, m)| format!("w = {w}: {m:.3}"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    iv.text(),
+                    iv.seeds
+                ),
+            }
+        }
+        Some(_) => Line {
+            claim,
+            case,
+            verdict: Verdict::Untested("a trial is missing".into()),
+            numbers: String::new(),
+        },
+        None => Line {
+            claim,
+            case,
+            verdict: untested(&groups),
+            numbers: String::new(),
+        },
+    }
 }
 
 /// Section 3.3: "the effects of the costs are less pronounced than with model-free

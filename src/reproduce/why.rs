@@ -60,8 +60,6 @@ pub struct Experiment {
 const ENERGY_AGAINST_DURATION: &str =
     "the energy agent beats the duration agent on normalised duration (w = 0.1)";
 const LEARNS: &str = "every cost agent learns the task (>= 95% on every seed) at every weight";
-const GROWS: &str =
-    "the effect grows with the weight (own metric falls from each weight to the next)";
 
 /// Twice the default torque limits, so that the joint damping's cap on each joint's speed
 /// under full torque (limit / damping) is 8 rad/s, not 4.
@@ -206,7 +204,7 @@ pub const EXPERIMENTS: [Experiment; 8] = [
     },
     Experiment {
         name: "top-speed",
-        claim: GROWS,
+        claim: claims::GROWS,
         hypothesis: "the duration agents already move the arm as fast as it goes (the joint \
                      damping caps every joint at 4 rad/s under full torque), so a larger \
                      weight has nothing left to buy: with twice the torque limits (8 rad/s), \
@@ -799,25 +797,17 @@ fn top_speed(e: &Evidence) -> Vec<Line> {
     };
     let ours = e.part(Setting::Armprior, Half::ModelFree);
     let twice = e.arm_trials("top-speed", "twice-torque");
-    let duration_line = |trials: &Trials, case: &str| {
-        claims::grows_with_the_weight(e.bootstrap, trials, arm.weights)
-            .into_iter()
-            .find(|l| l.case.starts_with("model-free duration"))
-            .map(|l| Line {
-                case: case.to_owned(),
-                ..l
-            })
+    let duration_line = |trials: &Trials, case: &str| Line {
+        case: case.to_owned(),
+        ..claims::grows_for(e.bootstrap, trials, arm.weights, "duration")
     };
-    let mut lines: Vec<Line> = [
+    let mut lines = vec![
         duration_line(
             &ours,
             "armprior's setting, the default limits (the reproduction's trials)",
         ),
         duration_line(&twice, "armprior's setting, twice the torque limits"),
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
+    ];
     lines.push(lower(
         e.bootstrap,
         "duration lowers normalised duration against the baseline (w = 0.1)",
