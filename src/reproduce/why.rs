@@ -1183,21 +1183,24 @@ mod tests {
         assert_eq!(common, BTreeMap::from([(0, 2)]));
     }
 
-    /// A finished trial whose grid means are all 1 but normalised duration's, `duration`.
-    fn timed(cost: &str, weight: Option<f64>, seed: u64, duration: f64) -> Finished {
-        let mut f = finished(cost, seed);
-        f.trial.weight = weight;
-        f.row.metrics.0[duration_metric()] = Some(Stat::exact(duration));
-        f
+    /// Three finished trials, seeds 0, 1 and 2, whose grid means are all 1 but `metric`'s: its
+    /// `mean` and each seed off it by -0.01, 0, +0.01.
+    fn series(cost: &str, weight: Option<f64>, metric: usize, mean: f64) -> Vec<Finished> {
+        (0..3)
+            .map(|s| {
+                let mut f = finished(cost, s);
+                f.trial.weight = weight;
+                f.row.metrics.0[metric] = Some(Stat::exact(mean + 0.01 * (s as f64 - 1.0)));
+                f
+            })
+            .collect()
     }
 
     #[test]
     fn top_speed_tests_durations_weights_at_both_limits_and_its_premise() {
-        // Normalised duration by seed 0, 1, 2 (each seed off the mean by -0.01, 0, +0.01).
-        let series = |cost: &str, weight: Option<f64>, mean: f64| -> Vec<Finished> {
-            (0..3)
-                .map(|s| timed(cost, weight, s, mean + 0.01 * (s as f64 - 1.0)))
-                .collect()
+        // Normalised duration by seed 0, 1, 2.
+        let series = |cost: &str, weight: Option<f64>, mean: f64| {
+            series(cost, weight, duration_metric(), mean)
         };
         // The default limits: flat past 0.01 (0.80, 0.84, 0.83), as the reproduction found.
         let part: Vec<Finished> = [
@@ -1259,18 +1262,9 @@ mod tests {
 
     #[test]
     fn rougher_planner_tests_its_premise_and_negates_smoother() {
-        // Joint variation by seed 0, 1, 2 (each seed off the mean by -0.01, 0, +0.01).
-        let series = |cost: &str, weight: Option<f64>, mean: f64| -> Vec<Finished> {
-            (0..3)
-                .map(|s| {
-                    let mut f = finished(cost, s);
-                    f.trial.weight = weight;
-                    let m = own_metric("continuity").unwrap();
-                    f.row.metrics.0[m] = Some(Stat::exact(mean + 0.01 * (s as f64 - 1.0)));
-                    f
-                })
-                .collect()
-        };
+        // Joint variation by seed 0, 1, 2.
+        let joint = own_metric("continuity").unwrap();
+        let series = |cost: &str, weight: Option<f64>, mean: f64| series(cost, weight, joint, mean);
         let w = Some(TABLE_WEIGHT);
         // The paper's setting: the planner ends rougher (1.9 against 1.7); armprior's: it ends
         // smoother on every seed (1.1 against 1.2, every seed 0.1 lower).
