@@ -724,14 +724,14 @@ fn parse(t: &str) -> Option<OffsetDateTime> {
 
 /// The sum of `walls`: 0 for none, where an empty f64 sum is -0.0 (printed "-0.0" for a part
 /// not run yet).
-fn seconds_sum(walls: &[f64]) -> f64 {
+pub(super) fn seconds_sum(walls: &[f64]) -> f64 {
     walls.iter().sum::<f64>() + 0.0
 }
 
 /// Minutes during which any of `records` was running: the union of their start-to-end
 /// intervals, so trials side by side count once and the pauses between sittings not at all
 /// (a first-start-to-last-end span of a reproduction run over days counts the days).
-fn wall<'a>(records: impl Iterator<Item = &'a Record>) -> Option<f64> {
+pub(super) fn wall<'a>(records: impl Iterator<Item = &'a Record>) -> Option<f64> {
     let mut runs: Vec<(OffsetDateTime, OffsetDateTime)> = records
         .filter_map(|r| Some((parse(&r.started)?, parse(&r.ended)?)))
         .collect();

@@ -21,8 +21,9 @@ use armprior_common::scorecard::{Row, METRIC_HEADINGS};
 use armprior_common::METRIC_NAMES;
 
 use super::claims::{self, interval, lower, own_metric, Line, Trials, Verdict};
+use super::report::{seconds_sum, wall};
 use super::{Bootstrap, Half, Part, ReproduceSpec, Setting, TABLE_WEIGHT};
-use crate::sweep::ledger::{Ledger, State};
+use crate::sweep::ledger::{Ledger, Record, State};
 use crate::sweep::results::{finished, Finished};
 use crate::sweep::spec::SweepSpec;
 
@@ -337,6 +338,20 @@ struct ArmData {
     episodes: BTreeMap<String, Vec<EpisodeRow>>,
     /// (done, planned) trials.
     progress: (usize, usize),
+    /// The finished trials' ledger records, for the arm's wall time.
+    records: Vec<Record>,
+}
+
+impl ArmData {
+    /// The finished trials' trial time, summed (s).
+    fn trial_seconds(&self) -> f64 {
+        let walls: Vec<f64> = self
+            .finished
+            .iter()
+            .filter_map(|f| f.wall_seconds)
+            .collect();
+        seconds_sum(&walls)
+    }
 }
 
 /// One trained agent's episode of a final evaluation, as `episodes.csv` holds it.
@@ -412,12 +427,19 @@ impl<'a> Evidence<'a> {
                     episodes.insert(f.trial.id.clone(), read_episodes(&path)?);
                 }
             }
+            let records = ledger
+                .records
+                .iter()
+                .filter(|r| done.iter().any(|f| f.trial.id == r.id))
+                .cloned()
+                .collect();
             arms.insert(
                 arm.label(experiment),
                 ArmData {
                     finished: done,
                     episodes,
                     progress: (ledger.count(State::Done), ledger.records.len()),
+                    records,
                 },
             );
         }
@@ -845,6 +867,12 @@ fn changes(overlay: &str) -> Vec<String> {
     out
 }
 
+/// ", N min of wall time" for `records` (the time any of them was running, as the report's
+/// "Where the time went" counts it), or nothing before any has ended.
+fn wall_text<'a>(records: impl Iterator<Item = &'a Record>) -> String {
+    wall(records).map_or(String::new(), |m| format!(", {m:.0} min of wall time"))
+}
+
 /// `## Why a claim fails here`, where any arm is planned: per experiment its claim,
 /// hypothesis, arms (with their progress and command) and lines.
 pub fn section(md: &mut String, e: &Evidence) {
@@ -858,6 +886,16 @@ pub fn section(md: &mut String, e: &Evidence) {
          one change, in `why/EXPERIMENT/ARM/` (`armprior reproduce --why DIR` plans them, \
          `--resume DIR` runs them). **yes**: the hypothesis's prediction holds, with the \
          same bootstrap as the claims.\n",
+    );
+    let arms = e.arms.values();
+    let (done, planned) = arms
+        .clone()
+        .fold((0, 0), |(d, p), a| (d + a.progress.0, p + a.progress.1));
+    let _ = writeln!(
+        md,
+        "\nThe experiments' trials: {done} of {planned} done, {:.0} min of trial time{}.",
+        arms.clone().map(ArmData::trial_seconds).sum::<f64>() / 60.0,
+        wall_text(arms.flat_map(|a| a.records.iter()))
     );
     for experiment in &EXPERIMENTS {
         let planned: Vec<_> = experiment
@@ -891,7 +929,7 @@ pub fn section(md: &mut String, e: &Evidence) {
             let _ = writeln!(
                 md,
                 "- `{}`: {}/{}'s config{}{}, {}{}: {} of {} trials done, {:.0} min of trial \
-                 time.",
+                 time{}.",
                 arm.label(experiment),
                 setting.name(),
                 half.dir_name(),
@@ -914,12 +952,8 @@ pub fn section(md: &mut String, e: &Evidence) {
                 },
                 data.progress.0,
                 data.progress.1,
-                data.finished
-                    .iter()
-                    .filter_map(|f| f.wall_seconds)
-                    // From +0: an empty f64 sum is -0, which prints "-0 min".
-                    .fold(0.0, |a, b| a + b)
-                    / 60.0,
+                data.trial_seconds() / 60.0,
+                wall_text(data.records.iter()),
             );
         }
         md.push_str("\n| test | case | holds here | numbers |\n|---|---|---|---|\n");
@@ -1154,6 +1188,7 @@ mod tests {
             ],
             episodes: BTreeMap::new(),
             progress: (5, 6),
+            records: Vec::new(),
         };
         // Seed 0: both reach episodes 0 and 2 (energy misses 1, duration misses 3), so
         // energy's mean is (2 + 4) / 2 = 3 and duration's (1 + 3) / 2 = 2.
@@ -1230,6 +1265,7 @@ mod tests {
                 finished: twice,
                 episodes: BTreeMap::new(),
                 progress: (12, 12),
+                records: Vec::new(),
             },
         );
         let lines = top_speed(&e);
@@ -1304,5 +1340,80 @@ mod tests {
             rougher_planner(&e)[1].verdict,
             Verdict::Untested(_)
         ));
+    }
+
+    /// An arm of these trials, each finished with `wall_seconds` and run from `started` to
+    /// `ended` (hh:mm on one day).
+    fn arm_of(trials: &[(&str, &str, &str)], planned: usize) -> ArmData {
+        let finished = trials
+            .iter()
+            .map(|&(id, started, ended)| {
+                let mut f = finished("none", 0);
+                f.trial.id = id.into();
+                let minutes = |t: &str| {
+                    let (h, m) = t.split_once(':').unwrap();
+                    h.parse::<f64>().unwrap() * 60.0 + m.parse::<f64>().unwrap()
+                };
+                f.wall_seconds = Some(60.0 * (minutes(ended) - minutes(started)));
+                f
+            })
+            .collect();
+        let records = trials
+            .iter()
+            .map(|&(id, started, ended)| Record {
+                id: id.into(),
+                state: State::Done,
+                attempts: 1,
+                started: format!("2026-12-24T{started}:00Z"),
+                ended: format!("2026-12-24T{ended}:00Z"),
+                reason: String::new(),
+                requeues: 0,
+            })
+            .collect();
+        ArmData {
+            finished,
+            episodes: BTreeMap::new(),
+            progress: (trials.len(), planned),
+            records,
+        }
+    }
+
+    #[test]
+    fn the_experiments_section_gives_each_arms_wall_time_and_all_arms_union() {
+        // planet-updates: two models side by side, 10:00-11:00 each: 120 min of trial time,
+        // 60 of wall time. continuity-scale: one trial 10:30-11:30 (60 and 60), one of its
+        // three still to run. Together 180 min of trial time, 10:00-11:30: 90 of wall time.
+        let bootstrap = Bootstrap::default();
+        let mut e = Evidence {
+            bootstrap: &bootstrap,
+            parts: BTreeMap::new(),
+            arms: BTreeMap::new(),
+        };
+        e.arms.insert(
+            "why/planet-updates/ratio-0.5".into(),
+            arm_of(&[("m0", "10:00", "11:00"), ("m1", "10:00", "11:00")], 2),
+        );
+        e.arms.insert(
+            "why/continuity-scale/joint-scale".into(),
+            arm_of(&[("c0", "10:30", "11:30")], 3),
+        );
+        let mut md = String::new();
+        section(&mut md, &e);
+        for text in [
+            "\nThe experiments' trials: 3 of 5 done, 180 min of trial time, 90 min of wall time.\n",
+            ": 2 of 2 trials done, 120 min of trial time, 60 min of wall time.\n",
+            ": 1 of 3 trials done, 60 min of trial time, 60 min of wall time.\n",
+        ] {
+            assert!(md.contains(text), "no {text:?} in:\n{md}");
+        }
+        // Before any trial has ended an arm shows no wall time.
+        e.arms
+            .insert("why/continuity-scale/joint-scale".into(), arm_of(&[], 3));
+        let mut md = String::new();
+        section(&mut md, &e);
+        assert!(
+            md.contains(": 0 of 3 trials done, 0 min of trial time.\n"),
+            "{md}"
+        );
     }
 }
